@@ -1,0 +1,30 @@
+//! Geometry of posed RGB-D frames: cameras, rigid poses, depth maps, back-projection,
+//! surface normals, the normalized surface overlap (NSO) and the frustum-overlap baseline.
+//!
+//! Conventions used throughout (see `../shared/DESIGN.md`):
+//! - poses are `world_from_camera` rigid transforms; camera axes x right, y down, z forward;
+//! - image coordinates follow COLMAP: (0, 0) is the top-left *corner* of the first pixel,
+//!   so the centre of pixel (u, v) is at (u + 0.5, v + 0.5). Readers of data sets whose
+//!   intrinsics put pixel centres at integers (OpenCV, TUM, 7-Scenes) shift cx, cy by +0.5;
+//! - depth is z-depth in metres (or the data set's units); 0 or non-finite is invalid.
+
+mod camera;
+mod cloud;
+mod depth;
+mod error;
+mod frustum;
+mod neighbours;
+mod nso;
+mod pose;
+
+pub use camera::{Camera, Intrinsics};
+
+pub use depth::DepthMap;
+pub use error::{GeometryError, Result};
+
+
+
+pub use pose::{Pose, RIGIDITY_TOLERANCE};
+
+/// A 3D point or direction in single precision (clouds are large; poses stay f64).
+pub type Point3 = [f32; 3];

@@ -1,0 +1,68 @@
+use std::path::{Path, PathBuf};
+
+use geometry::{Camera, DepthMap};
+
+use crate::error::{Result, ScenesError};
+
+/// Where a frame's depth lives and how to turn it into metres.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DepthSource {
+    /// A 16-bit grey PNG; metres = value × `metres_per_unit`. 0 is invalid, and so is 65535
+    /// when `max_is_invalid` (7-Scenes marks missing depth with it).
+    Png16 { path: PathBuf, metres_per_unit: f32, max_is_invalid: bool },
+    /// A COLMAP dense depth map (`…/stereo/depth_maps/*.bin`).
+    ColmapBin(PathBuf),
+    /// A MegaDepth depth file (HDF5, dataset `/depth`, float32, 0 invalid).
+    MegaDepthH5(PathBuf),
+}
+
+impl DepthSource {
+    pub fn path(&self) -> &Path {
+        match self {
+            Self::Png16 { path, .. } | Self::ColmapBin(path) | Self::MegaDepthH5(path) => path,
+        }
+    }
+}
+
+/// One posed RGB-D frame, as every reader yields it. `camera` describes the *depth* image
+/// (its size and intrinsics); the colour image may have another size.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// Unique within its scene; used in pair lists (e.g. `frame-000123`, `seq-01/frame-000007`).
+    pub name: String,
+    pub image: PathBuf,
+    pub depth: DepthSource,
+    pub camera: Camera,
+}
+
+impl Frame {
+    /// Loads the depth map in metres and checks that it is the camera's size.
+    pub fn load_depth(&self) -> Result<DepthMap> {
+        let path = self.depth.path();
+        let depth = match &self.depth {
+            DepthSource::Png16 { metres_per_unit, max_is_invalid, .. } => {
+                crate::depth_io::read_png16(path, *metres_per_unit, *max_is_invalid)?
+            }
+            DepthSource::ColmapBin(_) => crate::depth_io::read_colmap_bin(path)?,
+            DepthSource::MegaDepthH5(_) => crate::depth_io::read_megadepth_h5(path)?,
+        };
+        depth
+            .check_size(self.camera.width, self.camera.height)
+            .map_err(|e| ScenesError::geometry(path, e))?;
+        Ok(depth)
+    }
+}
+
+/// A named, ordered collection of frames.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    pub name: String,
+    pub root: PathBuf,
+    pub frames: Vec<Frame>,
+}
+
+impl Scene {
+    pub fn frame(&self, name: &str) -> Option<&Frame> {
+        self.frames.iter().find(|f| f.name == name)
+    }
+}

@@ -1,0 +1,12 @@
+//! Posed RGB-D data sets in and out: readers for 7-Scenes-style folders, original 7-Scenes,
+//! TUM RGB-D, COLMAP sparse models and dense depth, MegaDepth; the synthetic scene renderer;
+//! splits and pair lists.
+
+pub mod atomic;
+mod depth_io;
+mod error;
+mod frame;
+
+pub use depth_io::{read_colmap_bin, read_megadepth_h5, read_png16, write_png16};
+pub use error::{Result, ScenesError};
+pub use frame::{DepthSource, Frame, Scene};
