@@ -1,0 +1,216 @@
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use rand::SeedableRng;
+use rayon::prelude::*;
+
+use crate::camera::Camera;
+use crate::depth::DepthMap;
+use crate::error::{GeometryError, Result};
+use crate::Point3;
+
+/// Which valid pixels become points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum PointSampling {
+    /// Every valid pixel.
+    All,
+    /// `count` valid pixels drawn uniformly without replacement (all of them if fewer),
+    /// reproducibly from `seed`. The paper used 5,000 per image.
+    Random { count: usize, seed: u64 },
+}
+
+/// How to build a [`SurfaceCloud`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CloudOptions {
+    pub sampling: PointSampling,
+    /// Estimate a normal per point (needed for normal-weighted NSO).
+    pub normals: bool,
+}
+
+/// World-space points of one depth map, with optional unit normals (NaN where undefined).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SurfaceCloud {
+    pub points: Vec<Point3>,
+    /// Empty when normals were not requested, otherwise one per point.
+    pub normals: Vec<Point3>,
+    /// Number of valid depth pixels in the source map (before sampling).
+    pub valid_pixels: usize,
+}
+
+impl SurfaceCloud {
+    /// Back-projects the (sampled) valid pixels of `depth` through `camera` into the world.
+    pub fn from_depth(depth: &DepthMap, camera: &Camera, options: &CloudOptions) -> Result<Self> {
+        depth.check_size(camera.width, camera.height)?;
+        let width = depth.width() as usize;
+        let mut pixels: Vec<u32> = depth
+            .values()
+            .iter()
+            .enumerate()
+            .filter(|(_, d)| d.is_finite() && **d > 0.0)
+            .map(|(i, _)| i as u32)
+            .collect();
+        let valid_pixels = pixels.len();
+        if let PointSampling::Random { count, seed } = options.sampling {
+            if count == 0 {
+                return Err(GeometryError::InvalidParameter("sampling count must be positive".into()));
+            }
+            if count < pixels.len() {
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+                let mut chosen: Vec<u32> = rand::seq::index::sample(&mut rng, pixels.len(), count)
+                    .into_iter()
+                    .map(|i| pixels[i])
+                    .collect();
+                // Row-major order keeps neighbouring points close in memory.
+                chosen.sort_unstable();
+                pixels = chosen;
+            }
+        }
+        let pose = &camera.world_from_camera;
+        let to_world = |p: Vector3<f64>| {
+            let w = pose.transform(&p);
+            [w.x as f32, w.y as f32, w.z as f32]
+        };
+        let (points, normals): (Vec<Point3>, Vec<Point3>) = pixels
+            .par_iter()
+            .with_min_len(1024)
+            .map(|&i| {
+                let (u, v) = ((i as usize % width) as u32, (i as usize / width) as u32);
+                let d = depth.values()[i as usize] as f64;
+                let point = to_world(camera.back_project_pixel(u, v, d));
+                let normal = if options.normals {
+                    match plane_normal(depth, camera, u, v) {
+                        Some(n) => {
+                            let w = pose.rotation * n;
+                            [w.x as f32, w.y as f32, w.z as f32]
+                        }
+                        None => [f32::NAN; 3],
+                    }
+                } else {
+                    [f32::NAN; 3]
+                };
+                (point, normal)
+            })
+            .unzip();
+        Ok(Self { points, normals: if options.normals { normals } else { Vec::new() }, valid_pixels })
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    pub fn has_normals(&self) -> bool {
+        !self.normals.is_empty()
+    }
+}
+
+/// Camera-space unit normal of the plane fitted to the valid back-projected points of the
+/// 3×3 neighbourhood of (u, v): the eigenvector of the smallest eigenvalue of their
+/// covariance, oriented towards the camera. `None` with fewer than 3 valid points or when
+/// they are (nearly) collinear, so that no plane is defined.
+fn plane_normal(depth: &DepthMap, camera: &Camera, u: u32, v: u32) -> Option<Vector3<f64>> {
+    let mut pts = [Vector3::zeros(); 9];
+    let mut n = 0;
+    for dv in -1i64..=1 {
+        for du in -1i64..=1 {
+            let (uu, vv) = (u as i64 + du, v as i64 + dv);
+            if uu < 0 || vv < 0 || uu >= camera.width as i64 || vv >= camera.height as i64 {
+                continue;
+            }
+            if let Some(d) = depth.get(uu as u32, vv as u32) {
+                pts[n] = camera.back_project_pixel(uu as u32, vv as u32, d as f64);
+                n += 1;
+            }
+        }
+    }
+    if n < 3 {
+        return None;
+    }
+    let pts = &pts[..n];
+    let mean = pts.iter().sum::<Vector3<f64>>() / n as f64;
+    let cov = pts.iter().fold(Matrix3::zeros(), |acc, p| {
+        let q = p - mean;
+        acc + q * q.transpose()
+    });
+    let eig = SymmetricEigen::new(cov);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let (smallest, middle) = (order[0], order[1]);
+    // Collinear points: the two smallest spreads are both ~0, so the plane is undefined.
+    if eig.eigenvalues[middle] <= 1e-12 * eig.eigenvalues[order[2]].max(1e-300) {
+        return None;
+    }
+    let mut normal: Vector3<f64> = eig.eigenvectors.column(smallest).into_owned();
+    normal.normalize_mut();
+    let centre = camera.back_project_pixel(u, v, depth.get(u, v)? as f64);
+    if normal.dot(&centre) > 0.0 {
+        normal = -normal;
+    }
+    normal.iter().all(|c| c.is_finite()).then_some(normal)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Intrinsics, Pose};
+
+    fn camera(w: u32, h: u32) -> Camera {
+        Camera {
+            intrinsics: Intrinsics::new(100.0, 100.0, w as f64 / 2.0, h as f64 / 2.0).unwrap(),
+            width: w,
+            height: h,
+            world_from_camera: Pose::identity(),
+        }
+    }
+
+    #[test]
+    fn normals_of_a_tilted_plane_match_the_analytic_normal() {
+        // Plane n·p = d with n tilted 30° about the y axis; depth z = d / (n·ray).
+        let cam = camera(40, 30);
+        let n = Vector3::new(-(30f64.to_radians().sin()), 0.0, -(30f64.to_radians().cos()));
+        let d = -2.0;
+        let mut values = Vec::new();
+        for v in 0..30 {
+            for u in 0..40 {
+                let ray = cam.intrinsics.ray(u as f64 + 0.5, v as f64 + 0.5);
+                values.push((d / n.dot(&ray)) as f32);
+            }
+        }
+        let depth = DepthMap::new(40, 30, values).unwrap();
+        let cloud =
+            SurfaceCloud::from_depth(&depth, &cam, &CloudOptions { sampling: PointSampling::All, normals: true })
+                .unwrap();
+        assert_eq!(cloud.len(), 1200);
+        for normal in &cloud.normals {
+            let got = Vector3::new(normal[0] as f64, normal[1] as f64, normal[2] as f64);
+            assert!((got - n).norm() < 1e-3, "normal {got:?} vs {n:?}");
+        }
+    }
+
+    #[test]
+    fn isolated_or_collinear_pixels_have_nan_normals_and_sampling_is_seeded() {
+        let cam = camera(5, 5);
+        let mut values = vec![0.0f32; 25];
+        values[12] = 1.0; // isolated pixel
+        values[0] = 1.0;
+        values[1] = 1.0;
+        values[2] = 1.0; // a row of three on one depth: collinear
+        let depth = DepthMap::new(5, 5, values).unwrap();
+        let cloud =
+            SurfaceCloud::from_depth(&depth, &cam, &CloudOptions { sampling: PointSampling::All, normals: true })
+                .unwrap();
+        assert_eq!(cloud.valid_pixels, 4);
+        assert!(cloud.normals.iter().all(|n| n[0].is_nan()));
+
+        let flat = DepthMap::new(40, 30, vec![2.0; 1200]).unwrap();
+        let big = camera(40, 30);
+        let sample = |seed| {
+            let opts = CloudOptions { sampling: PointSampling::Random { count: 100, seed }, normals: false };
+            SurfaceCloud::from_depth(&flat, &big, &opts).unwrap()
+        };
+        assert_eq!(sample(7).len(), 100);
+        assert_eq!(sample(7), sample(7));
+        assert_ne!(sample(7), sample(8));
+    }
+}

@@ -1,0 +1,180 @@
+//! Fixed-radius nearest-neighbour search over a point cloud: a k-d tree, a hashed voxel
+//! grid, and a brute-force scan that serves as the reference in tests.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+
+use crate::Point3;
+
+/// The nearest point of a cloud within a radius.
+pub trait NeighbourIndex: Sync {
+    /// Index of the nearest point whose squared distance to `query` is ≤ `radius_sq`.
+    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<u32>;
+}
+
+#[inline]
+fn squared_distance(a: &Point3, b: &Point3) -> f32 {
+    let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+    dx * dx + dy * dy + dz * dz
+}
+
+/// O(N) scan per query; the independent reference for the indexes below.
+#[derive(Debug, Clone, Copy)]
+pub struct BruteForce<'a> {
+    pub points: &'a [Point3],
+}
+
+impl NeighbourIndex for BruteForce<'_> {
+    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<u32> {
+        let mut best = (f32::INFINITY, None);
+        for (i, p) in self.points.iter().enumerate() {
+            let d = squared_distance(query, p);
+            if d <= radius_sq && d < best.0 {
+                best = (d, Some(i as u32));
+            }
+        }
+        best.1
+    }
+}
+
+/// A static, balanced k-d tree (kiddo's immutable tree).
+#[derive(Debug)]
+pub struct KdTree {
+    tree: ImmutableKdTree<f32, 3>,
+    len: usize,
+}
+
+impl KdTree {
+    pub fn build(points: &[Point3]) -> Self {
+        Self { tree: ImmutableKdTree::new_from_slice(points), len: points.len() }
+    }
+}
+
+impl NeighbourIndex for KdTree {
+    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<u32> {
+        if self.len == 0 {
+            return None;
+        }
+        let nearest = self.tree.nearest_one::<SquaredEuclidean>(query);
+        (nearest.distance <= radius_sq).then_some(nearest.item as u32)
+    }
+}
+
+/// Points bucketed into cubic cells of side `cell` (≥ the query radius), so a query visits
+/// at most the 27 cells around it. Points are stored sorted by cell, each cell a slice.
+#[derive(Debug)]
+pub struct VoxelGrid {
+    cell: f32,
+    points: Vec<Point3>,
+    original: Vec<u32>,
+    cells: HashMap<u64, (u32, u32), BuildHasherDefault<CellHasher>>,
+}
+
+impl VoxelGrid {
+    /// Builds a grid whose cells are `cell` wide; queries must use radius ≤ `cell`.
+    pub fn build(points: &[Point3], cell: f32) -> Self {
+        assert!(cell > 0.0 && cell.is_finite(), "voxel size must be positive");
+        let mut keyed: Vec<(u64, u32)> =
+            points.iter().enumerate().map(|(i, p)| (cell_key(cell_of(p, cell)), i as u32)).collect();
+        keyed.sort_unstable();
+        let mut cells = HashMap::with_capacity_and_hasher(keyed.len() / 8, Default::default());
+        let mut start = 0;
+        while start < keyed.len() {
+            let key = keyed[start].0;
+            let end = start + keyed[start..].iter().take_while(|(k, _)| *k == key).count();
+            cells.insert(key, (start as u32, end as u32));
+            start = end;
+        }
+        let original: Vec<u32> = keyed.iter().map(|(_, i)| *i).collect();
+        let points = original.iter().map(|&i| points[i as usize]).collect();
+        Self { cell, points, original, cells }
+    }
+}
+
+impl NeighbourIndex for VoxelGrid {
+    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<u32> {
+        debug_assert!(radius_sq <= self.cell * self.cell * 1.0001, "radius larger than the voxel size");
+        let c = cell_of(query, self.cell);
+        let mut best = (f32::INFINITY, None);
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let Some(&(s, e)) = self.cells.get(&cell_key([c[0] + dx, c[1] + dy, c[2] + dz])) else {
+                        continue;
+                    };
+                    for j in s..e {
+                        let d = squared_distance(query, &self.points[j as usize]);
+                        if d <= radius_sq && d < best.0 {
+                            best = (d, Some(j));
+                        }
+                    }
+                }
+            }
+        }
+        best.1.map(|j| self.original[j as usize])
+    }
+}
+
+#[inline]
+fn cell_of(p: &Point3, cell: f32) -> [i32; 3] {
+    [(p[0] / cell).floor() as i32, (p[1] / cell).floor() as i32, (p[2] / cell).floor() as i32]
+}
+
+/// Packs three 21-bit cell coordinates (±10⁶ cells) into one key.
+#[inline]
+fn cell_key(c: [i32; 3]) -> u64 {
+    const MASK: u64 = (1 << 21) - 1;
+    ((c[0] as u64 & MASK) << 42) | ((c[1] as u64 & MASK) << 21) | (c[2] as u64 & MASK)
+}
+
+/// A multiplicative hash for already well-mixed integer keys (SipHash is 5× slower here).
+#[derive(Debug, Default, Clone, Copy)]
+pub struct CellHasher(u64);
+
+impl Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+    }
+
+    fn write_u64(&mut self, key: u64) {
+        self.0 = (key ^ (key >> 29)).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+
+    use super::*;
+
+    #[test]
+    fn kd_tree_and_voxel_grid_agree_with_brute_force() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut cloud = |n: usize| -> Vec<Point3> {
+            (0..n).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(0.0..0.5)]).collect()
+        };
+        let points = cloud(3000);
+        let queries = cloud(2000);
+        let radius = 0.05f32;
+        let brute = BruteForce { points: &points };
+        let tree = KdTree::build(&points);
+        let grid = VoxelGrid::build(&points, radius);
+        let mut hits = 0;
+        for q in &queries {
+            let want = brute.nearest_within(q, radius * radius);
+            assert_eq!(tree.nearest_within(q, radius * radius), want);
+            assert_eq!(grid.nearest_within(q, radius * radius), want);
+            hits += want.is_some() as usize;
+        }
+        assert!(hits > 200 && hits < 1900, "test cloud should have both hits and misses: {hits}");
+        assert_eq!(KdTree::build(&[]).nearest_within(&[0.0; 3], 1.0), None);
+    }
+}

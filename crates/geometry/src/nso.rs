@@ -1,0 +1,242 @@
+//! Normalized surface overlap (Rau et al. 2020, Sec. 3): the share of x's surface points
+//! that have a point of y's surface within a radius, optionally weighted by how well their
+//! normals agree.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::cloud::SurfaceCloud;
+use crate::error::{GeometryError, Result};
+use crate::neighbours::NeighbourIndex;
+
+/// Weight of an overlapping point i whose nearest neighbour in the other cloud is j.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum NormalWeighting {
+    /// Every overlapping point counts 1.
+    None,
+    /// 0.5·(cos(n_i, n_j) + 1), in [0, 1]: what the authors' released data used.
+    #[default]
+    Cos01,
+    /// max(0, cos(n_i, n_j)): the paper's text.
+    Cos,
+}
+
+impl NormalWeighting {
+    pub fn needs_normals(self) -> bool {
+        self != Self::None
+    }
+
+    /// NaN normals (undefined planes) weigh 0 under both cosine weightings.
+    #[inline]
+    fn weight(self, a: &crate::Point3, b: &crate::Point3) -> f64 {
+        let cos = || (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) as f64;
+        match self {
+            Self::None => 1.0,
+            Self::Cos01 => {
+                let c = cos();
+                if c.is_finite() { 0.5 * (c.clamp(-1.0, 1.0) + 1.0) } else { 0.0 }
+            }
+            Self::Cos => {
+                let c = cos();
+                if c.is_finite() { c.clamp(0.0, 1.0) } else { 0.0 }
+            }
+        }
+    }
+}
+
+/// The NSO parameters, recorded with every output.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct NsoParams {
+    /// Neighbour radius in the data's units. 0.05 m suits Kinect-class metric depth; the
+    /// paper's 0.1 was in MegaDepth's SfM units.
+    pub radius: f32,
+    pub weighting: NormalWeighting,
+}
+
+impl Default for NsoParams {
+    fn default() -> Self {
+        Self { radius: 0.05, weighting: NormalWeighting::Cos01 }
+    }
+}
+
+impl NsoParams {
+    pub fn validate(&self) -> Result<()> {
+        if !(self.radius.is_finite() && self.radius > 0.0) {
+            return Err(GeometryError::InvalidParameter(format!("NSO radius must be positive, got {}", self.radius)));
+        }
+        Ok(())
+    }
+}
+
+/// Overlap of x onto y.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct DirectedOverlap {
+    /// Σ weights of x's points that have a neighbour in y.
+    pub weighted: f64,
+    /// How many of x's points have a neighbour in y (unweighted).
+    pub hits: u32,
+    /// How many points x has.
+    pub points: u32,
+}
+
+impl DirectedOverlap {
+    /// NSO(x→y) in [0, 1]; 0 for an empty cloud.
+    pub fn nso(&self) -> f64 {
+        if self.points == 0 { 0.0 } else { self.weighted / self.points as f64 }
+    }
+}
+
+/// Both directions of one pair.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct PairOverlap {
+    /// x → y
+    pub forward: DirectedOverlap,
+    /// y → x
+    pub backward: DirectedOverlap,
+}
+
+impl PairOverlap {
+    /// NSO_sym = ½ (NSO(x→y) + NSO(y→x)).
+    pub fn symmetric(&self) -> f64 {
+        0.5 * (self.forward.nso() + self.backward.nso())
+    }
+}
+
+/// Overlap of `x` onto `y`, where `y_index` indexes `y.points`. Parallel over x's points.
+/// With a normal weighting both clouds must carry normals.
+pub fn directed_overlap(
+    x: &SurfaceCloud,
+    y: &SurfaceCloud,
+    y_index: &impl NeighbourIndex,
+    params: &NsoParams,
+) -> Result<DirectedOverlap> {
+    params.validate()?;
+    if params.weighting.needs_normals() && (!x.has_normals() || !y.has_normals()) {
+        return Err(GeometryError::InvalidParameter(format!(
+            "{:?} weighting needs clouds built with normals",
+            params.weighting
+        )));
+    }
+    let radius_sq = params.radius * params.radius;
+    let (weighted, hits) = x
+        .points
+        .par_iter()
+        .enumerate()
+        .with_min_len(2048)
+        .fold(
+            || (0.0f64, 0u32),
+            |(w, h), (i, p)| match y_index.nearest_within(p, radius_sq) {
+                Some(j) => {
+                    let weight = match params.weighting {
+                        NormalWeighting::None => 1.0,
+                        kind => kind.weight(&x.normals[i], &y.normals[j as usize]),
+                    };
+                    (w + weight, h + 1)
+                }
+                None => (w, h),
+            },
+        )
+        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    Ok(DirectedOverlap { weighted, hits, points: x.points.len() as u32 })
+}
+
+/// Both directions of (x, y), each cloud with its own index.
+pub fn pair_overlap(
+    x: &SurfaceCloud,
+    x_index: &impl NeighbourIndex,
+    y: &SurfaceCloud,
+    y_index: &impl NeighbourIndex,
+    params: &NsoParams,
+) -> Result<PairOverlap> {
+    Ok(PairOverlap {
+        forward: directed_overlap(x, y, y_index, params)?,
+        backward: directed_overlap(y, x, x_index, params)?,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+
+    use super::*;
+    use crate::neighbours::{BruteForce, KdTree, VoxelGrid};
+    use crate::Point3;
+
+    /// The paper's definition computed the way the released generator did: a full distance
+    /// matrix, nearest neighbour per row, weights from the normals.
+    fn distance_matrix_nso(x: &SurfaceCloud, y: &SurfaceCloud, params: &NsoParams) -> f64 {
+        let r2 = params.radius * params.radius;
+        let mut sum = 0.0;
+        for (i, p) in x.points.iter().enumerate() {
+            let dists: Vec<f32> = y
+                .points
+                .iter()
+                .map(|q| (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]))
+                .collect();
+            let (j, d) = dists.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1)).unwrap();
+            if *d <= r2 {
+                let (a, b) = (x.normals[i], y.normals[j]);
+                let cos = (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) as f64;
+                sum += match params.weighting {
+                    NormalWeighting::None => 1.0,
+                    NormalWeighting::Cos01 if cos.is_nan() => 0.0,
+                    NormalWeighting::Cos01 => (cos + 1.0) / 2.0,
+                    NormalWeighting::Cos if cos.is_nan() => 0.0,
+                    NormalWeighting::Cos => cos.max(0.0),
+                };
+            }
+        }
+        sum / x.points.len() as f64
+    }
+
+    fn random_cloud(rng: &mut impl Rng, n: usize, offset: f32) -> SurfaceCloud {
+        let points: Vec<Point3> =
+            (0..n).map(|_| [rng.random_range(0.0..1.0) + offset, rng.random_range(0.0..1.0), rng.random_range(0.0..0.1)]).collect();
+        let normals = (0..n)
+            .map(|i| {
+                if i % 17 == 0 {
+                    return [f32::NAN; 3];
+                }
+                let v: [f32; 3] = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+                let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                [v[0] / norm, v[1] / norm, v[2] / norm]
+            })
+            .collect();
+        SurfaceCloud { points, normals, valid_pixels: n }
+    }
+
+    #[test]
+    fn indexes_give_exactly_the_brute_force_overlap() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let x = random_cloud(&mut rng, 1500, 0.0);
+        let y = random_cloud(&mut rng, 1200, 0.4);
+        for weighting in [NormalWeighting::None, NormalWeighting::Cos01, NormalWeighting::Cos] {
+            let params = NsoParams { radius: 0.04, weighting };
+            let want = distance_matrix_nso(&x, &y, &params);
+            let brute = directed_overlap(&x, &y, &BruteForce { points: &y.points }, &params).unwrap();
+            let tree = directed_overlap(&x, &y, &KdTree::build(&y.points), &params).unwrap();
+            let grid = directed_overlap(&x, &y, &VoxelGrid::build(&y.points, params.radius), &params).unwrap();
+            assert_eq!(tree, brute, "{weighting:?}");
+            assert_eq!(grid.hits, brute.hits);
+            assert!((grid.weighted - brute.weighted).abs() < 1e-9);
+            assert!((brute.nso() - want).abs() < 1e-12, "{weighting:?}: {} vs {want}", brute.nso());
+            assert!(want > 0.05 && want < 0.6, "overlap should be partial: {want}");
+        }
+    }
+
+    #[test]
+    fn self_overlap_is_one_and_disjoint_is_zero() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut x = random_cloud(&mut rng, 500, 0.0);
+        x.normals.iter_mut().for_each(|n| *n = [0.0, 0.0, 1.0]);
+        let params = NsoParams::default();
+        let tree = KdTree::build(&x.points);
+        assert_eq!(directed_overlap(&x, &x, &tree, &params).unwrap().nso(), 1.0);
+        let far = random_cloud(&mut rng, 500, 5.0);
+        let pair = pair_overlap(&x, &tree, &far, &KdTree::build(&far.points), &params).unwrap();
+        assert_eq!(pair.symmetric(), 0.0);
+        let no_normals = SurfaceCloud { normals: Vec::new(), ..x.clone() };
+        assert!(directed_overlap(&no_normals, &x, &tree, &params).is_err());
+    }
+}

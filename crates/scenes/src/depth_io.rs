@@ -49,12 +49,149 @@ pub fn write_png16(path: &Path, depth: &DepthMap, metres_per_unit: f32) -> Resul
     })
 }
 
-/// Reads a COLMAP dense depth map (`W&H&C&` text header, then float32 little-endian).
+/// Reads a COLMAP dense depth map (`…/stereo/depth_maps/*.bin`): an ASCII header
+/// `width&height&channels&`, then `width·height·channels` float32 little-endian values, the
+/// value of pixel (x, y, channel c) at index `x + width·(y + height·c)` (row-major for one
+/// channel). Only one-channel maps (depth, not normals) are accepted; the data must have
+/// exactly the length the header announces.
 pub fn read_colmap_bin(path: &Path) -> Result<DepthMap> {
-    Err(ScenesError::Unsupported { path: path.into(), message: "COLMAP depth maps: not yet".into() })
+    let bytes = std::fs::read(path).map_err(|e| ScenesError::io(path, e))?;
+    let (width, height, start) = parse_colmap_bin_header(path, &bytes)?;
+    let data = &bytes[start..];
+    let expected = width as usize * height as usize * 4;
+    if data.len() != expected {
+        return Err(ScenesError::invalid(
+            path,
+            format!(
+                "COLMAP depth map header says {width}×{height}×1 float32 ({expected} bytes) but {} data bytes follow",
+                data.len()
+            ),
+        ));
+    }
+    let values = data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+    DepthMap::new(width, height, values).map_err(|e| ScenesError::geometry(path, e))
 }
 
-/// Reads a MegaDepth `.h5` depth map (dataset `/depth`).
+/// Width and height of a COLMAP dense depth map, from its header only.
+pub(crate) fn colmap_bin_size(path: &Path) -> Result<(u32, u32)> {
+    use std::io::Read;
+    let mut head = Vec::with_capacity(COLMAP_HEADER_MAX);
+    std::fs::File::open(path)
+        .and_then(|f| f.take(COLMAP_HEADER_MAX as u64).read_to_end(&mut head))
+        .map_err(|e| ScenesError::io(path, e))?;
+    parse_colmap_bin_header(path, &head).map(|(w, h, _)| (w, h))
+}
+
+/// Longest header accepted: three decimal numbers and their `&` separators.
+const COLMAP_HEADER_MAX: usize = 64;
+
+/// Parses `width&height&channels&`; returns width, height and the offset of the data.
+fn parse_colmap_bin_header(path: &Path, bytes: &[u8]) -> Result<(u32, u32, usize)> {
+    let bad = |what: String| ScenesError::invalid(path, format!("not a COLMAP depth map: {what}"));
+    let mut fields = [0u32; 3];
+    let mut pos = 0;
+    for (i, field) in fields.iter_mut().enumerate() {
+        let rest = &bytes[pos..bytes.len().min(COLMAP_HEADER_MAX)];
+        let len = rest
+            .iter()
+            .position(|&b| b == b'&')
+            .ok_or_else(|| bad(format!("header `width&height&channels&` lacks its {} `&`", ["first", "second", "third"][i])))?;
+        let text = std::str::from_utf8(&rest[..len]).ok().map(str::trim);
+        *field = text
+            .and_then(|t| t.parse().ok())
+            .filter(|&v| v > 0)
+            .ok_or_else(|| bad(format!("header field `{}` is not a positive integer", String::from_utf8_lossy(&rest[..len]))))?;
+        pos += len + 1;
+    }
+    let [width, height, channels] = fields;
+    if channels != 1 {
+        return Err(ScenesError::invalid(
+            path,
+            format!("COLMAP map has {channels} channels, expected 1 (a depth map, not a normal map)"),
+        ));
+    }
+    Ok((width, height, pos))
+}
+
+/// Reads a MegaDepth `.h5` depth map: dataset `/depth`, two-dimensional (height × width),
+/// float32 (float64 is accepted too), metres up to the reconstruction's scale, 0 invalid.
+///
+/// MegaDepth also ships *ordinal* depth for some images (files of typically under ~100 KB):
+/// these are refused by a content test, not by size. A map is taken for ordinal when it has at
+/// least 1024 valid pixels and every valid value is a whole number, with between 2 and 16
+/// distinct values — metric depth from multi-view
+/// stereo is never quantised like that, while small synthetic metric maps stay accepted.
 pub fn read_megadepth_h5(path: &Path) -> Result<DepthMap> {
-    Err(ScenesError::Unsupported { path: path.into(), message: "MegaDepth depth: not yet".into() })
+    let file = hdf5_pure::File::open(path).map_err(|e| h5_error(path, e))?;
+    let (dataset, width, height) = depth_dataset(path, &file)?;
+    match dataset.dtype().map_err(|e| h5_error(path, e))? {
+        hdf5_pure::DType::F32 | hdf5_pure::DType::F64 => {}
+        other => {
+            return Err(ScenesError::Unsupported {
+                path: path.into(),
+                message: format!("dataset /depth has element type {other}, expected float32"),
+            })
+        }
+    }
+    let values = dataset.read_f32().map_err(|e| h5_error(path, e))?;
+    let depth = DepthMap::new(width, height, values).map_err(|e| ScenesError::geometry(path, e))?;
+    if let Some(levels) = ordinal_levels(&depth) {
+        return Err(ScenesError::invalid(
+            path,
+            format!(
+                "an ordinal depth mask, not metric depth: all {} valid values are whole numbers taking only {levels} distinct values",
+                depth.valid_count()
+            ),
+        ));
+    }
+    Ok(depth)
+}
+
+/// Fewest valid pixels for the ordinal-mask test of [`read_megadepth_h5`] to apply.
+const ORDINAL_MIN_VALID: usize = 1024;
+/// Most distinct whole-number values an ordinal mask is taken to have.
+const ORDINAL_MAX_LEVELS: usize = 16;
+
+/// The number of distinct values when `depth` looks like an ordinal mask (see
+/// [`read_megadepth_h5`]).
+fn ordinal_levels(depth: &DepthMap) -> Option<usize> {
+    if depth.valid_count() < ORDINAL_MIN_VALID {
+        return None;
+    }
+    let mut levels: Vec<f32> = Vec::new();
+    for &d in depth.values().iter().filter(|d| d.is_finite() && **d > 0.0) {
+        if d.fract() != 0.0 {
+            return None;
+        }
+        if !levels.contains(&d) {
+            if levels.len() == ORDINAL_MAX_LEVELS {
+                return None;
+            }
+            levels.push(d);
+        }
+    }
+    (levels.len() >= 2).then_some(levels.len())
+}
+
+/// Width and height of a MegaDepth `.h5` depth map, reading only the file's metadata.
+pub(crate) fn megadepth_h5_size(path: &Path) -> Result<(u32, u32)> {
+    let file = hdf5_pure::File::open_streaming(path).map_err(|e| h5_error(path, e))?;
+    depth_dataset(path, &file).map(|(_, w, h)| (w, h))
+}
+
+fn depth_dataset(path: &Path, file: &hdf5_pure::File) -> Result<(hdf5_pure::Dataset, u32, u32)> {
+    let dataset = file.dataset("depth").map_err(|e| h5_error(path, e))?;
+    let shape = dataset.shape().map_err(|e| h5_error(path, e))?;
+    match shape[..] {
+        [h, w] if h > 0 && w > 0 && h <= u32::MAX as u64 && w <= u32::MAX as u64 => Ok((dataset, w as u32, h as u32)),
+        _ => Err(ScenesError::invalid(path, format!("dataset /depth has shape {shape:?}, expected [height, width]"))),
+    }
+}
+
+fn h5_error(path: &Path, e: hdf5_pure::Error) -> ScenesError {
+    let message = match e {
+        hdf5_pure::Error::Io(e) => return ScenesError::io(path, e),
+        e => format!("cannot read MegaDepth depth (HDF5 dataset /depth) with hdf5-pure: {e}"),
+    };
+    ScenesError::invalid(path, message)
 }

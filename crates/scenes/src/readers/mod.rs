@@ -1,0 +1,55 @@
+//! Readers of posed RGB-D data sets. Every reader yields [`Frame`](crate::Frame)s with
+//! intrinsics in COLMAP's pixel convention (the centre of pixel (u, v) at (u + 0.5, v + 0.5))
+//! and `world_from_camera` poses, collected into a [`Scene`](crate::Scene):
+//!
+//! - [`read_frame_folder`]: one folder of `frame-NNNNNN.{color,depth,pose}` files (the
+//!   7-Scenes layout of `shared/data/7scenes-redkitchen`, and the synthetic scenes);
+//! - [`read_seven_scenes`]: an original 7-Scenes scene with `seq-XX` folders and its splits;
+//! - [`read_tum`]: a TUM RGB-D sequence, associating depth, colour and ground truth by time;
+//! - [`read_colmap_model`] and [`read_colmap_workspace`]: COLMAP sparse models (text or
+//!   binary) and dense workspaces;
+//! - [`read_megadepth`] and [`read_megadepth_scene`]: MegaDepth `dense*` folders.
+//!
+//! Intrinsics whose pixel centres sit at integers (7-Scenes, TUM) are shifted by +0.5 on read;
+//! COLMAP's (and so MegaDepth's) are already in this convention.
+
+mod colmap;
+mod folder;
+mod megadepth;
+mod text;
+mod tum;
+
+pub use colmap::{
+    read_colmap_model, read_colmap_workspace, CameraModel, ColmapCamera, ColmapDepthKind, ColmapImage, ColmapModel,
+    ColmapPoint3D, ModelFormat, Point2D, TrackElement,
+};
+pub use folder::{read_frame_folder, read_seven_scenes, SevenScenes, SEVEN_SCENES_INTRINSICS};
+pub use megadepth::{read_megadepth, read_megadepth_scene};
+pub use tum::{read_tum, tum_intrinsics, TumOptions, TUM_MAX_TIME_DIFFERENCE};
+
+use std::path::Path;
+
+use crate::error::{Result, ScenesError};
+
+/// Width and height of an image from its header, without decoding the pixels.
+fn image_size(path: &Path) -> Result<(u32, u32)> {
+    image::ImageReader::open(path)
+        .map_err(|e| ScenesError::io(path, e))?
+        .into_dimensions()
+        .map_err(|source| ScenesError::Image { path: path.into(), source })
+}
+
+/// Errors naming `path` unless it is an existing file.
+fn require_file(path: &Path, what: &str) -> Result<()> {
+    if path.is_file() {
+        Ok(())
+    } else {
+        Err(ScenesError::io(path, std::io::Error::new(std::io::ErrorKind::NotFound, format!("{what} not found"))))
+    }
+}
+
+/// The final component of `path` (after resolving `.` and `..`), for scene names.
+fn folder_name(path: &Path) -> String {
+    let resolved = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
+    resolved.file_name().map_or_else(|| resolved.display().to_string(), |n| n.to_string_lossy().into_owned())
+}
