@@ -1,1 +1,55 @@
-fn main() {}
+//! `boxoverlap`: predict how much two photos of the same place overlap, in both directions.
+//! A thin binary over the workspace crates: argument parsing, progress, tables, plots.
+
+mod commands;
+mod data;
+mod plot;
+mod ui;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "boxoverlap",
+    version,
+    about = "Predict how much two photos of the same place overlap, in both directions",
+    long_about = "boxoverlap computes and predicts the normalized surface overlap (NSO) between images \
+                  (Rau et al., ECCV 2020).\n\n\
+                  Ground truth: from posed RGB-D frames, NSO(x→y) is the share of x's surface points that \
+                  have a point of y's surface within a radius, weighted by normal agreement. It is \
+                  asymmetric: a close-up of x covers little of x, but x covers all of it.\n\n\
+                  Start with `boxoverlap demo`, which renders a synthetic scene and computes its overlaps."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Render a procedurally generated, textured room to RGB + depth + poses.
+    Synth(commands::synth::Args),
+    /// Compute ground-truth overlaps (NSO both ways, frustum overlap) for a scene.
+    Overlap(commands::overlap::Args),
+    /// Measure speed against baselines run on the same input.
+    Bench(commands::bench::Args),
+    /// Everything end to end on the built-in synthetic scene.
+    Demo(commands::demo::Args),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Synth(args) => commands::synth::run(&args),
+        Command::Overlap(args) => commands::overlap::run(&args).map(|_| ()),
+        Command::Bench(args) => commands::bench::run(&args),
+        Command::Demo(args) => commands::demo::run(&args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -4,6 +4,8 @@
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
+use std::num::NonZero;
+
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 use crate::Point3;
@@ -39,26 +41,49 @@ impl NeighbourIndex for BruteForce<'_> {
     }
 }
 
-/// A static, balanced k-d tree (kiddo's immutable tree).
+/// The axis-aligned bounding box of a cloud; queries farther than the radius from it are
+/// answered without touching the index (most points of a low-overlap pair).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Bounds {
+    min: Point3,
+    max: Point3,
+}
+
+impl Bounds {
+    fn of(points: &[Point3]) -> Self {
+        points.iter().fold(Self { min: [f32::INFINITY; 3], max: [f32::NEG_INFINITY; 3] }, |b, p| Self {
+            min: std::array::from_fn(|k| b.min[k].min(p[k])),
+            max: std::array::from_fn(|k| b.max[k].max(p[k])),
+        })
+    }
+
+    #[inline]
+    fn squared_distance(&self, q: &Point3) -> f32 {
+        (0..3).map(|k| (self.min[k] - q[k]).max(q[k] - self.max[k]).max(0.0).powi(2)).sum()
+    }
+}
+
+/// A static, balanced k-d tree (kiddo's immutable tree), searched only within the radius.
 #[derive(Debug)]
 pub struct KdTree {
     tree: ImmutableKdTree<f32, 3>,
+    bounds: Bounds,
     len: usize,
 }
 
 impl KdTree {
     pub fn build(points: &[Point3]) -> Self {
-        Self { tree: ImmutableKdTree::new_from_slice(points), len: points.len() }
+        Self { tree: ImmutableKdTree::new_from_slice(points), bounds: Bounds::of(points), len: points.len() }
     }
 }
 
 impl NeighbourIndex for KdTree {
     fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<u32> {
-        if self.len == 0 {
+        if self.len == 0 || self.bounds.squared_distance(query) > radius_sq {
             return None;
         }
-        let nearest = self.tree.nearest_one::<SquaredEuclidean>(query);
-        (nearest.distance <= radius_sq).then_some(nearest.item as u32)
+        let nearest = self.tree.nearest_n_within::<SquaredEuclidean>(query, radius_sq, NonZero::<usize>::MIN, true);
+        nearest.first().map(|n| n.item as u32)
     }
 }
 

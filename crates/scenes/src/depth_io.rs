@@ -92,15 +92,13 @@ fn parse_colmap_bin_header(path: &Path, bytes: &[u8]) -> Result<(u32, u32, usize
     let mut pos = 0;
     for (i, field) in fields.iter_mut().enumerate() {
         let rest = &bytes[pos..bytes.len().min(COLMAP_HEADER_MAX)];
-        let len = rest
-            .iter()
-            .position(|&b| b == b'&')
-            .ok_or_else(|| bad(format!("header `width&height&channels&` lacks its {} `&`", ["first", "second", "third"][i])))?;
+        let len = rest.iter().position(|&b| b == b'&').ok_or_else(|| {
+            bad(format!("header `width&height&channels&` lacks its {} `&`", ["first", "second", "third"][i]))
+        })?;
         let text = std::str::from_utf8(&rest[..len]).ok().map(str::trim);
-        *field = text
-            .and_then(|t| t.parse().ok())
-            .filter(|&v| v > 0)
-            .ok_or_else(|| bad(format!("header field `{}` is not a positive integer", String::from_utf8_lossy(&rest[..len]))))?;
+        *field = text.and_then(|t| t.parse().ok()).filter(|&v| v > 0).ok_or_else(|| {
+            bad(format!("header field `{}` is not a positive integer", String::from_utf8_lossy(&rest[..len])))
+        })?;
         pos += len + 1;
     }
     let [width, height, channels] = fields;
@@ -183,8 +181,13 @@ fn depth_dataset(path: &Path, file: &hdf5_pure::File) -> Result<(hdf5_pure::Data
     let dataset = file.dataset("depth").map_err(|e| h5_error(path, e))?;
     let shape = dataset.shape().map_err(|e| h5_error(path, e))?;
     match shape[..] {
-        [h, w] if h > 0 && w > 0 && h <= u32::MAX as u64 && w <= u32::MAX as u64 => Ok((dataset, w as u32, h as u32)),
-        _ => Err(ScenesError::invalid(path, format!("dataset /depth has shape {shape:?}, expected [height, width]"))),
+        [h, w] if h > 0 && w > 0 && h <= u32::MAX as u64 && w <= u32::MAX as u64 => {
+            Ok((dataset, w as u32, h as u32))
+        }
+        _ => Err(ScenesError::invalid(
+            path,
+            format!("dataset /depth has shape {shape:?}, expected [height, width]"),
+        )),
     }
 }
 

@@ -6,7 +6,13 @@ pub mod atomic;
 mod depth_io;
 mod error;
 mod frame;
+pub mod ground_truth;
+pub mod pairs;
+pub mod readers;
+pub mod split;
+pub mod synth;
 
 pub use depth_io::{read_colmap_bin, read_megadepth_h5, read_png16, write_png16};
 pub use error::{Result, ScenesError};
 pub use frame::{DepthSource, Frame, Scene};
+pub use split::Split;

@@ -6,10 +6,9 @@ use std::path::{Path, PathBuf};
 
 use geometry::{Camera, Intrinsics, Pose};
 use nalgebra::Matrix4;
-use rayon::prelude::*;
 
 use super::text::{read_numbers, read_text, Line};
-use super::{folder_name, image_size};
+use super::{folder_name, image_size, par_try_map};
 use crate::error::{Result, ScenesError};
 use crate::frame::{DepthSource, Frame, Scene};
 
@@ -47,24 +46,24 @@ pub fn read_frame_folder(dir: &Path, default_k: Option<Intrinsics>) -> Result<Sc
     let intrinsics = if k_path.exists() {
         read_intrinsics(&k_path)?
     } else {
-        default_k.ok_or_else(|| ScenesError::invalid(&k_path, "not found, and no default intrinsics were given"))?
+        default_k
+            .ok_or_else(|| ScenesError::invalid(&k_path, "not found, and no default intrinsics were given"))?
     };
-    let frames: Vec<Frame> = colour
-        .par_iter()
-        .map(|(stem, image)| {
-            let depth = frames_dir.join(format!("{stem}.depth.png"));
-            let (width, height) = image_size(&depth)?;
-            let world_from_camera = read_pose(&frames_dir.join(format!("{stem}.pose.txt")))?;
-            Ok(Frame {
-                name: stem.clone(),
-                image: image.clone(),
-                depth: DepthSource::Png16 { path: depth, metres_per_unit: 0.001, max_is_invalid: true },
-                camera: Camera { intrinsics, width, height, world_from_camera },
-            })
+    let frames = par_try_map(&colour, |(stem, image)| {
+        let depth = frames_dir.join(format!("{stem}.depth.png"));
+        let (width, height) = image_size(&depth)?;
+        let world_from_camera = read_pose(&frames_dir.join(format!("{stem}.pose.txt")))?;
+        Ok(Frame {
+            name: stem.clone(),
+            image: image.clone(),
+            depth: DepthSource::Png16 { path: depth, metres_per_unit: 0.001, max_is_invalid: true },
+            camera: Camera { intrinsics, width, height, world_from_camera },
         })
-        .collect::<Result<_>>()?;
+    })?;
     let first = &frames[0].camera;
-    if let Some(other) = frames.iter().find(|f| (f.camera.width, f.camera.height) != (first.width, first.height)) {
+    if let Some(other) =
+        frames.iter().find(|f| (f.camera.width, f.camera.height) != (first.width, first.height))
+    {
         return Err(ScenesError::invalid(
             other.depth.path(),
             format!(
@@ -84,7 +83,8 @@ fn colour_images(dir: &Path) -> Result<Vec<(String, PathBuf)>> {
         let path = entry.map_err(|e| ScenesError::io(dir, e))?.path();
         let Some(file) = path.file_name().and_then(|n| n.to_str()) else { continue };
         let Some((stem, ext)) = file.rsplit_once(".color.") else { continue };
-        let number = stem.strip_prefix("frame-").filter(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
+        let number =
+            stem.strip_prefix("frame-").filter(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
         let (Some(number), true) = (number, matches!(ext, "png" | "jpg" | "jpeg")) else { continue };
         let number = number.parse().map_err(|_| ScenesError::invalid(&path, "frame number out of range"))?;
         found.push((number, stem.to_owned(), path));
@@ -102,7 +102,8 @@ fn colour_images(dir: &Path) -> Result<Vec<(String, PathBuf)>> {
 /// Reads a 4×4 camera-to-world matrix (16 numbers, rows) and projects its rotation onto SO(3).
 pub(crate) fn read_pose(path: &Path) -> Result<Pose> {
     let (m, line) = read_numbers::<16>(path, "a 4×4 pose")?;
-    Pose::from_matrix4(&Matrix4::from_row_slice(&m)).map_err(|e| ScenesError::parse(path, line, e.to_string()))
+    Pose::from_matrix4(&Matrix4::from_row_slice(&m))
+        .map_err(|e| ScenesError::parse(path, line, e.to_string()))
 }
 
 /// Reads a 3×3 K with pixel centres at integers (no skew) into this crate's convention.
@@ -115,7 +116,8 @@ fn read_intrinsics(path: &Path) -> Result<Intrinsics> {
             format!("K must be [fx 0 cx; 0 fy cy; 0 0 1] (no skew), found {k:?}"),
         ));
     }
-    Intrinsics::from_integer_centred(k[0], k[4], k[2], k[5]).map_err(|e| ScenesError::parse(path, line, e.to_string()))
+    Intrinsics::from_integer_centred(k[0], k[4], k[2], k[5])
+        .map_err(|e| ScenesError::parse(path, line, e.to_string()))
 }
 
 /// The train and test scenes of an original 7-Scenes scene.
@@ -156,10 +158,10 @@ fn read_split(path: &Path) -> Result<Vec<String>> {
     Line::content(path, &text)
         .map(|line| {
             let entry = line.text.trim();
-            let number: u32 = entry
-                .strip_prefix("sequence")
-                .and_then(|n| n.parse().ok())
-                .ok_or_else(|| line.error(format!("expected a sequence like `sequence1`, found `{entry}`")))?;
+            let number: u32 =
+                entry.strip_prefix("sequence").and_then(|n| n.parse().ok()).ok_or_else(|| {
+                    line.error(format!("expected a sequence like `sequence1`, found `{entry}`"))
+                })?;
             Ok(format!("seq-{number:02}"))
         })
         .collect()

@@ -20,8 +20,8 @@ mod text;
 mod tum;
 
 pub use colmap::{
-    read_colmap_model, read_colmap_workspace, CameraModel, ColmapCamera, ColmapDepthKind, ColmapImage, ColmapModel,
-    ColmapPoint3D, ModelFormat, Point2D, TrackElement,
+    read_colmap_model, read_colmap_workspace, CameraModel, ColmapCamera, ColmapDepthKind, ColmapImage,
+    ColmapModel, ColmapPoint3D, ModelFormat, Point2D, TrackElement,
 };
 pub use folder::{read_frame_folder, read_seven_scenes, SevenScenes, SEVEN_SCENES_INTRINSICS};
 pub use megadepth::{read_megadepth, read_megadepth_scene};
@@ -30,6 +30,13 @@ pub use tum::{read_tum, tum_intrinsics, TumOptions, TUM_MAX_TIME_DIFFERENCE};
 use std::path::Path;
 
 use crate::error::{Result, ScenesError};
+
+/// Maps `items` in parallel; the error returned is that of the first failing item, so that
+/// messages do not depend on thread timing.
+fn par_try_map<T: Sync, U: Send>(items: &[T], f: impl Fn(&T) -> Result<U> + Sync + Send) -> Result<Vec<U>> {
+    use rayon::prelude::*;
+    items.par_iter().map(f).collect::<Vec<_>>().into_iter().collect()
+}
 
 /// Width and height of an image from its header, without decoding the pixels.
 fn image_size(path: &Path) -> Result<(u32, u32)> {
@@ -44,7 +51,10 @@ fn require_file(path: &Path, what: &str) -> Result<()> {
     if path.is_file() {
         Ok(())
     } else {
-        Err(ScenesError::io(path, std::io::Error::new(std::io::ErrorKind::NotFound, format!("{what} not found"))))
+        Err(ScenesError::io(
+            path,
+            std::io::Error::new(std::io::ErrorKind::NotFound, format!("{what} not found")),
+        ))
     }
 }
 

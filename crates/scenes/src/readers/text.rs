@@ -9,7 +9,10 @@ use crate::error::{Result, ScenesError};
 pub(crate) fn read_text(path: &Path) -> Result<String> {
     let bytes = std::fs::read(path).map_err(|e| ScenesError::io(path, e))?;
     String::from_utf8(bytes).map_err(|e| {
-        ScenesError::invalid(path, format!("not UTF-8 text (invalid byte at offset {})", e.utf8_error().valid_up_to()))
+        ScenesError::invalid(
+            path,
+            format!("not UTF-8 text (invalid byte at offset {})", e.utf8_error().valid_up_to()),
+        )
     })
 }
 
@@ -68,9 +71,16 @@ impl<'a> Line<'a> {
         if fields.len() != N {
             return Err(self.error(format!("expected {N} numbers in {what}, found {}", fields.len())));
         }
+        let mut tokens = [""; N];
+        tokens.copy_from_slice(&fields);
+        self.numbers_in(tokens, what)
+    }
+
+    /// Parses the given fields as finite numbers.
+    pub fn numbers_in<const N: usize>(&self, tokens: [&str; N], what: &str) -> Result<[f64; N]> {
         let mut out = [0.0; N];
-        for (o, f) in out.iter_mut().zip(fields) {
-            *o = self.number(f, what)?;
+        for (o, t) in out.iter_mut().zip(tokens) {
+            *o = self.number(t, what)?;
         }
         Ok(out)
     }

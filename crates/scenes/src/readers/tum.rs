@@ -4,11 +4,10 @@ use std::path::{Path, PathBuf};
 
 use geometry::{Camera, Intrinsics, Pose};
 use nalgebra::{Rotation3, UnitQuaternion};
-use rayon::prelude::*;
 
 use super::text::{read_text, Line};
-use super::{folder_name, image_size, require_file};
-use crate::error::{Result, ScenesError};
+use super::{folder_name, image_size, par_try_map, require_file};
+use crate::error::Result;
 use crate::frame::{DepthSource, Frame, Scene};
 
 /// Default largest time difference, in seconds, between a depth frame and the colour image
@@ -76,21 +75,22 @@ pub fn read_tum(dir: &Path, options: &TumOptions) -> Result<Scene> {
             Some((d, colour, pose_at(&truth, d.time, max_dt)?))
         })
         .collect();
-    let frames = associated
-        .into_par_iter()
-        .map(|(d, colour, world_from_camera)| {
-            let depth_path = dir.join(&d.path);
-            let (width, height) = image_size(&depth_path)?;
-            let image = dir.join(&colour.path);
-            require_file(&image, "colour image")?;
-            Ok(Frame {
-                name: d.stamp.clone(),
-                image,
-                depth: DepthSource::Png16 { path: depth_path, metres_per_unit: 1.0 / 5000.0, max_is_invalid: false },
-                camera: Camera { intrinsics, width, height, world_from_camera },
-            })
+    let frames = par_try_map(&associated, |&(d, colour, world_from_camera)| {
+        let depth_path = dir.join(&d.path);
+        let (width, height) = image_size(&depth_path)?;
+        let image = dir.join(&colour.path);
+        require_file(&image, "colour image")?;
+        Ok(Frame {
+            name: d.stamp.clone(),
+            image,
+            depth: DepthSource::Png16 {
+                path: depth_path,
+                metres_per_unit: 1.0 / 5000.0,
+                max_is_invalid: false,
+            },
+            camera: Camera { intrinsics, width, height, world_from_camera },
         })
-        .collect::<Result<_>>()?;
+    })?;
     Ok(Scene { name, root: dir.to_path_buf(), frames })
 }
 
@@ -107,8 +107,12 @@ fn read_file_list(path: &Path) -> Result<Vec<Entry>> {
     let text = read_text(path)?;
     let mut entries = Line::content(path, &text)
         .map(|line| match line.fields()[..] {
-            [stamp, file] => Ok(Entry { time: line.number(stamp, "a timestamp")?, stamp: stamp.into(), path: file.into() }),
-            ref fields => Err(line.error(format!("expected `timestamp filename`, found {} fields", fields.len()))),
+            [stamp, file] => {
+                Ok(Entry { time: line.number(stamp, "a timestamp")?, stamp: stamp.into(), path: file.into() })
+            }
+            ref fields => {
+                Err(line.error(format!("expected `timestamp filename`, found {} fields", fields.len())))
+            }
         })
         .collect::<Result<Vec<_>>>()?;
     entries.sort_by(|a, b| a.time.total_cmp(&b.time));
@@ -120,8 +124,10 @@ fn read_ground_truth(path: &Path) -> Result<Vec<(f64, Pose)>> {
     let text = read_text(path)?;
     let mut samples = Line::content(path, &text)
         .map(|line| {
-            let [t, tx, ty, tz, qx, qy, qz, qw] = line.numbers::<8>("a `timestamp tx ty tz qx qy qz qw` pose")?;
-            let pose = Pose::from_quaternion([qw, qx, qy, qz], [tx, ty, tz]).map_err(|e| line.error(e.to_string()))?;
+            let [t, tx, ty, tz, qx, qy, qz, qw] =
+                line.numbers::<8>("a `timestamp tx ty tz qx qy qz qw` pose")?;
+            let pose = Pose::from_quaternion([qw, qx, qy, qz], [tx, ty, tz])
+                .map_err(|e| line.error(e.to_string()))?;
             Ok((t, pose))
         })
         .collect::<Result<Vec<_>>>()?;

@@ -7,7 +7,6 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use geometry::{Camera, Intrinsics, Pose};
-use rayon::prelude::*;
 
 use crate::depth_io::colmap_bin_size;
 use crate::error::{Result, ScenesError};
@@ -82,8 +81,9 @@ impl CameraModel {
         self.spec().1
     }
 
-    /// Name, parameter count, and for perspective models whose distortion vanishes when its
-    /// parameters are 0: whether the focal length is shared (f) rather than (fx, fy).
+    /// Name, parameter count, and — for the perspective models, which are pinholes when their
+    /// distortion parameters are 0 — whether they start with one focal length (f, cx, cy)
+    /// rather than two (fx, fy, cx, cy).
     fn spec(self) -> (&'static str, usize, Option<bool>) {
         match self {
             Self::SimplePinhole => ("SIMPLE_PINHOLE", 3, Some(true)),
@@ -119,18 +119,18 @@ pub struct ColmapCamera {
 }
 
 impl ColmapCamera {
-    /// The pinhole intrinsics (already in this crate's pixel convention, as COLMAP's are) of
-    /// a `SIMPLE_PINHOLE` or `PINHOLE` camera, or of a `SIMPLE_RADIAL`, `RADIAL`, `OPENCV` or
+    /// `[fx, fy, cx, cy]` (COLMAP's, already in this crate's pixel convention) of a
+    /// `SIMPLE_PINHOLE` or `PINHOLE` camera, or of a `SIMPLE_RADIAL`, `RADIAL`, `OPENCV` or
     /// `FULL_OPENCV` camera whose distortion parameters are all exactly 0; `None` for any
     /// other camera (fisheye and FOV models are not pinholes even without distortion).
-    pub fn pinhole(&self) -> Option<Intrinsics> {
-        let shared_focal = self.model.spec().2?;
+    pub fn pinhole_params(&self) -> Option<[f64; 4]> {
+        let (_, _, shared_focal) = self.model.spec();
+        let shared_focal = shared_focal?;
         let (k, distortion) = self.params.split_at(if shared_focal { 3 } else { 4 });
         if distortion.iter().any(|&d| d != 0.0) {
             return None;
         }
-        let (fx, fy, c) = if shared_focal { (k[0], k[0], &k[1..]) } else { (k[0], k[1], &k[2..]) };
-        Some(Intrinsics { fx, fy, cx: c[0], cy: c[1] })
+        Some(if shared_focal { [k[0], k[0], k[1], k[2]] } else { [k[0], k[1], k[2], k[3]] })
     }
 }
 
@@ -242,32 +242,27 @@ impl ColmapModel {
     /// `world_from_camera`, and the depth source and its size (width, height) that `depth`
     /// gives for the image. When the depth's size differs from the COLMAP camera's, the
     /// intrinsics are rescaled to it. Cameras that are not pinholes (see
-    /// [`ColmapCamera::pinhole`]) are refused: undistort the images first.
+    /// [`ColmapCamera::pinhole_params`]) are refused: undistort the images first.
     pub fn frames<F>(&self, image_dir: &Path, depth: F) -> Result<Vec<Frame>>
     where
-        F: Fn(&ColmapImage) -> Result<(DepthSource, u32, u32)> + Sync,
+        F: Fn(&ColmapImage) -> Result<(DepthSource, u32, u32)> + Sync + Send,
     {
         let mut images: Vec<&ColmapImage> = self.images.values().collect();
         images.sort_by(|a, b| a.name.cmp(&b.name));
-        images
-            .into_par_iter()
-            .map(|image| {
-                let camera = self.pinhole_camera(image.camera_id)?;
-                let (source, width, height) = depth(image)?;
-                let k = camera
-                    .0
-                    .scaled(f64::from(width) / camera.1 as f64, f64::from(height) / camera.2 as f64);
-                let world_from_camera = image.world_from_camera().map_err(|e| {
-                    ScenesError::invalid(self.file("images"), format!("image {} ({}): {e}", image.id, image.name))
-                })?;
-                Ok(Frame {
-                    name: image.name.clone(),
-                    image: image_dir.join(&image.name),
-                    depth: source,
-                    camera: Camera { intrinsics: k, width, height, world_from_camera },
-                })
+        super::par_try_map(&images, |image| {
+            let (k, sfm_width, sfm_height) = self.pinhole_camera(image.camera_id)?;
+            let (source, width, height) = depth(image)?;
+            let k = k.scaled(f64::from(width) / sfm_width as f64, f64::from(height) / sfm_height as f64);
+            let world_from_camera = image.world_from_camera().map_err(|e| {
+                ScenesError::invalid(self.file("images"), format!("image {} ({}): {e}", image.id, image.name))
+            })?;
+            Ok(Frame {
+                name: image.name.clone(),
+                image: image_dir.join(&image.name),
+                depth: source,
+                camera: Camera { intrinsics: k, width, height, world_from_camera },
             })
-            .collect()
+        })
     }
 
     /// The validated pinhole intrinsics and size of camera `id`.
@@ -277,7 +272,7 @@ impl ColmapModel {
             .cameras
             .get(&id)
             .ok_or_else(|| ScenesError::invalid(&path, format!("camera {id} is not defined")))?;
-        let k = camera.pinhole().ok_or_else(|| ScenesError::Unsupported {
+        let [fx, fy, cx, cy] = camera.pinhole_params().ok_or_else(|| ScenesError::Unsupported {
             path: path.clone(),
             message: format!(
                 "camera {id} uses the {} model{}; only pinhole cameras can be used: undistort the images first \
@@ -286,9 +281,13 @@ impl ColmapModel {
                 if camera.model.spec().2.is_some() { " with non-zero distortion" } else { "" }
             ),
         })?;
-        let k = Intrinsics::new(k.fx, k.fy, k.cx, k.cy).map_err(|e| ScenesError::invalid(&path, format!("camera {id}: {e}")))?;
+        let k = Intrinsics::new(fx, fy, cx, cy)
+            .map_err(|e| ScenesError::invalid(&path, format!("camera {id}: {e}")))?;
         if camera.width == 0 || camera.height == 0 {
-            return Err(ScenesError::invalid(&path, format!("camera {id} has size {}×{}", camera.width, camera.height)));
+            return Err(ScenesError::invalid(
+                &path,
+                format!("camera {id} has size {}×{}", camera.width, camera.height),
+            ));
         }
         Ok((k, camera.width, camera.height))
     }
@@ -329,5 +328,10 @@ pub(crate) fn find_model_dir(dir: &Path) -> Result<PathBuf> {
     [dir.join("sparse"), dir.join("sparse").join("0"), dir.to_path_buf()]
         .into_iter()
         .find(|d| ["cameras.bin", "cameras.txt"].iter().any(|f| d.join(f).is_file()))
-        .ok_or_else(|| ScenesError::invalid(dir, "no COLMAP model (cameras.bin or cameras.txt) in sparse/, sparse/0/ or here"))
+        .ok_or_else(|| {
+            ScenesError::invalid(
+                dir,
+                "no COLMAP model (cameras.bin or cameras.txt) in sparse/, sparse/0/ or here",
+            )
+        })
 }

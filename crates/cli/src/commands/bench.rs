@@ -1,0 +1,160 @@
+//! `boxoverlap bench`: speed against baselines measured in the same run, on the same input.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use geometry::{
+    pair_overlap, BruteForce, CloudOptions, KdTree, NsoParams, PairOverlap, PointSampling,
+    SurfaceCloud, VoxelGrid,
+};
+
+use crate::data::{open_scene, SceneFormat};
+use crate::ui;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    pub what: Bench,
+}
+
+#[derive(Debug, Clone, clap::Subcommand)]
+pub enum Bench {
+    /// NSO per pair: k-d tree and voxel grid at 5,000 points and at full resolution, against
+    /// the released generator's brute-force distance matrix.
+    Overlap(OverlapArgs),
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct OverlapArgs {
+    /// Scene folder [default: ../shared/data/7scenes-redkitchen].
+    pub scene: Option<PathBuf>,
+    #[arg(long, value_enum, default_value_t = SceneFormat::Auto)]
+    pub format: SceneFormat,
+    /// Frame pairs to time (frames i and i + 7, spread over the sequence).
+    #[arg(long, default_value_t = 8)]
+    pub pairs: usize,
+    /// Pairs for the slow brute-force baseline (it takes tens of ms each).
+    #[arg(long, default_value_t = 3)]
+    pub brute_pairs: usize,
+    #[arg(long, default_value_t = 5000)]
+    pub points: usize,
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    match &args.what {
+        Bench::Overlap(a) => overlap(a),
+    }
+}
+
+/// Milliseconds per call of `f` over `items`, and its last result.
+fn time_per<T, R>(items: &[T], mut f: impl FnMut(&T) -> R) -> (f64, Vec<R>) {
+    let start = Instant::now();
+    let out: Vec<R> = items.iter().map(&mut f).collect();
+    (1e3 * start.elapsed().as_secs_f64() / items.len().max(1) as f64, out)
+}
+
+fn overlap(args: &OverlapArgs) -> Result<()> {
+    let path = match &args.scene {
+        Some(p) => p.clone(),
+        None => crate::data::redkitchen()?,
+    };
+    let scene = open_scene(&path, args.format)?;
+    let n = scene.frames.len();
+    let step = (n / args.pairs.max(1)).max(1);
+    let pair_idx: Vec<(usize, usize)> =
+        (0..args.pairs).map(|k| ((k * step) % n, (k * step + 7) % n)).filter(|(a, b)| a != b).collect();
+    let params = NsoParams::default();
+    let load = |i: usize| -> Result<_> {
+        let f = &scene.frames[i];
+        Ok((f.load_depth()?, f.camera))
+    };
+    let depths: Vec<_> = pair_idx.iter().map(|&(a, b)| Ok((load(a)?, load(b)?))).collect::<Result<_>>()?;
+    let build = |(depth, camera): &(geometry::DepthMap, geometry::Camera), sampling| {
+        SurfaceCloud::from_depth(depth, camera, &CloudOptions { sampling, normals: true }).context("cloud")
+    };
+    let sampled: Vec<(SurfaceCloud, SurfaceCloud)> = depths
+        .iter()
+        .enumerate()
+        .map(|(k, (a, b))| {
+            let s = |seed| PointSampling::Random { count: args.points, seed };
+            Ok((build(a, s(2 * k as u64))?, build(b, s(2 * k as u64 + 1))?))
+        })
+        .collect::<Result<_>>()?;
+    let threads = rayon::current_num_threads();
+    println!("{} pairs of {} ({}×{}), {} threads, radius {} m, cos01", pair_idx.len(), path.display(),
+        scene.frames[0].camera.width, scene.frames[0].camera.height, threads, params.radius);
+
+    // 1. Sampled clouds, indexes built once per frame (as the overlap job does).
+    let (build_tree_ms, trees) = time_per(&sampled, |(a, b)| (KdTree::build(&a.points), KdTree::build(&b.points)));
+    let (tree_ms, tree_res) = time_per(&sampled.iter().zip(&trees).collect::<Vec<_>>(), |((a, b), (ta, tb))| {
+        pair_overlap(a, ta, b, tb, &params)
+    });
+    let (grid_build_ms, grids) = time_per(&sampled, |(a, b)| {
+        (VoxelGrid::build(&a.points, params.radius), VoxelGrid::build(&b.points, params.radius))
+    });
+    let (grid_ms, grid_res) = time_per(&sampled.iter().zip(&grids).collect::<Vec<_>>(), |((a, b), (ga, gb))| {
+        pair_overlap(a, ga, b, gb, &params)
+    });
+    let brute_set = &sampled[..args.brute_pairs.min(sampled.len()).max(1)];
+    // The released generator's method: every distance of the |x|×|y| matrix, nearest per row.
+    let (brute_ms, brute_res) = time_per(brute_set, |(a, b)| {
+        pair_overlap(a, &BruteForce { points: &a.points }, b, &BruteForce { points: &b.points }, &params)
+    });
+    let agree = |x: &[geometry::Result<PairOverlap>], y: &[geometry::Result<PairOverlap>]| {
+        x.iter().zip(y).all(|(p, q)| match (p, q) {
+            (Ok(p), Ok(q)) => p.forward.hits == q.forward.hits && p.backward.hits == q.backward.hits,
+            _ => false,
+        })
+    };
+
+    // 2. Every valid pixel: clouds (with normals) built per frame, then per pair both indexes
+    //    built and both directions queried — what SciPy's cKDTree was timed on.
+    let bar = ui::progress(depths.len() as u64, "full clouds");
+    let (cloud_ms, full): (f64, Vec<(SurfaceCloud, SurfaceCloud)>) = {
+        let start = Instant::now();
+        let full = depths
+            .iter()
+            .map(|(a, b)| {
+                bar.inc(1);
+                Ok((build(a, PointSampling::All)?, build(b, PointSampling::All)?))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        (1e3 * start.elapsed().as_secs_f64() / (2 * depths.len()) as f64, full)
+    };
+    bar.finish_and_clear();
+    let (full_tree_ms, full_tree_res) = time_per(&full, |(a, b)| {
+        let (ta, tb) = rayon::join(|| KdTree::build(&a.points), || KdTree::build(&b.points));
+        pair_overlap(a, &ta, b, &tb, &params)
+    });
+    let (full_grid_ms, full_grid_res) = time_per(&full, |(a, b)| {
+        let (ga, gb) =
+            rayon::join(|| VoxelGrid::build(&a.points, params.radius), || VoxelGrid::build(&b.points, params.radius));
+        pair_overlap(a, &ga, b, &gb, &params)
+    });
+    let mean_points = full.iter().map(|(a, b)| (a.len() + b.len()) as f64 / 2.0).sum::<f64>() / full.len() as f64;
+
+    let mut table = ui::table(["method", "points / image", "ms per pair", "vs distance matrix"]);
+    let row = |table: &mut comfy_table::Table, name: &str, pts: String, ms: f64| {
+        table.add_row([name.to_owned(), pts, format!("{ms:.2}"), format!("{:.0}× faster", brute_ms / ms)]);
+    };
+    let p = args.points.to_string();
+    row(&mut table, "distance matrix (released generator's method)", p.clone(), brute_ms);
+    row(&mut table, "k-d tree (built once per frame)", p.clone(), tree_ms);
+    row(&mut table, "voxel grid (built once per frame)", p.clone(), grid_ms);
+    row(&mut table, "k-d tree, both built per pair", format!("{mean_points:.0}"), full_tree_ms);
+    row(&mut table, "voxel grid, both built per pair", format!("{mean_points:.0}"), full_grid_ms);
+    println!("{table}");
+    println!(
+        "index build per frame at {} points: k-d tree {:.2} ms, voxel grid {:.2} ms; full cloud with normals {:.0} ms per frame",
+        args.points, build_tree_ms / 2.0, grid_build_ms / 2.0, cloud_ms
+    );
+    println!("results agree with brute force: k-d tree {}, voxel grid {}; full-res k-d tree vs grid {}",
+        agree(&tree_res[..brute_res.len()], &brute_res), agree(&grid_res[..brute_res.len()], &brute_res),
+        agree(&full_tree_res, &full_grid_res));
+    println!("reference (quoted in issue 2, same machine): NumPy distance matrix 4.2 s per pair at 5,000 points; \
+              SciPy cKDTree 380 ms per full-resolution pair with 2 workers");
+    let all_pairs = 359_400.0 / 2.0 * tree_ms / 1e3;
+    println!("projected: all 359,400 directed redkitchen train pairs at {} points ≈ {:.0} s of pair time", args.points, all_pairs);
+    Ok(())
+}

@@ -1,0 +1,87 @@
+//! Opening scenes of every supported layout, and where the built-in data lives.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use scenes::readers;
+use scenes::Scene;
+
+/// The layouts `--format` accepts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SceneFormat {
+    /// Guess from the files present.
+    Auto,
+    /// `frame-NNNNNN.{color.png|jpg, depth.png, pose.txt}` + `camera-intrinsics.txt`
+    /// (the redkitchen folder, the synthetic scenes).
+    Folder,
+    /// Original 7-Scenes: `seq-XX/` folders with `TrainSplit.txt` / `TestSplit.txt`.
+    SevenScenes,
+    /// TUM RGB-D: `rgb.txt`, `depth.txt`, `groundtruth.txt`.
+    Tum,
+    /// A COLMAP dense workspace: `sparse/`, `images/`, `stereo/depth_maps/`.
+    Colmap,
+    /// A MegaDepth `dense*` folder: `imgs/`, `depths/*.h5`, `sparse/`.
+    Megadepth,
+}
+
+/// Opens `path` as a scene in `format`.
+pub fn open_scene(path: &Path, format: SceneFormat) -> Result<Scene> {
+    if !path.exists() {
+        bail!("{}: no such file or folder", path.display());
+    }
+    let format = if format == SceneFormat::Auto { detect(path)? } else { format };
+    let scene = match format {
+        SceneFormat::Auto => unreachable!("resolved above"),
+        SceneFormat::Folder => readers::read_frame_folder(path, None)?,
+        SceneFormat::SevenScenes => {
+            let s = readers::read_seven_scenes(path, None)?;
+            let mut all = s.train;
+            all.frames.extend(s.test.frames);
+            all
+        }
+        SceneFormat::Tum => readers::read_tum(path, &readers::TumOptions::default())?,
+        SceneFormat::Colmap => readers::read_colmap_workspace(path, readers::ColmapDepthKind::Geometric)?,
+        SceneFormat::Megadepth => readers::read_megadepth(path)?,
+    };
+    if scene.frames.is_empty() {
+        bail!("{}: the scene has no frames", path.display());
+    }
+    Ok(scene)
+}
+
+fn detect(path: &Path) -> Result<SceneFormat> {
+    let has = |p: &str| path.join(p).exists();
+    Ok(if has("camera-intrinsics.txt") || has("data/camera-intrinsics.txt") || has("frame-000000.pose.txt") {
+        SceneFormat::Folder
+    } else if has("TrainSplit.txt") {
+        SceneFormat::SevenScenes
+    } else if has("groundtruth.txt") && has("depth.txt") {
+        SceneFormat::Tum
+    } else if has("depths") && has("imgs") {
+        SceneFormat::Megadepth
+    } else if has("stereo") && has("sparse") {
+        SceneFormat::Colmap
+    } else {
+        bail!(
+            "{}: cannot tell the data set layout; pass --format (folder, seven-scenes, tum, colmap, megadepth)",
+            path.display()
+        )
+    })
+}
+
+/// `../shared/data/<name>` next to the checkout: looked up from the working directory and
+/// from the source tree the binary was built from.
+pub fn shared_data(name: &str) -> Option<PathBuf> {
+    let built_from = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
+    [PathBuf::from("../shared/data"), PathBuf::from("shared/data"), built_from]
+        .into_iter()
+        .map(|d| d.join(name))
+        .find(|p| p.exists())
+}
+
+/// The redkitchen sequence, or a clear error saying where it was looked for.
+pub fn redkitchen() -> Result<PathBuf> {
+    shared_data("7scenes-redkitchen").context(
+        "../shared/data/7scenes-redkitchen not found (looked beside the working directory and the source tree)",
+    )
+}
