@@ -1,12 +1,11 @@
 //! Fixed-radius nearest-neighbour search over a point cloud: a k-d tree, a hashed voxel
 //! grid, and a brute-force scan that serves as the reference in tests.
+//!
+//! `boxoverlap bench overlap` measures them against each other; the k-d tree wins at both
+//! 5,000 sampled points and full resolution, so the overlap job uses it.
 
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
-
-use std::num::NonZero;
-
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 use crate::Point3;
 
@@ -57,33 +56,125 @@ impl Bounds {
         })
     }
 
+    fn of_indexed(points: &[Point3], order: &[u32]) -> Self {
+        order.iter().fold(Self { min: [f32::INFINITY; 3], max: [f32::NEG_INFINITY; 3] }, |b, &i| {
+            let p = &points[i as usize];
+            Self { min: std::array::from_fn(|k| b.min[k].min(p[k])), max: std::array::from_fn(|k| b.max[k].max(p[k])) }
+        })
+    }
+
     #[inline]
     fn squared_distance(&self, q: &Point3) -> f32 {
         (0..3).map(|k| (self.min[k] - q[k]).max(q[k] - self.max[k]).max(0.0).powi(2)).sum()
     }
 }
 
-/// A static, balanced k-d tree (kiddo's immutable tree), searched only within the radius.
-#[derive(Debug)]
+/// A static, balanced k-d tree searched only within the radius: a subtree whose bounding
+/// box is farther than the best distance so far (initially the radius) is never visited.
+/// Boxes, not split planes, bound the search because surface points fill thin slabs: a box
+/// rules out whole subtrees that a split plane would not.
+///
+/// Points are stored reordered so every subtree is a contiguous slice: node `k` (heap
+/// order, children `2k+1`, `2k+2`) covers `points[lo..hi]`, split at `mid = (lo + hi) / 2`
+/// on `nodes[k].axis`; subtrees of at most [`LEAF`] points are leaves.
+#[derive(Debug, Clone)]
 pub struct KdTree {
-    tree: ImmutableKdTree<f32, 3>,
-    bounds: Bounds,
-    len: usize,
+    points: Vec<Point3>,
+    original: Vec<u32>,
+    nodes: Vec<Node>,
 }
+
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    bounds: Bounds,
+    axis: u8,
+}
+
+/// Subtrees of at most this many points are scanned linearly.
+const LEAF: usize = 12;
 
 impl KdTree {
     pub fn build(points: &[Point3]) -> Self {
-        Self { tree: ImmutableKdTree::new_from_slice(points), bounds: Bounds::of(points), len: points.len() }
+        let mut order: Vec<u32> = (0..points.len() as u32).collect();
+        let mut built = Vec::new();
+        partition(points, &mut order, 0, &mut built);
+        let empty = Node { bounds: Bounds::of(&[]), axis: 0 };
+        let mut nodes = vec![empty; built.iter().map(|(k, _)| k + 1).max().unwrap_or(0)];
+        for (k, node) in built {
+            nodes[k] = node;
+        }
+        Self { points: order.iter().map(|&i| points[i as usize]).collect(), original: order, nodes }
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    fn search(&self, node: usize, lo: usize, hi: usize, q: &Point3, best: &mut (f32, u32)) {
+        let Node { bounds, axis } = &self.nodes[node];
+        if bounds.squared_distance(q) > best.0 {
+            return;
+        }
+        if hi - lo <= LEAF {
+            for j in lo..hi {
+                let d = squared_distance(q, &self.points[j]);
+                if d <= best.0 {
+                    *best = (d, j as u32);
+                }
+            }
+            return;
+        }
+        let mid = (lo + hi) / 2;
+        // The near child first, so the far one is usually pruned by its box.
+        let split = self.points[mid][*axis as usize];
+        if q[*axis as usize] < split {
+            self.search(2 * node + 1, lo, mid, q, best);
+            self.search(2 * node + 2, mid, hi, q, best);
+        } else {
+            self.search(2 * node + 2, mid, hi, q, best);
+            self.search(2 * node + 1, lo, mid, q, best);
+        }
+    }
+}
+
+/// Records the node covering `order` and splits it at its median along the axis of largest
+/// spread, recursively; large halves are built in parallel.
+fn partition(points: &[Point3], order: &mut [u32], node: usize, built: &mut Vec<(usize, Node)>) {
+    let bounds = Bounds::of_indexed(points, order);
+    let spread = |a: usize| bounds.max[a] - bounds.min[a];
+    let axis = (0..3).max_by(|&a, &c| spread(a).total_cmp(&spread(c))).unwrap_or(0);
+    built.push((node, Node { bounds, axis: axis as u8 }));
+    if order.len() <= LEAF {
+        return;
+    }
+    let mid = order.len() / 2;
+    order.select_nth_unstable_by(mid, |&i, &j| points[i as usize][axis].total_cmp(&points[j as usize][axis]));
+    let (left, right) = order.split_at_mut(mid);
+    if left.len() > 50_000 {
+        let mut right_built = Vec::new();
+        rayon::join(
+            || partition(points, left, 2 * node + 1, built),
+            || partition(points, right, 2 * node + 2, &mut right_built),
+        );
+        built.extend(right_built);
+    } else {
+        partition(points, left, 2 * node + 1, built);
+        partition(points, right, 2 * node + 2, built);
     }
 }
 
 impl NeighbourIndex for KdTree {
     fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<u32> {
-        if self.len == 0 || self.bounds.squared_distance(query) > radius_sq {
+        if self.points.is_empty() {
             return None;
         }
-        let nearest = self.tree.nearest_n_within::<SquaredEuclidean>(query, radius_sq, NonZero::<usize>::MIN, true);
-        nearest.first().map(|n| n.item as u32)
+        let mut best = (radius_sq, u32::MAX);
+        self.search(0, 0, self.points.len(), query, &mut best);
+        (best.1 != u32::MAX).then(|| self.original[best.1 as usize])
     }
 }
 
@@ -201,5 +292,25 @@ mod tests {
         }
         assert!(hits > 200 && hits < 1900, "test cloud should have both hits and misses: {hits}");
         assert_eq!(KdTree::build(&[]).nearest_within(&[0.0; 3], 1.0), None);
+    }
+
+    #[test]
+    fn large_trees_built_in_parallel_agree_with_brute_force() {
+        // Above 100,000 points the halves are partitioned on separate threads.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let points: Vec<Point3> =
+            (0..150_000).map(|_| [rng.random_range(0.0..4.0), rng.random_range(0.0..3.0), rng.random::<f32>() * 0.2]).collect();
+        let tree = KdTree::build(&points);
+        let brute = BruteForce { points: &points };
+        for _ in 0..300 {
+            let q = [rng.random_range(-0.1..4.1), rng.random_range(-0.1..3.1), rng.random_range(-0.1..0.3)];
+            assert_eq!(tree.nearest_within(&q, 0.0004), brute.nearest_within(&q, 0.0004));
+        }
+        // Duplicated coordinates (a flat wall) must not break the median split.
+        let wall: Vec<Point3> = (0..5000).map(|i| [(i % 100) as f32 * 0.01, 0.0, (i / 100) as f32 * 0.01]).collect();
+        let tree = KdTree::build(&wall);
+        for (i, p) in wall.iter().enumerate().step_by(37) {
+            assert_eq!(tree.nearest_within(p, 1e-8), Some(i as u32));
+        }
     }
 }
