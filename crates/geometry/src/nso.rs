@@ -119,25 +119,26 @@ pub fn directed_overlap(
         )));
     }
     let radius_sq = params.radius * params.radius;
-    let (weighted, hits) = x
+    // Fixed chunks summed in order: the result does not depend on how rayon splits work.
+    const CHUNK: usize = 2048;
+    let partial: Vec<(f64, u32)> = x
         .points
-        .par_iter()
+        .par_chunks(CHUNK)
         .enumerate()
-        .with_min_len(2048)
-        .fold(
-            || (0.0f64, 0u32),
-            |(w, h), (i, p)| match y_index.nearest_within(p, radius_sq) {
+        .map(|(c, chunk)| {
+            chunk.iter().enumerate().fold((0.0f64, 0u32), |(w, h), (k, p)| match y_index.nearest_within(p, radius_sq) {
                 Some(j) => {
                     let weight = match params.weighting {
                         NormalWeighting::None => 1.0,
-                        kind => kind.weight(&x.normals[i], &y.normals[j as usize]),
+                        kind => kind.weight(&x.normals[c * CHUNK + k], &y.normals[j as usize]),
                     };
                     (w + weight, h + 1)
                 }
                 None => (w, h),
-            },
-        )
-        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+            })
+        })
+        .collect();
+    let (weighted, hits) = partial.iter().fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
     Ok(DirectedOverlap { weighted, hits, points: x.points.len() as u32 })
 }
 
