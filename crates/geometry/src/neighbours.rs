@@ -13,6 +13,13 @@ use crate::Point3;
 pub trait NeighbourIndex: Sync {
     /// Index of the nearest point whose squared distance to `query` is ≤ `radius_sq`.
     fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<u32>;
+
+    /// The same answer, for a query that is usually close to the previous one: `hint` is
+    /// per-caller state (start with `u32::MAX`) that an index may use to bound its search.
+    fn nearest_within_hinted(&self, query: &Point3, radius_sq: f32, hint: &mut u32) -> Option<u32> {
+        let _ = hint;
+        self.nearest_within(query, radius_sq)
+    }
 }
 
 #[inline]
@@ -49,17 +56,21 @@ struct Bounds {
 }
 
 impl Bounds {
-    fn of(points: &[Point3]) -> Self {
-        points.iter().fold(Self { min: [f32::INFINITY; 3], max: [f32::NEG_INFINITY; 3] }, |b, p| Self {
-            min: std::array::from_fn(|k| b.min[k].min(p[k])),
-            max: std::array::from_fn(|k| b.max[k].max(p[k])),
-        })
+    fn empty() -> Self {
+        Self { min: [f32::INFINITY; 3], max: [f32::NEG_INFINITY; 3] }
     }
 
-    fn of_indexed(points: &[Point3], order: &[u32]) -> Self {
-        order.iter().fold(Self { min: [f32::INFINITY; 3], max: [f32::NEG_INFINITY; 3] }, |b, &i| {
-            let p = &points[i as usize];
-            Self { min: std::array::from_fn(|k| b.min[k].min(p[k])), max: std::array::from_fn(|k| b.max[k].max(p[k])) }
+    #[inline]
+    fn including(self, p: &Point3) -> Self {
+        Self { min: std::array::from_fn(|k| self.min[k].min(p[k])), max: std::array::from_fn(|k| self.max[k].max(p[k])) }
+    }
+
+    /// Whether the ball of squared radius `r2` around `q` lies inside the box.
+    #[inline]
+    fn holds_ball(&self, q: &Point3, r2: f32) -> bool {
+        (0..3).all(|k| {
+            let (a, b) = (q[k] - self.min[k], self.max[k] - q[k]);
+            a >= 0.0 && b >= 0.0 && a * a >= r2 && b * b >= r2
         })
     }
 
@@ -74,19 +85,27 @@ impl Bounds {
 /// Boxes, not split planes, bound the search because surface points fill thin slabs: a box
 /// rules out whole subtrees that a split plane would not.
 ///
-/// Points are stored reordered so every subtree is a contiguous slice: node `k` (heap
-/// order, children `2k+1`, `2k+2`) covers `points[lo..hi]`, split at `mid = (lo + hi) / 2`
-/// on `nodes[k].axis`; subtrees of at most [`LEAF`] points are leaves.
+/// Points are stored reordered so every subtree is a contiguous slice; node `k` (heap
+/// order, children `2k+1`, `2k+2`) covers `points[lo..hi]`; subtrees of at most [`LEAF`]
+/// points are leaves.
 #[derive(Debug, Clone)]
 pub struct KdTree {
     points: Vec<Point3>,
     original: Vec<u32>,
     nodes: Vec<Node>,
+    /// The leaf holding each (reordered) point, where a hinted search starts.
+    leaf_of: Vec<u32>,
 }
 
 #[derive(Debug, Clone, Copy)]
 struct Node {
+    /// The box around the node's points.
     bounds: Bounds,
+    /// The region of space the node's split planes assign to it (unbounded at the root):
+    /// no point outside the node lies inside it.
+    cell: Bounds,
+    lo: u32,
+    hi: u32,
     axis: u8,
 }
 
@@ -95,15 +114,22 @@ const LEAF: usize = 12;
 
 impl KdTree {
     pub fn build(points: &[Point3]) -> Self {
-        let mut order: Vec<u32> = (0..points.len() as u32).collect();
+        // Partition (point, index) pairs in place: contiguous, so each level streams memory.
+        let mut items: Vec<(Point3, u32)> = points.iter().enumerate().map(|(i, p)| (*p, i as u32)).collect();
         let mut built = Vec::new();
-        partition(points, &mut order, 0, &mut built);
-        let empty = Node { bounds: Bounds::of(&[]), axis: 0 };
+        let everywhere = Bounds { min: [f32::NEG_INFINITY; 3], max: [f32::INFINITY; 3] };
+        partition(&mut items, 0, 0, everywhere, &mut built);
+        let empty = Node { bounds: Bounds::empty(), cell: Bounds::empty(), lo: 0, hi: 0, axis: 0 };
         let mut nodes = vec![empty; built.iter().map(|(k, _)| k + 1).max().unwrap_or(0)];
+        let mut leaf_of = vec![0u32; points.len()];
         for (k, node) in built {
+            if (node.hi - node.lo) as usize <= LEAF {
+                leaf_of[node.lo as usize..node.hi as usize].fill(k as u32);
+            }
             nodes[k] = node;
         }
-        Self { points: order.iter().map(|&i| points[i as usize]).collect(), original: order, nodes }
+        let (points, original) = items.into_iter().unzip();
+        Self { points, original, nodes, leaf_of }
     }
 
     pub fn len(&self) -> usize {
@@ -114,67 +140,111 @@ impl KdTree {
         self.points.is_empty()
     }
 
-    fn search(&self, node: usize, lo: usize, hi: usize, q: &Point3, best: &mut (f32, u32)) {
-        let Node { bounds, axis } = &self.nodes[node];
-        if bounds.squared_distance(q) > best.0 {
+    /// Top-down search of the subtree at `node`.
+    fn search(&self, node: usize, q: &Point3, best: &mut (f32, u32)) {
+        let n = &self.nodes[node];
+        if n.bounds.squared_distance(q) > best.0 {
             return;
         }
+        let (lo, hi) = (n.lo as usize, n.hi as usize);
         if hi - lo <= LEAF {
-            for j in lo..hi {
-                let d = squared_distance(q, &self.points[j]);
-                if d <= best.0 {
-                    *best = (d, j as u32);
-                }
-            }
+            self.scan(lo, hi, q, best);
             return;
         }
-        let mid = (lo + hi) / 2;
         // The near child first, so the far one is usually pruned by its box.
-        let split = self.points[mid][*axis as usize];
-        if q[*axis as usize] < split {
-            self.search(2 * node + 1, lo, mid, q, best);
-            self.search(2 * node + 2, mid, hi, q, best);
-        } else {
-            self.search(2 * node + 2, mid, hi, q, best);
-            self.search(2 * node + 1, lo, mid, q, best);
+        let split = self.points[(lo + hi) / 2][n.axis as usize];
+        let (near, far) = if q[n.axis as usize] < split { (2 * node + 1, 2 * node + 2) } else { (2 * node + 2, 2 * node + 1) };
+        self.search(near, q, best);
+        self.search(far, q, best);
+    }
+
+    #[inline]
+    fn scan(&self, lo: usize, hi: usize, q: &Point3, best: &mut (f32, u32)) {
+        for j in lo..hi {
+            let d = squared_distance(q, &self.points[j]);
+            if d <= best.0 {
+                *best = (d, j as u32);
+            }
+        }
+    }
+
+    /// Bottom-up search from the leaf of `best.1`: scan it, then the siblings of its
+    /// ancestors, until the ball of radius √best around `q` lies inside the current node's
+    /// cell — nothing outside it can then be closer.
+    fn search_from(&self, q: &Point3, best: &mut (f32, u32)) {
+        let mut node = self.leaf_of[best.1 as usize] as usize;
+        let n = &self.nodes[node];
+        self.scan(n.lo as usize, n.hi as usize, q, best);
+        while node != 0 {
+            if self.nodes[node].cell.holds_ball(q, best.0) {
+                return;
+            }
+            let sibling = if node % 2 == 1 { node + 1 } else { node - 1 };
+            self.search(sibling, q, best);
+            node = (node - 1) / 2;
         }
     }
 }
 
-/// Records the node covering `order` and splits it at its median along the axis of largest
-/// spread, recursively; large halves are built in parallel.
-fn partition(points: &[Point3], order: &mut [u32], node: usize, built: &mut Vec<(usize, Node)>) {
-    let bounds = Bounds::of_indexed(points, order);
+/// Records the node covering `items` (at offset `lo` of the whole array, inside `cell`) and
+/// splits it at its median along the axis of largest spread, recursively; large halves are
+/// built in parallel.
+fn partition(items: &mut [(Point3, u32)], node: usize, lo: usize, cell: Bounds, built: &mut Vec<(usize, Node)>) {
+    let bounds = items.iter().fold(Bounds::empty(), |b, (p, _)| b.including(p));
     let spread = |a: usize| bounds.max[a] - bounds.min[a];
     let axis = (0..3).max_by(|&a, &c| spread(a).total_cmp(&spread(c))).unwrap_or(0);
-    built.push((node, Node { bounds, axis: axis as u8 }));
-    if order.len() <= LEAF {
+    let hi = lo + items.len();
+    built.push((node, Node { bounds, cell, lo: lo as u32, hi: hi as u32, axis: axis as u8 }));
+    if items.len() <= LEAF {
         return;
     }
-    let mid = order.len() / 2;
-    order.select_nth_unstable_by(mid, |&i, &j| points[i as usize][axis].total_cmp(&points[j as usize][axis]));
-    let (left, right) = order.split_at_mut(mid);
+    let mid = items.len() / 2;
+    items.select_nth_unstable_by(mid, |a, b| a.0[axis].total_cmp(&b.0[axis]));
+    let split = items[mid].0[axis];
+    let (mut left_cell, mut right_cell) = (cell, cell);
+    left_cell.max[axis] = split;
+    right_cell.min[axis] = split;
+    let (left, right) = items.split_at_mut(mid);
     if left.len() > 50_000 {
         let mut right_built = Vec::new();
         rayon::join(
-            || partition(points, left, 2 * node + 1, built),
-            || partition(points, right, 2 * node + 2, &mut right_built),
+            || partition(left, 2 * node + 1, lo, left_cell, built),
+            || partition(right, 2 * node + 2, lo + mid, right_cell, &mut right_built),
         );
         built.extend(right_built);
     } else {
-        partition(points, left, 2 * node + 1, built);
-        partition(points, right, 2 * node + 2, built);
+        partition(left, 2 * node + 1, lo, left_cell, built);
+        partition(right, 2 * node + 2, lo + mid, right_cell, built);
     }
 }
 
 impl NeighbourIndex for KdTree {
     fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<u32> {
+        let mut hint = u32::MAX;
+        self.nearest_within_hinted(query, radius_sq, &mut hint)
+    }
+
+    /// Queries in image order land next to each other's nearest neighbours: when the
+    /// previous answer is within the radius, the search starts from its leaf and climbs
+    /// only as far as needed. Still exact: every other point lies in a subtree that is
+    /// searched or provably farther than a point already found.
+    fn nearest_within_hinted(&self, query: &Point3, radius_sq: f32, hint: &mut u32) -> Option<u32> {
         if self.points.is_empty() {
             return None;
         }
         let mut best = (radius_sq, u32::MAX);
-        self.search(0, 0, self.points.len(), query, &mut best);
-        (best.1 != u32::MAX).then(|| self.original[best.1 as usize])
+        match self.points.get(*hint as usize).map(|p| squared_distance(query, p)) {
+            Some(d) if d <= radius_sq => {
+                best = (d, *hint);
+                self.search_from(query, &mut best);
+            }
+            _ => self.search(0, query, &mut best),
+        }
+        if best.1 == u32::MAX {
+            return None;
+        }
+        *hint = best.1;
+        Some(self.original[best.1 as usize])
     }
 }
 
@@ -306,6 +376,15 @@ mod tests {
             let q = [rng.random_range(-0.1..4.1), rng.random_range(-0.1..3.1), rng.random_range(-0.1..0.3)];
             assert_eq!(tree.nearest_within(&q, 0.0004), brute.nearest_within(&q, 0.0004));
         }
+        // A walk of nearby queries, each hinted by the previous answer (the bottom-up path).
+        let (mut hint, mut q, mut hits) = (u32::MAX, [2.0f32, 1.5, 0.1], 0);
+        for _ in 0..3000 {
+            q = [q[0] + rng.random_range(-0.01..0.01), q[1] + rng.random_range(-0.01..0.01), rng.random::<f32>() * 0.2];
+            let got = tree.nearest_within_hinted(&q, 0.0004, &mut hint);
+            assert_eq!(got, brute.nearest_within(&q, 0.0004));
+            hits += got.is_some() as usize;
+        }
+        assert!(hits > 2000, "the walk should mostly find neighbours: {hits}");
         // Duplicated coordinates (a flat wall) must not break the median split.
         let wall: Vec<Point3> = (0..5000).map(|i| [(i % 100) as f32 * 0.01, 0.0, (i / 100) as f32 * 0.01]).collect();
         let tree = KdTree::build(&wall);

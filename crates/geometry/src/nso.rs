@@ -126,7 +126,10 @@ pub fn directed_overlap(
         .par_chunks(CHUNK)
         .enumerate()
         .map(|(c, chunk)| {
-            chunk.iter().enumerate().fold((0.0f64, 0u32), |(w, h), (k, p)| match y_index.nearest_within(p, radius_sq) {
+            let mut hint = u32::MAX;
+            chunk.iter().enumerate().fold((0.0f64, 0u32), |(w, h), (k, p)| match y_index
+                .nearest_within_hinted(p, radius_sq, &mut hint)
+            {
                 Some(j) => {
                     let weight = match params.weighting {
                         NormalWeighting::None => 1.0,

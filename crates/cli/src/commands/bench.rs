@@ -132,6 +132,10 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
             rayon::join(|| VoxelGrid::build(&a.points, params.radius), || VoxelGrid::build(&b.points, params.radius));
         pair_overlap(a, &ga, b, &gb, &params)
     });
+    let (full_build_ms, full_trees) = time_per(&full, |(a, b)| (KdTree::build(&a.points), KdTree::build(&b.points)));
+    let (full_query_ms, _) = time_per(&full.iter().zip(&full_trees).collect::<Vec<_>>(), |((a, b), (ta, tb))| {
+        pair_overlap(a, ta, b, tb, &params)
+    });
     let mean_points = full.iter().map(|(a, b)| (a.len() + b.len()) as f64 / 2.0).sum::<f64>() / full.len() as f64;
 
     let mut table = ui::table(["method", "points / image", "ms per pair", "vs distance matrix"]);
@@ -148,6 +152,10 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
     println!(
         "index build per frame at {} points: k-d tree {:.2} ms, voxel grid {:.2} ms; full cloud with normals {:.0} ms per frame",
         args.points, build_tree_ms / 2.0, grid_build_ms / 2.0, cloud_ms
+    );
+    println!(
+        "full resolution k-d tree: {:.1} ms per tree build (one thread per half above 100k points), {:.1} ms per pair for both queries",
+        full_build_ms / 2.0, full_query_ms
     );
     println!("results agree with brute force: k-d tree {}, voxel grid {}; full-res k-d tree vs grid {}",
         agree(&tree_res[..brute_res.len()], &brute_res), agree(&grid_res[..brute_res.len()], &brute_res),
