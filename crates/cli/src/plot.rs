@@ -9,8 +9,13 @@ use scenes::pairs::OverlapMatrix;
 
 /// Viridis, sampled at 5 stops; values in [0, 1].
 fn viridis(t: f32) -> [u8; 3] {
-    const STOPS: [[f32; 3]; 5] =
-        [[68.0, 1.0, 84.0], [59.0, 82.0, 139.0], [33.0, 145.0, 140.0], [94.0, 201.0, 98.0], [253.0, 231.0, 37.0]];
+    const STOPS: [[f32; 3]; 5] = [
+        [68.0, 1.0, 84.0],
+        [59.0, 82.0, 139.0],
+        [33.0, 145.0, 140.0],
+        [94.0, 201.0, 98.0],
+        [253.0, 231.0, 37.0],
+    ];
     let x = t.clamp(0.0, 1.0) * (STOPS.len() - 1) as f32;
     let i = (x as usize).min(STOPS.len() - 2);
     let f = x - i as f32;
@@ -51,7 +56,12 @@ pub fn histogram_svg(path: &Path, label: &str, counts: &[usize]) -> Result<()> {
             h - bottom - bh,
             bar_w - 2.0
         );
-        let _ = writeln!(svg, "<text x=\"{x:.1}\" y=\"{:.1}\">{:.1}</text>", h - bottom + 15.0, i as f64 / counts.len() as f64);
+        let _ = writeln!(
+            svg,
+            "<text x=\"{x:.1}\" y=\"{:.1}\">{:.1}</text>",
+            h - bottom + 15.0,
+            i as f64 / counts.len() as f64
+        );
     }
     let _ = writeln!(svg, "<text x=\"{:.1}\" y=\"{:.1}\">1.0</text>", w - 20.0 - 10.0, h - bottom + 15.0);
     let _ = writeln!(

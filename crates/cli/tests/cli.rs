@@ -13,8 +13,17 @@ fn stderr(out: &Output) -> String {
 
 fn synth(dir: &Path, frames: usize) {
     let out = boxoverlap(&[
-        "synth", "--out", dir.to_str().unwrap(), "--frames", &frames.to_string(), "--width", "64", "--height", "48",
-        "--supersampling", "1",
+        "synth",
+        "--out",
+        dir.to_str().unwrap(),
+        "--frames",
+        &frames.to_string(),
+        "--width",
+        "64",
+        "--height",
+        "48",
+        "--supersampling",
+        "1",
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
 }
@@ -25,7 +34,8 @@ fn synth_then_overlap_writes_consistent_outputs() {
     let scene = tmp.path().join("scene");
     synth(&scene, 60);
     let gt = tmp.path().join("gt");
-    let out = boxoverlap(&["overlap", scene.to_str().unwrap(), "--pairs", "8", "--out", gt.to_str().unwrap()]);
+    let out =
+        boxoverlap(&["overlap", scene.to_str().unwrap(), "--pairs", "8", "--out", gt.to_str().unwrap()]);
     assert!(out.status.success(), "{}", stderr(&out));
     let csv = scenes::pairs::read_pair_csv(&gt.join("pairs.csv")).unwrap();
     let list = scenes::pairs::read_pair_list(&gt.join("pairs.txt")).unwrap();
@@ -46,7 +56,8 @@ fn synth_then_overlap_writes_consistent_outputs() {
     assert!(!gt.join("overlap.partial.jsonl").exists(), "the checkpoint is removed when done");
 
     // A second run starts afresh (the log is gone) and gives the same numbers.
-    let again = boxoverlap(&["overlap", scene.to_str().unwrap(), "--pairs", "8", "--out", gt.to_str().unwrap()]);
+    let again =
+        boxoverlap(&["overlap", scene.to_str().unwrap(), "--pairs", "8", "--out", gt.to_str().unwrap()]);
     assert!(again.status.success());
     assert_eq!(scenes::pairs::read_pair_csv(&gt.join("pairs.csv")).unwrap(), csv, "deterministic");
 }

@@ -178,9 +178,12 @@ mod tests {
             }
         }
         let depth = DepthMap::new(40, 30, values).unwrap();
-        let cloud =
-            SurfaceCloud::from_depth(&depth, &cam, &CloudOptions { sampling: PointSampling::All, normals: true })
-                .unwrap();
+        let cloud = SurfaceCloud::from_depth(
+            &depth,
+            &cam,
+            &CloudOptions { sampling: PointSampling::All, normals: true },
+        )
+        .unwrap();
         assert_eq!(cloud.len(), 1200);
         for normal in &cloud.normals {
             let got = Vector3::new(normal[0] as f64, normal[1] as f64, normal[2] as f64);
@@ -197,9 +200,12 @@ mod tests {
         values[1] = 1.0;
         values[2] = 1.0; // a row of three on one depth: collinear
         let depth = DepthMap::new(5, 5, values).unwrap();
-        let cloud =
-            SurfaceCloud::from_depth(&depth, &cam, &CloudOptions { sampling: PointSampling::All, normals: true })
-                .unwrap();
+        let cloud = SurfaceCloud::from_depth(
+            &depth,
+            &cam,
+            &CloudOptions { sampling: PointSampling::All, normals: true },
+        )
+        .unwrap();
         assert_eq!(cloud.valid_pixels, 4);
         assert!(cloud.normals.iter().all(|n| n[0].is_nan()));
 

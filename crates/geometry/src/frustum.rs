@@ -206,7 +206,8 @@ mod tests {
     use crate::{Intrinsics, Pose};
 
     fn frustum(yaw_deg: f64, t: [f64; 3], near: f64) -> Frustum {
-        let rotation = nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), yaw_deg.to_radians()).into_inner();
+        let rotation =
+            nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), yaw_deg.to_radians()).into_inner();
         let camera = Camera {
             intrinsics: Intrinsics::new(300.0, 300.0, 320.0, 240.0).unwrap(),
             width: 640,

@@ -62,7 +62,10 @@ impl Bounds {
 
     #[inline]
     fn including(self, p: &Point3) -> Self {
-        Self { min: std::array::from_fn(|k| self.min[k].min(p[k])), max: std::array::from_fn(|k| self.max[k].max(p[k])) }
+        Self {
+            min: std::array::from_fn(|k| self.min[k].min(p[k])),
+            max: std::array::from_fn(|k| self.max[k].max(p[k])),
+        }
     }
 
     /// Whether the ball of squared radius `r2` around `q` lies inside the box.
@@ -153,7 +156,11 @@ impl KdTree {
         }
         // The near child first, so the far one is usually pruned by its box.
         let split = self.points[(lo + hi) / 2][n.axis as usize];
-        let (near, far) = if q[n.axis as usize] < split { (2 * node + 1, 2 * node + 2) } else { (2 * node + 2, 2 * node + 1) };
+        let (near, far) = if q[n.axis as usize] < split {
+            (2 * node + 1, 2 * node + 2)
+        } else {
+            (2 * node + 2, 2 * node + 1)
+        };
         self.search(near, q, best);
         self.search(far, q, best);
     }
@@ -189,7 +196,13 @@ impl KdTree {
 /// Records the node covering `items` (at offset `lo` of the whole array, inside `cell`) and
 /// splits it at its median along the axis of largest spread, recursively; large halves are
 /// built in parallel.
-fn partition(items: &mut [(Point3, u32)], node: usize, lo: usize, cell: Bounds, built: &mut Vec<(usize, Node)>) {
+fn partition(
+    items: &mut [(Point3, u32)],
+    node: usize,
+    lo: usize,
+    cell: Bounds,
+    built: &mut Vec<(usize, Node)>,
+) {
     let bounds = items.iter().fold(Bounds::empty(), |b, (p, _)| b.including(p));
     let spread = |a: usize| bounds.max[a] - bounds.min[a];
     let axis = (0..3).max_by(|&a, &c| spread(a).total_cmp(&spread(c))).unwrap_or(0);
@@ -345,7 +358,11 @@ mod tests {
     fn kd_tree_and_voxel_grid_agree_with_brute_force() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let mut cloud = |n: usize| -> Vec<Point3> {
-            (0..n).map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(0.0..0.5)]).collect()
+            (0..n)
+                .map(|_| {
+                    [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(0.0..0.5)]
+                })
+                .collect()
         };
         let points = cloud(3000);
         let queries = cloud(2000);
@@ -368,8 +385,9 @@ mod tests {
     fn large_trees_built_in_parallel_agree_with_brute_force() {
         // Above 100,000 points the halves are partitioned on separate threads.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        let points: Vec<Point3> =
-            (0..150_000).map(|_| [rng.random_range(0.0..4.0), rng.random_range(0.0..3.0), rng.random::<f32>() * 0.2]).collect();
+        let points: Vec<Point3> = (0..150_000)
+            .map(|_| [rng.random_range(0.0..4.0), rng.random_range(0.0..3.0), rng.random::<f32>() * 0.2])
+            .collect();
         let tree = KdTree::build(&points);
         let brute = BruteForce { points: &points };
         for _ in 0..300 {
@@ -379,14 +397,19 @@ mod tests {
         // A walk of nearby queries, each hinted by the previous answer (the bottom-up path).
         let (mut hint, mut q, mut hits) = (u32::MAX, [2.0f32, 1.5, 0.1], 0);
         for _ in 0..3000 {
-            q = [q[0] + rng.random_range(-0.01..0.01), q[1] + rng.random_range(-0.01..0.01), rng.random::<f32>() * 0.2];
+            q = [
+                q[0] + rng.random_range(-0.01..0.01),
+                q[1] + rng.random_range(-0.01..0.01),
+                rng.random::<f32>() * 0.2,
+            ];
             let got = tree.nearest_within_hinted(&q, 0.0004, &mut hint);
             assert_eq!(got, brute.nearest_within(&q, 0.0004));
             hits += got.is_some() as usize;
         }
         assert!(hits > 2000, "the walk should mostly find neighbours: {hits}");
         // Duplicated coordinates (a flat wall) must not break the median split.
-        let wall: Vec<Point3> = (0..5000).map(|i| [(i % 100) as f32 * 0.01, 0.0, (i / 100) as f32 * 0.01]).collect();
+        let wall: Vec<Point3> =
+            (0..5000).map(|i| [(i % 100) as f32 * 0.01, 0.0, (i / 100) as f32 * 0.01]).collect();
         let tree = KdTree::build(&wall);
         for (i, p) in wall.iter().enumerate().step_by(37) {
             assert_eq!(tree.nearest_within(p, 1e-8), Some(i as u32));

@@ -35,11 +35,19 @@ impl NormalWeighting {
             Self::None => 1.0,
             Self::Cos01 => {
                 let c = cos();
-                if c.is_finite() { 0.5 * (c.clamp(-1.0, 1.0) + 1.0) } else { 0.0 }
+                if c.is_finite() {
+                    0.5 * (c.clamp(-1.0, 1.0) + 1.0)
+                } else {
+                    0.0
+                }
             }
             Self::Cos => {
                 let c = cos();
-                if c.is_finite() { c.clamp(0.0, 1.0) } else { 0.0 }
+                if c.is_finite() {
+                    c.clamp(0.0, 1.0)
+                } else {
+                    0.0
+                }
             }
         }
     }
@@ -63,7 +71,10 @@ impl Default for NsoParams {
 impl NsoParams {
     pub fn validate(&self) -> Result<()> {
         if !(self.radius.is_finite() && self.radius > 0.0) {
-            return Err(GeometryError::InvalidParameter(format!("NSO radius must be positive, got {}", self.radius)));
+            return Err(GeometryError::InvalidParameter(format!(
+                "NSO radius must be positive, got {}",
+                self.radius
+            )));
         }
         Ok(())
     }
@@ -83,7 +94,11 @@ pub struct DirectedOverlap {
 impl DirectedOverlap {
     /// NSO(x→y) in [0, 1]; 0 for an empty cloud.
     pub fn nso(&self) -> f64 {
-        if self.points == 0 { 0.0 } else { self.weighted / self.points as f64 }
+        if self.points == 0 {
+            0.0
+        } else {
+            self.weighted / self.points as f64
+        }
     }
 }
 
@@ -127,17 +142,17 @@ pub fn directed_overlap(
         .enumerate()
         .map(|(c, chunk)| {
             let mut hint = u32::MAX;
-            chunk.iter().enumerate().fold((0.0f64, 0u32), |(w, h), (k, p)| match y_index
-                .nearest_within_hinted(p, radius_sq, &mut hint)
-            {
-                Some(j) => {
-                    let weight = match params.weighting {
-                        NormalWeighting::None => 1.0,
-                        kind => kind.weight(&x.normals[c * CHUNK + k], &y.normals[j as usize]),
-                    };
-                    (w + weight, h + 1)
+            chunk.iter().enumerate().fold((0.0f64, 0u32), |(w, h), (k, p)| {
+                match y_index.nearest_within_hinted(p, radius_sq, &mut hint) {
+                    Some(j) => {
+                        let weight = match params.weighting {
+                            NormalWeighting::None => 1.0,
+                            kind => kind.weight(&x.normals[c * CHUNK + k], &y.normals[j as usize]),
+                        };
+                        (w + weight, h + 1)
+                    }
+                    None => (w, h),
                 }
-                None => (w, h),
             })
         })
         .collect();
@@ -176,7 +191,11 @@ mod tests {
             let dists: Vec<f32> = y
                 .points
                 .iter()
-                .map(|q| (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]))
+                .map(|q| {
+                    (p[0] - q[0]) * (p[0] - q[0])
+                        + (p[1] - q[1]) * (p[1] - q[1])
+                        + (p[2] - q[2]) * (p[2] - q[2])
+                })
                 .collect();
             let (j, d) = dists.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1)).unwrap();
             if *d <= r2 {
@@ -195,14 +214,18 @@ mod tests {
     }
 
     fn random_cloud(rng: &mut impl Rng, n: usize, offset: f32) -> SurfaceCloud {
-        let points: Vec<Point3> =
-            (0..n).map(|_| [rng.random_range(0.0..1.0) + offset, rng.random_range(0.0..1.0), rng.random_range(0.0..0.1)]).collect();
+        let points: Vec<Point3> = (0..n)
+            .map(|_| {
+                [rng.random_range(0.0..1.0) + offset, rng.random_range(0.0..1.0), rng.random_range(0.0..0.1)]
+            })
+            .collect();
         let normals = (0..n)
             .map(|i| {
                 if i % 17 == 0 {
                     return [f32::NAN; 3];
                 }
-                let v: [f32; 3] = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+                let v: [f32; 3] =
+                    [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
                 let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
                 [v[0] / norm, v[1] / norm, v[2] / norm]
             })
@@ -220,7 +243,8 @@ mod tests {
             let want = distance_matrix_nso(&x, &y, &params);
             let brute = directed_overlap(&x, &y, &BruteForce { points: &y.points }, &params).unwrap();
             let tree = directed_overlap(&x, &y, &KdTree::build(&y.points), &params).unwrap();
-            let grid = directed_overlap(&x, &y, &VoxelGrid::build(&y.points, params.radius), &params).unwrap();
+            let grid =
+                directed_overlap(&x, &y, &VoxelGrid::build(&y.points, params.radius), &params).unwrap();
             assert_eq!(tree, brute, "{weighting:?}");
             assert_eq!(grid.hits, brute.hits);
             assert!((grid.weighted - brute.weighted).abs() < 1e-9);

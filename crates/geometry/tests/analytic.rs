@@ -2,8 +2,8 @@
 //! double the focal length, sees a quarter of the surface.
 
 use geometry::{
-    pair_overlap, Camera, CloudOptions, DepthMap, Intrinsics, KdTree, NormalWeighting, NsoParams, PairOverlap,
-    PointSampling, Pose, SurfaceCloud,
+    pair_overlap, Camera, CloudOptions, DepthMap, Intrinsics, KdTree, NormalWeighting, NsoParams,
+    PairOverlap, PointSampling, Pose, SurfaceCloud,
 };
 use nalgebra::{Matrix3, Vector3};
 

@@ -37,7 +37,11 @@ pub fn write_png16(path: &Path, depth: &DepthMap, metres_per_unit: f32) -> Resul
         .iter()
         .map(|&d| {
             let v = (d / metres_per_unit).round();
-            if d.is_finite() && d > 0.0 && v >= 1.0 && v < u16::MAX as f32 { v as u16 } else { 0 }
+            if d.is_finite() && d > 0.0 && v >= 1.0 && v < u16::MAX as f32 {
+                v as u16
+            } else {
+                0
+            }
         })
         .collect();
     let img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(depth.width(), depth.height(), raw)

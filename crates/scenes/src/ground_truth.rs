@@ -71,10 +71,10 @@ impl FrameSurface {
             all => all,
         };
         let options = CloudOptions { sampling, normals: config.nso.weighting.needs_normals() };
-        let cloud =
-            SurfaceCloud::from_depth(&depth, &frame.camera, &options).map_err(|e| ScenesError::geometry(path, e))?;
-        let frustum =
-            Frustum::new(frame.camera, 0.0, config.frustum_far).map_err(|e| ScenesError::geometry(path, e))?;
+        let cloud = SurfaceCloud::from_depth(&depth, &frame.camera, &options)
+            .map_err(|e| ScenesError::geometry(path, e))?;
+        let frustum = Frustum::new(frame.camera, 0.0, config.frustum_far)
+            .map_err(|e| ScenesError::geometry(path, e))?;
         Ok(Self { tree: KdTree::build(&cloud.points), cloud, frustum })
     }
 }
@@ -157,7 +157,8 @@ fn sample_pairs(
             Ok(picked)
         })
         .collect::<Result<_>>()?;
-    let mut pairs: Vec<(usize, usize)> = chosen.into_iter().flatten().collect::<HashSet<_>>().into_iter().collect();
+    let mut pairs: Vec<(usize, usize)> =
+        chosen.into_iter().flatten().collect::<HashSet<_>>().into_iter().collect();
     pairs.sort_unstable();
     Ok(pairs)
 }
@@ -228,14 +229,17 @@ impl Checkpoint {
             }
             Ok(())
         })?;
-        let file = std::fs::OpenOptions::new().append(true).open(path).map_err(|e| ScenesError::io(path, e))?;
+        let file =
+            std::fs::OpenOptions::new().append(true).open(path).map_err(|e| ScenesError::io(path, e))?;
         Ok((Self { file, path: path.to_owned() }, done))
     }
 
     pub fn append(&mut self, records: &[PairRecord]) -> Result<()> {
         let mut buf = String::new();
         for r in records {
-            buf.push_str(&serde_json::to_string(r).map_err(|e| ScenesError::invalid(&self.path, e.to_string()))?);
+            buf.push_str(
+                &serde_json::to_string(r).map_err(|e| ScenesError::invalid(&self.path, e.to_string()))?,
+            );
             buf.push('\n');
         }
         self.file.write_all(buf.as_bytes()).map_err(|e| ScenesError::io(&self.path, e))?;

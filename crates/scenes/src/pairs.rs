@@ -70,10 +70,15 @@ pub fn read_pair_list(path: &Path) -> Result<Vec<DirectedPair>> {
         }
         let fields: Vec<&str> = line.split_whitespace().collect();
         let [a, b, nso] = fields[..] else {
-            return Err(ScenesError::parse(path, n + 1, format!("expected `name_a name_b nso`, found {} fields", fields.len())));
+            return Err(ScenesError::parse(
+                path,
+                n + 1,
+                format!("expected `name_a name_b nso`, found {} fields", fields.len()),
+            ));
         };
-        let nso: f32 =
-            nso.parse().map_err(|_| ScenesError::parse(path, n + 1, format!("overlap {nso:?} is not a number")))?;
+        let nso: f32 = nso
+            .parse()
+            .map_err(|_| ScenesError::parse(path, n + 1, format!("overlap {nso:?} is not a number")))?;
         if !(0.0..=1.0).contains(&nso) {
             return Err(ScenesError::parse(path, n + 1, format!("overlap {nso} is outside [0, 1]")));
         }
@@ -162,8 +167,9 @@ impl OverlapMatrix {
             return Err(bad("not an NPY 1.0 file"));
         }
         let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
-        let header = std::str::from_utf8(bytes.get(10..10 + header_len).ok_or_else(|| bad("truncated header"))?)
-            .map_err(|_| bad("header is not text"))?;
+        let header =
+            std::str::from_utf8(bytes.get(10..10 + header_len).ok_or_else(|| bad("truncated header"))?)
+                .map_err(|_| bad("header is not text"))?;
         if !header.contains("'<f4'") || header.contains("'fortran_order': True") {
             return Err(bad("expected a C-ordered little-endian float32 matrix"));
         }

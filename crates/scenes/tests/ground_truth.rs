@@ -1,6 +1,8 @@
 //! The overlap job: pair selection, checkpoints and resume, on a small synthetic scene.
 
-use scenes::ground_truth::{build_surfaces, compute_pairs, select_pairs, Checkpoint, OverlapConfig, PairSelection};
+use scenes::ground_truth::{
+    build_surfaces, compute_pairs, select_pairs, Checkpoint, OverlapConfig, PairSelection,
+};
 use scenes::readers::read_frame_folder;
 use scenes::synth::{write_scene, SynthConfig, SyntheticScene};
 use scenes::Scene;
@@ -66,7 +68,10 @@ fn sampled_pairs_spread_over_overlap_ranges() {
     let scene = small_scene(&dir.path().join("scene"), 100);
     let frames: Vec<_> = scene.frames.iter().collect();
     let names: Vec<&str> = frames.iter().map(|f| f.name.as_str()).collect();
-    let config = OverlapConfig { selection: PairSelection::Sampled { per_image: 12, seed: 3 }, ..OverlapConfig::default() };
+    let config = OverlapConfig {
+        selection: PairSelection::Sampled { per_image: 12, seed: 3 },
+        ..OverlapConfig::default()
+    };
     let surfaces = build_surfaces(&frames, &config, &|| {}).unwrap();
     let pairs = select_pairs(&surfaces, &config).unwrap();
     assert_eq!(pairs, select_pairs(&surfaces, &config).unwrap(), "deterministic");
@@ -74,8 +79,14 @@ fn sampled_pairs_spread_over_overlap_ranges() {
     let (mut ck, done) = Checkpoint::open(&dir.path().join("ck.jsonl"), &config).unwrap();
     let records = compute_pairs(&names, &surfaces, &pairs, &config.nso, &mut ck, done, 500, &|_| {}).unwrap();
     let sym: Vec<f64> = records.iter().map(|r| 0.5 * (r.nso_ab + r.nso_ba)).collect();
-    let share = |lo: f64, hi: f64| sym.iter().filter(|v| **v >= lo && **v < hi).count() as f64 / sym.len() as f64;
+    let share =
+        |lo: f64, hi: f64| sym.iter().filter(|v| **v >= lo && **v < hi).count() as f64 / sym.len() as f64;
     // All pairs of this scene are ~75% zeros; the sample must not be.
     assert!(share(0.0, 0.02) < 0.4, "zeros {:.2}", share(0.0, 0.02));
-    assert!(share(0.2, 0.6) > 0.15 && share(0.6, 1.01) > 0.1, "{:.2} {:.2}", share(0.2, 0.6), share(0.6, 1.01));
+    assert!(
+        share(0.2, 0.6) > 0.15 && share(0.6, 1.01) > 0.1,
+        "{:.2} {:.2}",
+        share(0.2, 0.6),
+        share(0.6, 1.01)
+    );
 }

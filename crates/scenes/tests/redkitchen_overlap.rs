@@ -96,6 +96,9 @@ fn poses_are_camera_to_world() {
         let right = reprojection_agreement(a, b, &pb.inverse().compose(&pa));
         // The other reading of the files: the matrices as world→camera.
         let wrong = reprojection_agreement(a, b, &pb.compose(&pa.inverse()));
-        assert!(right > 0.7 && right > wrong + 0.3, "frames {i}→{j}: camera→world {right:.2}, world→camera {wrong:.2}");
+        assert!(
+            right > 0.7 && right > wrong + 0.3,
+            "frames {i}→{j}: camera→world {right:.2}, world→camera {wrong:.2}"
+        );
     }
 }

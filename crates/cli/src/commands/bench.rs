@@ -5,8 +5,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use geometry::{
-    pair_overlap, BruteForce, CloudOptions, KdTree, NsoParams, PairOverlap, PointSampling,
-    SurfaceCloud, VoxelGrid,
+    pair_overlap, BruteForce, CloudOptions, KdTree, NsoParams, PairOverlap, PointSampling, SurfaceCloud,
+    VoxelGrid,
 };
 
 use crate::data::{open_scene, SceneFormat};
@@ -82,20 +82,30 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         })
         .collect::<Result<_>>()?;
     let threads = rayon::current_num_threads();
-    println!("{} pairs of {} ({}×{}), {} threads, radius {} m, cos01", pair_idx.len(), path.display(),
-        scene.frames[0].camera.width, scene.frames[0].camera.height, threads, params.radius);
+    println!(
+        "{} pairs of {} ({}×{}), {} threads, radius {} m, cos01",
+        pair_idx.len(),
+        path.display(),
+        scene.frames[0].camera.width,
+        scene.frames[0].camera.height,
+        threads,
+        params.radius
+    );
 
     // 1. Sampled clouds, indexes built once per frame (as the overlap job does).
-    let (build_tree_ms, trees) = time_per(&sampled, |(a, b)| (KdTree::build(&a.points), KdTree::build(&b.points)));
-    let (tree_ms, tree_res) = time_per(&sampled.iter().zip(&trees).collect::<Vec<_>>(), |((a, b), (ta, tb))| {
-        pair_overlap(a, ta, b, tb, &params)
-    });
+    let (build_tree_ms, trees) =
+        time_per(&sampled, |(a, b)| (KdTree::build(&a.points), KdTree::build(&b.points)));
+    let (tree_ms, tree_res) =
+        time_per(&sampled.iter().zip(&trees).collect::<Vec<_>>(), |((a, b), (ta, tb))| {
+            pair_overlap(a, ta, b, tb, &params)
+        });
     let (grid_build_ms, grids) = time_per(&sampled, |(a, b)| {
         (VoxelGrid::build(&a.points, params.radius), VoxelGrid::build(&b.points, params.radius))
     });
-    let (grid_ms, grid_res) = time_per(&sampled.iter().zip(&grids).collect::<Vec<_>>(), |((a, b), (ga, gb))| {
-        pair_overlap(a, ga, b, gb, &params)
-    });
+    let (grid_ms, grid_res) =
+        time_per(&sampled.iter().zip(&grids).collect::<Vec<_>>(), |((a, b), (ga, gb))| {
+            pair_overlap(a, ga, b, gb, &params)
+        });
     let brute_set = &sampled[..args.brute_pairs.min(sampled.len()).max(1)];
     // The released generator's method: every distance of the |x|×|y| matrix, nearest per row.
     let (brute_ms, brute_res) = time_per(brute_set, |(a, b)| {
@@ -128,15 +138,20 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         pair_overlap(a, &ta, b, &tb, &params)
     });
     let (full_grid_ms, full_grid_res) = time_per(&full, |(a, b)| {
-        let (ga, gb) =
-            rayon::join(|| VoxelGrid::build(&a.points, params.radius), || VoxelGrid::build(&b.points, params.radius));
+        let (ga, gb) = rayon::join(
+            || VoxelGrid::build(&a.points, params.radius),
+            || VoxelGrid::build(&b.points, params.radius),
+        );
         pair_overlap(a, &ga, b, &gb, &params)
     });
-    let (full_build_ms, full_trees) = time_per(&full, |(a, b)| (KdTree::build(&a.points), KdTree::build(&b.points)));
-    let (full_query_ms, _) = time_per(&full.iter().zip(&full_trees).collect::<Vec<_>>(), |((a, b), (ta, tb))| {
-        pair_overlap(a, ta, b, tb, &params)
-    });
-    let mean_points = full.iter().map(|(a, b)| (a.len() + b.len()) as f64 / 2.0).sum::<f64>() / full.len() as f64;
+    let (full_build_ms, full_trees) =
+        time_per(&full, |(a, b)| (KdTree::build(&a.points), KdTree::build(&b.points)));
+    let (full_query_ms, _) =
+        time_per(&full.iter().zip(&full_trees).collect::<Vec<_>>(), |((a, b), (ta, tb))| {
+            pair_overlap(a, ta, b, tb, &params)
+        });
+    let mean_points =
+        full.iter().map(|(a, b)| (a.len() + b.len()) as f64 / 2.0).sum::<f64>() / full.len() as f64;
 
     let mut table = ui::table(["method", "points / image", "ms per pair", "vs distance matrix"]);
     let row = |table: &mut comfy_table::Table, name: &str, pts: String, ms: f64| {
@@ -157,12 +172,20 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         "full resolution k-d tree: {:.1} ms per tree build (one thread per half above 100k points), {:.1} ms per pair for both queries",
         full_build_ms / 2.0, full_query_ms
     );
-    println!("results agree with brute force: k-d tree {}, voxel grid {}; full-res k-d tree vs grid {}",
-        agree(&tree_res[..brute_res.len()], &brute_res), agree(&grid_res[..brute_res.len()], &brute_res),
-        agree(&full_tree_res, &full_grid_res));
-    println!("reference (quoted in issue 2, same machine): NumPy distance matrix 4.2 s per pair at 5,000 points; \
-              SciPy cKDTree 380 ms per full-resolution pair with 2 workers");
+    println!(
+        "results agree with brute force: k-d tree {}, voxel grid {}; full-res k-d tree vs grid {}",
+        agree(&tree_res[..brute_res.len()], &brute_res),
+        agree(&grid_res[..brute_res.len()], &brute_res),
+        agree(&full_tree_res, &full_grid_res)
+    );
+    println!(
+        "reference (quoted in issue 2, same machine): NumPy distance matrix 4.2 s per pair at 5,000 points; \
+              SciPy cKDTree 380 ms per full-resolution pair with 2 workers"
+    );
     let all_pairs = 359_400.0 / 2.0 * tree_ms / 1e3;
-    println!("projected: all 359,400 directed redkitchen train pairs at {} points ≈ {:.0} s of pair time", args.points, all_pairs);
+    println!(
+        "projected: all 359,400 directed redkitchen train pairs at {} points ≈ {:.0} s of pair time",
+        args.points, all_pairs
+    );
     Ok(())
 }

@@ -83,7 +83,9 @@ impl std::str::FromStr for PairsArg {
         match s {
             "all" => Ok(Self::All),
             n => match n.parse::<usize>() {
-                Ok(0) | Err(_) => Err(format!("expected `all` or a positive number of pairs per image, got {n:?}")),
+                Ok(0) | Err(_) => {
+                    Err(format!("expected `all` or a positive number of pairs per image, got {n:?}"))
+                }
                 Ok(k) => Ok(Self::PerImage(k)),
             },
         }
@@ -192,7 +194,16 @@ pub fn run(args: &Args) -> Result<Summary> {
     bar.finish_and_clear();
     let seconds_pairs = started_pairs.elapsed().as_secs_f64();
 
-    let summary = summarise(&scene_path, args, config, frames.len(), &records, resumed_pairs, seconds_surfaces, seconds_pairs);
+    let summary = summarise(
+        &scene_path,
+        args,
+        config,
+        frames.len(),
+        &records,
+        resumed_pairs,
+        seconds_surfaces,
+        seconds_pairs,
+    );
     write_outputs(&args.out, &names, &records, &summary)?;
     checkpoint.finish()?;
     print_summary(&summary, &args.out);
@@ -228,7 +239,8 @@ fn summarise(
         seconds_pairs,
         mean_nso: directed.iter().sum::<f64>() / n,
         share_zero: directed.iter().filter(|v| **v == 0.0).count() as f64 / n,
-        mean_asymmetry: records.iter().map(|r| (r.nso_ab - r.nso_ba).abs()).sum::<f64>() / records.len().max(1) as f64,
+        mean_asymmetry: records.iter().map(|r| (r.nso_ab - r.nso_ba).abs()).sum::<f64>()
+            / records.len().max(1) as f64,
         histogram,
     }
 }
@@ -238,7 +250,8 @@ fn write_outputs(out: &Path, names: &[&str], records: &[PairRecord], summary: &S
     write_pair_list(&out.join("pairs.txt"), &directed)?;
     write_pair_csv(&out.join("pairs.csv"), records)?;
     let mut matrix = OverlapMatrix::new(names.iter().map(|s| s.to_string()).collect());
-    let index: std::collections::HashMap<&str, usize> = names.iter().enumerate().map(|(i, n)| (*n, i)).collect();
+    let index: std::collections::HashMap<&str, usize> =
+        names.iter().enumerate().map(|(i, n)| (*n, i)).collect();
     for r in records {
         let (i, j) = (index[r.name_a.as_str()], index[r.name_b.as_str()]);
         matrix.set(i, j, r.nso_ab as f32);
@@ -259,7 +272,11 @@ fn print_summary(s: &Summary, out: &Path) {
     let mut table = ui::table(["NSO range", "directed pairs", "share"]);
     for (i, count) in s.histogram.iter().enumerate() {
         let share = *count as f64 / s.directed.max(1) as f64;
-        table.add_row([format!("{:.1}–{:.1}", i as f64 / 10.0, (i + 1) as f64 / 10.0), count.to_string(), format!("{:.1}%", 100.0 * share)]);
+        table.add_row([
+            format!("{:.1}–{:.1}", i as f64 / 10.0, (i + 1) as f64 / 10.0),
+            count.to_string(),
+            format!("{:.1}%", 100.0 * share),
+        ]);
     }
     println!("{table}");
     println!(
