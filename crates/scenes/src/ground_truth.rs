@@ -7,7 +7,7 @@ use std::io::{BufRead, Write};
 use std::path::Path;
 
 use geometry::{
-    directed_overlap, frustum_overlap, pair_overlap, CloudOptions, Frustum, KdTree, NsoParams, PointSampling,
+    directed_overlap, frustum_overlap, CloudOptions, Frustum, KdTree, NsoParams, PairOverlap, PointSampling,
     SurfaceCloud,
 };
 use rand::seq::SliceRandom;
@@ -23,7 +23,15 @@ use crate::pairs::PairRecord;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OverlapConfig {
     pub nso: NsoParams,
+    /// The points of each frame whose overlap is measured (the source of NSO(x→y)).
     pub sampling: PointSampling,
+    /// The points of each frame searched for neighbours (the target); `None`: the same
+    /// points as `sampling`, as the paper and the released generator did. A sampled target
+    /// misses some true neighbours, so NSO reads low (by 0.02 on average on redkitchen at
+    /// 5,000 points); a full target makes sampled NSO an unbiased estimate of the
+    /// full-resolution value (within 0.002 there).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_sampling: Option<PointSampling>,
     /// Frustums are truncated at this depth for the frustum-overlap baseline.
     pub frustum_far: f64,
     pub selection: PairSelection,
@@ -34,6 +42,7 @@ impl Default for OverlapConfig {
         Self {
             nso: NsoParams::default(),
             sampling: PointSampling::Random { count: 5000, seed: 0 },
+            target_sampling: None,
             frustum_far: 4.0,
             selection: PairSelection::All,
         }
@@ -54,28 +63,46 @@ pub enum PairSelection {
 /// One frame ready for overlap queries.
 #[derive(Debug)]
 pub struct FrameSurface {
-    pub cloud: SurfaceCloud,
+    /// The points whose overlap with other frames is measured.
+    pub source: SurfaceCloud,
+    /// The points other frames' points look for; `None` when they are `source`.
+    target: Option<SurfaceCloud>,
+    /// Indexes the target points.
     pub tree: KdTree,
     pub frustum: Frustum,
 }
 
 impl FrameSurface {
-    /// Loads the frame's depth and builds its cloud (seeded per frame name), tree and frustum.
+    /// Loads the frame's depth and builds its clouds (seeded per frame name), tree and
+    /// frustum.
     pub fn build(frame: &Frame, config: &OverlapConfig) -> Result<Self> {
         let depth = frame.load_depth()?;
         let path = frame.depth.path();
-        let sampling = match config.sampling {
-            PointSampling::Random { count, seed } => {
-                PointSampling::Random { count, seed: seed ^ name_hash(&frame.name) }
-            }
-            all => all,
+        let cloud = |sampling: PointSampling, salt: u64| {
+            let sampling = match sampling {
+                PointSampling::Random { count, seed } => {
+                    PointSampling::Random { count, seed: seed ^ name_hash(&frame.name) ^ salt }
+                }
+                all => all,
+            };
+            let options = CloudOptions { sampling, normals: config.nso.weighting.needs_normals() };
+            SurfaceCloud::from_depth(&depth, &frame.camera, &options)
+                .map_err(|e| ScenesError::geometry(path, e))
         };
-        let options = CloudOptions { sampling, normals: config.nso.weighting.needs_normals() };
-        let cloud = SurfaceCloud::from_depth(&depth, &frame.camera, &options)
-            .map_err(|e| ScenesError::geometry(path, e))?;
+        let source = cloud(config.sampling, 0)?;
+        let target = match config.target_sampling {
+            Some(t) if t != config.sampling => Some(cloud(t, 0x7a67_e7)?),
+            _ => None,
+        };
         let frustum = Frustum::new(frame.camera, 0.0, config.frustum_far)
             .map_err(|e| ScenesError::geometry(path, e))?;
-        Ok(Self { tree: KdTree::build(&cloud.points), cloud, frustum })
+        let tree = KdTree::build(&target.as_ref().unwrap_or(&source).points);
+        Ok(Self { source, target, tree, frustum })
+    }
+
+    /// The points searched for neighbours (indexed by `tree`).
+    pub fn target(&self) -> &SurfaceCloud {
+        self.target.as_ref().unwrap_or(&self.source)
     }
 }
 
@@ -124,9 +151,9 @@ fn sample_pairs(
     let coarse: Vec<SurfaceCloud> = surfaces
         .iter()
         .map(|s| SurfaceCloud {
-            points: s.cloud.points.iter().step_by(COARSE_STRIDE).copied().collect(),
-            normals: s.cloud.normals.iter().step_by(COARSE_STRIDE).copied().collect(),
-            valid_pixels: s.cloud.valid_pixels,
+            points: s.source.points.iter().step_by(COARSE_STRIDE).copied().collect(),
+            normals: s.source.normals.iter().step_by(COARSE_STRIDE).copied().collect(),
+            valid_pixels: s.source.valid_pixels,
         })
         .collect();
     let chosen: Vec<Vec<(usize, usize)>> = (0..n)
@@ -134,9 +161,9 @@ fn sample_pairs(
         .map(|i| -> Result<Vec<(usize, usize)>> {
             let mut strata: Vec<Vec<usize>> = vec![Vec::new(); STRATA.len()];
             for j in (0..n).filter(|&j| j != i) {
-                let fwd = directed_overlap(&coarse[i], &surfaces[j].cloud, &surfaces[j].tree, params)
+                let fwd = directed_overlap(&coarse[i], surfaces[j].target(), &surfaces[j].tree, params)
                     .map_err(|e| ScenesError::invalid("<pair sampling>", e.to_string()))?;
-                let bwd = directed_overlap(&coarse[j], &surfaces[i].cloud, &surfaces[i].tree, params)
+                let bwd = directed_overlap(&coarse[j], surfaces[i].target(), &surfaces[i].tree, params)
                     .map_err(|e| ScenesError::invalid("<pair sampling>", e.to_string()))?;
                 let sym = 0.5 * (fwd.nso() + bwd.nso());
                 strata[STRATA.iter().position(|&edge| sym < edge).unwrap_or(STRATA.len() - 1)].push(j);
@@ -170,7 +197,10 @@ pub fn compute_pair(
     b: &FrameSurface,
     params: &NsoParams,
 ) -> geometry::Result<PairRecord> {
-    let pair = pair_overlap(&a.cloud, &a.tree, &b.cloud, &b.tree, params)?;
+    let pair = PairOverlap {
+        forward: directed_overlap(&a.source, b.target(), &b.tree, params)?,
+        backward: directed_overlap(&b.source, a.target(), &a.tree, params)?,
+    };
     Ok(PairRecord {
         name_a: names.0.to_owned(),
         name_b: names.1.to_owned(),

@@ -102,3 +102,41 @@ fn poses_are_camera_to_world() {
         );
     }
 }
+
+#[test]
+fn dense_targets_remove_the_bias_of_sampling_both_clouds() {
+    use scenes::ground_truth::{compute_pair, FrameSurface, OverlapConfig};
+    let Some(scene) = redkitchen() else { return };
+    let dense_config =
+        OverlapConfig { target_sampling: Some(PointSampling::All), ..OverlapConfig::default() };
+    let (mut paper_err, mut dense_err, mut paper_signed) = (0.0, 0.0, 0.0);
+    for (i, j) in [(300, 301), (100, 105), (700, 712), (20, 40)] {
+        let (a, b) = (&scene.frames[i], &scene.frames[j]);
+        let directed = |config: &OverlapConfig| {
+            let (x, y) = (FrameSurface::build(a, config).unwrap(), FrameSurface::build(b, config).unwrap());
+            let r = compute_pair((&a.name, &b.name), &x, &y, &config.nso).unwrap();
+            [r.nso_ab, r.nso_ba]
+        };
+        let (full_ab, full_ba) = nso(a, b, PointSampling::All);
+        for ((p, d), f) in
+            directed(&OverlapConfig::default()).iter().zip(directed(&dense_config)).zip([full_ab, full_ba])
+        {
+            paper_err += (p - f).abs();
+            paper_signed += p - f;
+            dense_err += (d - f).abs();
+        }
+    }
+    // 5,000 sampled points against every pixel estimate the full-resolution value; two
+    // 5,000-point samples read lower (a sampled target misses some true neighbours).
+    assert!(dense_err / 8.0 < 0.01, "dense targets: mean |error| {:.4}", dense_err / 8.0);
+    assert!(
+        paper_signed < 0.0 && dense_err < paper_err,
+        "both sampled: mean error {:.4}",
+        paper_signed / 8.0
+    );
+    eprintln!(
+        "mean |NSO − full resolution|: both sampled {:.4}, dense target {:.4}",
+        paper_err / 8.0,
+        dense_err / 8.0
+    );
+}

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use scenes::synth::FrameKind;
 
-use super::overlap::{self, PairsArg, Weighting};
+use super::overlap::{self, Count, Weighting};
 use super::synth;
 use crate::ui;
 
@@ -44,9 +44,10 @@ pub fn run(args: &Args) -> Result<()> {
         format: crate::data::SceneFormat::Folder,
         split: None,
         limit: None,
-        pairs: PairsArg::All,
+        pairs: Count::All,
         points: 5000,
         all_points: false,
+        target_points: None,
         radius: 0.05,
         weighting: Weighting::Cos01,
         seed: args.seed,

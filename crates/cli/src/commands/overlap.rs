@@ -41,13 +41,19 @@ pub struct Args {
     pub limit: Option<usize>,
     /// `all` unordered pairs, or N partners per image sampled evenly across overlap ranges.
     #[arg(long, default_value = "all")]
-    pub pairs: PairsArg,
+    pub pairs: Count,
     /// Points sampled per image (the paper used 5,000).
     #[arg(long, default_value_t = 5000, conflicts_with = "all_points")]
     pub points: usize,
     /// Use every valid pixel instead of a sample (slow, memory-hungry for big scenes).
     #[arg(long)]
     pub all_points: bool,
+    /// Points of each frame searched for neighbours, `all` or N [default: the same points
+    /// as --points, as the paper did]. A sampled target misses some true neighbours (NSO
+    /// reads ~0.02 low on redkitchen at 5,000 points); `all` makes NSO of the sampled
+    /// points an unbiased estimate of the full-resolution value.
+    #[arg(long)]
+    pub target_points: Option<Count>,
     /// Neighbour radius in the scene's units (0.05 m suits Kinect depth; the paper's 0.1 was
     /// in MegaDepth's SfM units).
     #[arg(long, default_value_t = 0.05)]
@@ -70,24 +76,32 @@ pub struct Args {
     pub checkpoint_every: usize,
 }
 
+/// `all`, or a positive count.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PairsArg {
+pub enum Count {
     All,
-    PerImage(usize),
+    N(usize),
 }
 
-impl std::str::FromStr for PairsArg {
+impl std::str::FromStr for Count {
     type Err = String;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "all" => Ok(Self::All),
             n => match n.parse::<usize>() {
-                Ok(0) | Err(_) => {
-                    Err(format!("expected `all` or a positive number of pairs per image, got {n:?}"))
-                }
-                Ok(k) => Ok(Self::PerImage(k)),
+                Ok(0) | Err(_) => Err(format!("expected `all` or a positive number, got {n:?}")),
+                Ok(k) => Ok(Self::N(k)),
             },
+        }
+    }
+}
+
+impl Count {
+    fn sampling(self, seed: u64) -> PointSampling {
+        match self {
+            Self::All => PointSampling::All,
+            Self::N(count) => PointSampling::Random { count, seed },
         }
     }
 }
@@ -132,15 +146,12 @@ impl Args {
     pub fn config(&self) -> OverlapConfig {
         OverlapConfig {
             nso: NsoParams { radius: self.radius, weighting: self.weighting.into() },
-            sampling: if self.all_points {
-                PointSampling::All
-            } else {
-                PointSampling::Random { count: self.points, seed: self.seed }
-            },
+            sampling: if self.all_points { Count::All } else { Count::N(self.points) }.sampling(self.seed),
+            target_sampling: self.target_points.map(|t| t.sampling(self.seed)),
             frustum_far: self.frustum_far,
             selection: match self.pairs {
-                PairsArg::All => PairSelection::All,
-                PairsArg::PerImage(per_image) => PairSelection::Sampled { per_image, seed: self.seed },
+                Count::All => PairSelection::All,
+                Count::N(per_image) => PairSelection::Sampled { per_image, seed: self.seed },
             },
         }
     }
