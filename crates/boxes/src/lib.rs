@@ -1,0 +1,17 @@
+//! Box embeddings for image overlap (Rau et al., ECCV 2020): box algebra (hard, smoothed as
+//! in the released models, Gumbel), normalized box overlap (NBO), the relation and relative
+//! scale of two images, an exact top-k gallery index, its benchmark, and the gallery file
+//! format. Pure Rust: no libtorch, no OpenCV.
+
+pub mod algebra;
+pub mod bench;
+pub mod error;
+pub mod gallery;
+pub mod index;
+pub mod relation;
+
+pub use algebra::{hard_nbo, smooth_nbo, BoxEmbedding, GumbelParams};
+pub use error::{BoxesError, Result};
+pub use gallery::{EmbeddingKind, Gallery};
+pub use index::{GalleryIndex, Hit, Ranking, Strategy};
+pub use relation::{relative_scale, Relation, RelationThresholds, RelativeScale, ScalePolicy};

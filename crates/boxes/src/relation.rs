@@ -1,0 +1,152 @@
+//! Reading the relation between a query and a retrieved image from the two NBOs, and their
+//! relative scale.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{BoxesError, Result};
+
+/// What a retrieved image r is to a query q, from enclosure = NBO(q→r) (how much of q r
+/// shows) and concentration = NBO(r→q) (how much of r lies inside q).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Relation {
+    /// r is a zoom-in on q: r shows little of q but lies (mostly) inside it.
+    ZoomIn,
+    /// r is a zoom-out of q: r shows (most of) q and much else.
+    ZoomOut,
+    /// Both directions high: nearly the same view.
+    CloneLike,
+    /// Both below `high` but not both below `floor`: a crop-out or an oblique view.
+    CropOut,
+    /// Both directions below `floor`: no usable overlap.
+    Unrelated,
+}
+
+impl Relation {
+    /// All relations, in the order used by tables and confusion matrices.
+    pub const ALL: [Relation; 5] =
+        [Relation::ZoomIn, Relation::ZoomOut, Relation::CloneLike, Relation::CropOut, Relation::Unrelated];
+
+    /// A short lower-case name (`zoom-in`, `zoom-out`, `clone-like`, `crop-out`, `unrelated`).
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Relation::ZoomIn => "zoom-in",
+            Relation::ZoomOut => "zoom-out",
+            Relation::CloneLike => "clone-like",
+            Relation::CropOut => "crop-out",
+            Relation::Unrelated => "unrelated",
+        }
+    }
+}
+
+impl std::fmt::Display for Relation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Thresholds that split the (enclosure, concentration) square into relations.
+///
+/// Defaults: `high = 0.5`, `floor = 0.05`.
+/// - `high = 0.5`: for two images of equal pixel count where one is a centred zoom of the
+///   other by a linear factor s, the zoomed-out direction sees 1/s² of the other, so 0.5 is
+///   the point s = √2: pairs closer in scale than √2 (and well aligned) are clone-like,
+///   pairs further apart are zooms. It is also the middle of the unit square, i.e. the
+///   quadrants the paper reads its enclosure–concentration plot by (Fig. 4).
+/// - `floor = 0.05`: below 5 % of either image's surface shared, local-feature matching
+///   rarely succeeds, and it is about the per-direction error of the paper's box models
+///   (L1 over both directions 0.06–0.13), so smaller values are indistinguishable from 0.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RelationThresholds {
+    /// A direction at or above this is "high".
+    pub high: f32,
+    /// Both directions below this: unrelated.
+    pub floor: f32,
+}
+
+impl Default for RelationThresholds {
+    fn default() -> Self {
+        RelationThresholds { high: 0.5, floor: 0.05 }
+    }
+}
+
+impl RelationThresholds {
+    /// Checks 0 ≤ floor ≤ high ≤ 1.
+    pub fn validate(&self) -> Result<()> {
+        if !(0.0..=1.0).contains(&self.high) || !(0.0..=1.0).contains(&self.floor) || self.floor > self.high {
+            return Err(BoxesError::InvalidParameter(format!(
+                "relation thresholds need 0 ≤ floor ≤ high ≤ 1, got floor {} high {}",
+                self.floor, self.high
+            )));
+        }
+        Ok(())
+    }
+
+    /// The relation of retrieved r to query q from enclosure NBO(q→r) and concentration
+    /// NBO(r→q).
+    #[must_use]
+    pub fn classify(&self, enclosure: f32, concentration: f32) -> Relation {
+        let enc_high = enclosure >= self.high;
+        let conc_high = concentration >= self.high;
+        match (enc_high, conc_high) {
+            (true, true) => Relation::CloneLike,
+            (false, true) => Relation::ZoomIn,
+            (true, false) => Relation::ZoomOut,
+            (false, false) if enclosure < self.floor && concentration < self.floor => Relation::Unrelated,
+            (false, false) => Relation::CropOut,
+        }
+    }
+}
+
+/// Which image a scale correction may enlarge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ScalePolicy {
+    /// As the released code: never upsample; when x would need a factor above 1, y is
+    /// downscaled by its inverse instead.
+    #[default]
+    DownsampleOnly,
+    /// Apply the raw factor s to x and leave y alone (may upsample x).
+    ScaleFirst,
+}
+
+/// The relative scale of two images and the factors to resize each by.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RelativeScale {
+    /// s = sqrt((N_y/N_x) · NBO(y→x)/NBO(x→y)): the factor that makes x's view of the shared
+    /// surface as large (in pixels) as y's.
+    pub raw: f64,
+    /// Factor to resize image x by.
+    pub factor_x: f64,
+    /// Factor to resize image y by.
+    pub factor_y: f64,
+}
+
+/// Relative scale from the two NBOs (or NSOs) and the two pixel counts.
+///
+/// With A_x, A_y the pixels the shared surface covers in x and y, NBO(x→y) ≈ A_x/N_x and
+/// NBO(y→x) ≈ A_y/N_y, so (N_y/N_x)·NBO(y→x)/NBO(x→y) = A_y/A_x = s² (the paper's
+/// "Relative scale"). Errors when an NBO is not positive (the pair shares nothing, so no
+/// scale is defined) or a pixel count is zero.
+pub fn relative_scale(
+    nbo_xy: f64,
+    nbo_yx: f64,
+    pixels_x: u64,
+    pixels_y: u64,
+    policy: ScalePolicy,
+) -> Result<RelativeScale> {
+    if !nbo_xy.is_finite() || !nbo_yx.is_finite() || nbo_xy <= 0.0 || nbo_yx <= 0.0 {
+        return Err(BoxesError::ScaleUndefined(format!(
+            "both overlaps must be positive, got NBO(x→y) = {nbo_xy}, NBO(y→x) = {nbo_yx}"
+        )));
+    }
+    if pixels_x == 0 || pixels_y == 0 {
+        return Err(BoxesError::ScaleUndefined(format!("pixel counts {pixels_x} and {pixels_y}")));
+    }
+    let raw = ((pixels_y as f64 / pixels_x as f64) * nbo_yx / nbo_xy).sqrt();
+    let (factor_x, factor_y) = match policy {
+        ScalePolicy::ScaleFirst => (raw, 1.0),
+        ScalePolicy::DownsampleOnly if raw <= 1.0 => (raw, 1.0),
+        ScalePolicy::DownsampleOnly => (1.0, 1.0 / raw),
+    };
+    Ok(RelativeScale { raw, factor_x, factor_y })
+}
