@@ -91,7 +91,7 @@ impl FrameSurface {
         };
         let source = cloud(config.sampling, 0)?;
         let target = match config.target_sampling {
-            Some(t) if t != config.sampling => Some(cloud(t, 0x7a67_e7)?),
+            Some(t) if t != config.sampling => Some(cloud(t, 0x007a_67e7)?),
             _ => None,
         };
         let frustum = Frustum::new(frame.camera, 0.0, config.frustum_far)

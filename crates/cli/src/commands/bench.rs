@@ -23,6 +23,28 @@ pub enum Bench {
     /// NSO per pair: k-d tree and voxel grid at 5,000 points and at full resolution, against
     /// the released generator's brute-force distance matrix.
     Overlap(OverlapArgs),
+    /// Top-k gallery queries: flat scan vs filtered scan vs box tree, on random galleries.
+    Query(QueryArgs),
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct QueryArgs {
+    /// Gallery sizes (random boxes).
+    #[arg(long, value_delimiter = ',', default_values_t = [10_000usize, 100_000, 1_000_000])]
+    pub sizes: Vec<usize>,
+    /// Box dimension D.
+    #[arg(long, default_value_t = 32)]
+    pub dim: usize,
+    /// Results per query (ranked by enclosure).
+    #[arg(long, default_value_t = 10)]
+    pub k: usize,
+    /// Queries timed per strategy; the time is their mean.
+    #[arg(long, default_value_t = 20)]
+    pub queries: usize,
+    /// Places the gallery covers (clusters of related boxes); 1 is the worst case for
+    /// pruning, where every box is near every query.
+    #[arg(long, default_value_t = 16)]
+    pub places: u64,
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -44,7 +66,21 @@ pub struct OverlapArgs {
 pub fn run(args: &Args) -> Result<()> {
     match &args.what {
         Bench::Overlap(a) => overlap(a),
+        Bench::Query(a) => query(a),
     }
+}
+
+fn query(args: &QueryArgs) -> Result<()> {
+    let mut config = boxes::bench::QueryBenchConfig {
+        dim: args.dim,
+        k: args.k,
+        sizes: args.sizes.clone(),
+        queries: args.queries,
+        ..Default::default()
+    };
+    config.distribution.places = args.places;
+    print!("{}", boxes::bench::run_query_bench(&config)?);
+    Ok(())
 }
 
 /// Milliseconds per call of `f` over `items`, and its last result.
