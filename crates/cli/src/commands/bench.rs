@@ -189,16 +189,18 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
     let mean_points =
         full.iter().map(|(a, b)| (a.len() + b.len()) as f64 / 2.0).sum::<f64>() / full.len() as f64;
 
-    let mut table = ui::table(["method", "points / image", "ms per pair", "vs distance matrix"]);
-    let row = |table: &mut comfy_table::Table, name: &str, pts: String, ms: f64| {
-        table.add_row([name.to_owned(), pts, format!("{ms:.2}"), format!("{:.0}× faster", brute_ms / ms)]);
+    let mut table = ui::table(["method", "points / image", "ms per pair", "speed-up (same run)"]);
+    let mut row = |name: &str, pts: String, ms: f64, baseline: Option<(&str, f64)>| {
+        let ratio = baseline.map_or("baseline".to_owned(), |(what, b)| format!("{:.1}× vs {what}", b / ms));
+        table.add_row([name.to_owned(), pts, format!("{ms:.2}"), ratio]);
     };
     let p = args.points.to_string();
-    row(&mut table, "distance matrix (released generator's method)", p.clone(), brute_ms);
-    row(&mut table, "k-d tree (built once per frame)", p.clone(), tree_ms);
-    row(&mut table, "voxel grid (built once per frame)", p.clone(), grid_ms);
-    row(&mut table, "k-d tree, both built per pair", format!("{mean_points:.0}"), full_tree_ms);
-    row(&mut table, "voxel grid, both built per pair", format!("{mean_points:.0}"), full_grid_ms);
+    let full_pts = format!("{mean_points:.0}");
+    row("distance matrix (released generator's method)", p.clone(), brute_ms, None);
+    row("k-d tree (built once per frame)", p.clone(), tree_ms, Some(("distance matrix", brute_ms)));
+    row("voxel grid (built once per frame)", p, grid_ms, Some(("distance matrix", brute_ms)));
+    row("voxel grid, both built per pair", full_pts.clone(), full_grid_ms, None);
+    row("k-d tree, both built per pair", full_pts, full_tree_ms, Some(("voxel grid", full_grid_ms)));
     println!("{table}");
     println!(
         "index build per frame at {} points: k-d tree {:.2} ms, voxel grid {:.2} ms; full cloud with normals {:.0} ms per frame",
@@ -218,10 +220,9 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         "reference (quoted in issue 2, same machine): NumPy distance matrix 4.2 s per pair at 5,000 points; \
               SciPy cKDTree 380 ms per full-resolution pair with 2 workers"
     );
-    let all_pairs = 359_400.0 / 2.0 * tree_ms / 1e3;
     println!(
-        "projected: all 359,400 directed redkitchen train pairs at {} points ≈ {:.0} s of pair time",
-        args.points, all_pairs
+        "full resolution vs SciPy cKDTree (380 ms quoted): {:.1}×; a full `boxoverlap overlap` run reports its own ms per pair",
+        380.0 / full_tree_ms
     );
     Ok(())
 }
