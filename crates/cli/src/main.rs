@@ -17,7 +17,8 @@ use clap::{Parser, Subcommand};
                   (Rau et al., ECCV 2020).\n\n\
                   Ground truth: from posed RGB-D frames, NSO(x→y) is the share of x's surface points that \
                   have a point of y's surface within a radius, weighted by normal agreement. It is \
-                  asymmetric: a close-up of x covers little of x, but x covers all of it.\n\n\
+                  asymmetric: a close-up y covers little of x (NSO(x→y) low) while x covers all \
+                  of y (NSO(y→x) ≈ 1).\n\n\
                   Start with `boxoverlap demo`, which renders a synthetic scene and computes its overlaps."
 )]
 struct Cli {

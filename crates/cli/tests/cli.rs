@@ -119,3 +119,18 @@ fn help_teaches_the_outputs() {
         assert!(text.contains(word), "overlap --help should mention {word}");
     }
 }
+
+#[test]
+fn a_checkpoint_of_another_job_is_refused_not_reused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    synth(&scene, 6);
+    let gt = tmp.path().join("gt");
+    std::fs::create_dir_all(&gt).unwrap();
+    let log = gt.join("overlap.partial.jsonl");
+    std::fs::write(&log, "{\"config\":\"something else\"}\n").unwrap();
+    let out = boxoverlap(&["overlap", scene.to_str().unwrap(), "--out", gt.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("overlap.partial.jsonl") && stderr(&out).contains("other settings"));
+    assert_eq!(std::fs::read_to_string(&log).unwrap(), "{\"config\":\"something else\"}\n", "left as it was");
+}

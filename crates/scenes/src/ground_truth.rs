@@ -225,10 +225,11 @@ pub struct Checkpoint {
 }
 
 impl Checkpoint {
-    /// Opens (or creates) the log; returns it with the records already finished. Refuses a
-    /// log written with another config.
-    pub fn open(path: &Path, config: &OverlapConfig) -> Result<(Self, Vec<PairRecord>)> {
-        let header = serde_json::to_string(config).map_err(|e| ScenesError::invalid(path, e.to_string()))?;
+    /// Opens (or creates) the log; returns it with the records already finished. `job`
+    /// identifies what is computed (the config, and whatever else decides the numbers, such as
+    /// the scene); a log written for another job is refused, never reused.
+    pub fn open(path: &Path, job: &impl Serialize) -> Result<(Self, Vec<PairRecord>)> {
+        let header = serde_json::to_string(job).map_err(|e| ScenesError::invalid(path, e.to_string()))?;
         let mut done = Vec::new();
         if path.exists() {
             let file = std::fs::File::open(path).map_err(|e| ScenesError::io(path, e))?;
@@ -237,10 +238,8 @@ impl Checkpoint {
             if first != header {
                 return Err(ScenesError::invalid(
                     path,
-                    format!(
-                        "this checkpoint was written with other settings ({first}); \
-                         rerun with those settings or delete it to start afresh"
-                    ),
+                    "this checkpoint was written with other settings or frames; \
+                     rerun with those or delete it to start afresh",
                 ));
             }
             for line in lines {

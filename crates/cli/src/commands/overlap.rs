@@ -188,7 +188,10 @@ pub fn run(args: &Args) -> Result<Summary> {
 
     let pairs = ground_truth::select_pairs(&surfaces, &config)?;
     let names: Vec<&str> = frames.iter().map(|f| f.name.as_str()).collect();
-    let (mut checkpoint, done) = Checkpoint::open(&args.out.join("overlap.partial.jsonl"), &config)?;
+    // Resuming is only safe for the same settings on the same frames.
+    let scene_id = std::fs::canonicalize(&scene_path).unwrap_or_else(|_| scene_path.clone());
+    let job = serde_json::json!({ "config": &config, "scene": scene_id, "frames": &names });
+    let (mut checkpoint, done) = Checkpoint::open(&args.out.join("overlap.partial.jsonl"), &job)?;
     let resumed_pairs = done.len();
     let started_pairs = Instant::now();
     let bar = ui::progress(pairs.len() as u64, "pairs");
