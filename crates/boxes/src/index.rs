@@ -28,6 +28,7 @@
 //!   while some box's bound can still enter the top-k.
 //! - [`Strategy::Tree`]: an R-tree-like hierarchy of bounding boxes (bulk-loaded by median
 //!   splits of the centres), searched best-first with node bounds.
+//! - [`Strategy::Adaptive`]: the tree, handing over to the filtered scan when it prunes badly.
 //! - [`Strategy::Auto`]: see [`GalleryIndex::resolve`].
 
 use std::cmp::{Ordering, Reverse};
@@ -50,10 +51,15 @@ const GROUP: usize = 8;
 /// Blocks below which a scan runs on one thread (rayon's start-up would dominate).
 const SERIAL_BLOCKS: usize = 64;
 
-/// `Auto` gives up on the tree after opening this share (1/x) of the leaves.
+/// `Auto` scans flat up to this many blocks (2¹⁸ boxes): the flat scan meets the query
+/// targets on every box distribution there (1.1 ms at 10⁵ boxes), while pruning only wins
+/// on galleries of several places and loses up to 4× on one place.
+const AUTO_FLAT_BLOCKS: usize = 1 << 14;
+
+/// `Adaptive` gives up on the tree after opening this share (1/x) of the leaves.
 const AUTO_TREE_SHARE: usize = 8;
 
-/// `Auto` always allows the tree at least this many leaves (small galleries).
+/// `Adaptive` always allows the tree at least this many leaves (small galleries).
 const AUTO_TREE_MIN_LEAVES: usize = 128;
 
 /// Leaves of the tree the filtered scan evaluates first to seed its threshold.
@@ -135,6 +141,8 @@ pub enum Strategy {
     Filtered,
     /// R-tree-like hierarchy of bounding boxes, best-first.
     Tree,
+    /// The tree, handing over to the filtered scan when it has opened 1/8 of the leaves.
+    Adaptive,
 }
 
 /// One retrieved gallery box.
@@ -731,20 +739,21 @@ impl GalleryIndex {
         self.dim
     }
 
-    /// The strategy `Auto` stands for at this gallery size: `Flat` up to `SERIAL_BLOCKS`
-    /// blocks (1,024 boxes: microseconds, nothing to build), otherwise `Auto` itself, which
-    /// is adaptive: a best-first tree search that hands over to the filtered scan when it
-    /// has opened 1/8 of the leaves (at least 128).
+    /// The strategy `Auto` stands for at this gallery size: `Flat` up to 2¹⁸ boxes, then
+    /// `Adaptive`: a best-first tree search that hands over to the filtered scan when it has
+    /// opened 1/8 of the leaves (at least 128).
     ///
-    /// Measured with `examples/bench_query` (D = 32, top-10 by enclosure, 2 cores): on
-    /// galleries of several places the tree wins at every size (3–7× the flat scan); on a
+    /// Measured with `boxoverlap bench query` (D = 32, top-10 by enclosure, 2 cores): on
+    /// galleries of several places the tree wins at every size (3–5× the flat scan); on a
     /// gallery of one place (every box near every query) its node bounds are loose — each
-    /// leaf is split in only ~log₂(N/16) of 32 dimensions — it loses to the flat scan up to
-    /// 10⁵ boxes and the filtered scan (8-bit codes: a quarter of the memory) is the better
-    /// fallback. The hand-over caps the tree's wasted work at about 1/8 of a scan.
+    /// leaf is split in only ~log₂(N/16) of 32 dimensions — and it loses to the flat scan up
+    /// to 10⁵ boxes (0.75 vs 0.16 ms at 10⁴, 4.3 vs 1.1 ms at 10⁵). The flat scan meets the
+    /// targets (0.2 ms at 10⁴, 2 ms at 10⁵) for both, so `Auto` keeps it there; at 10⁶ it
+    /// reads 256 MB per query and the adaptive search wins (3.0 vs 14 ms, 16.5 vs 15.4 worst).
     pub fn resolve(&self, strategy: Strategy) -> Strategy {
         match strategy {
-            Strategy::Auto if self.blocks.n_blocks <= SERIAL_BLOCKS => Strategy::Flat,
+            Strategy::Auto if self.blocks.n_blocks <= AUTO_FLAT_BLOCKS => Strategy::Flat,
+            Strategy::Auto => Strategy::Adaptive,
             s => s,
         }
     }
@@ -752,7 +761,7 @@ impl GalleryIndex {
     /// Builds what `strategy` needs now (otherwise it is built on first use).
     pub fn prepare(&self, strategy: Strategy) {
         match self.resolve(strategy) {
-            Strategy::Filtered | Strategy::Auto => {
+            Strategy::Filtered | Strategy::Adaptive | Strategy::Auto => {
                 self.quantized();
                 self.tree();
             }
@@ -828,8 +837,8 @@ impl GalleryIndex {
             Strategy::Flat => self.scan(&q, k, ranking, false),
             Strategy::Filtered => self.scan(&q, k, ranking, true),
             Strategy::Tree => self.tree_search(self.tree(), &q, k, ranking, usize::MAX).0,
-            Strategy::Auto => {
-                // Adaptive: the tree, unless it has to open more than 1/AUTO_TREE_SHARE of
+            Strategy::Adaptive | Strategy::Auto => {
+                // The tree, unless it has to open more than 1/AUTO_TREE_SHARE of
                 // the leaves (boxes all alike near the query), then the filtered scan.
                 let budget = (self.blocks.n_blocks / AUTO_TREE_SHARE).max(AUTO_TREE_MIN_LEAVES);
                 match self.tree_search(self.tree(), &q, k, ranking, budget) {

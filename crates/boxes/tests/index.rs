@@ -4,7 +4,8 @@ use boxes::bench::{BoxDistribution, SplitMix64};
 use boxes::index::{GalleryIndex, Hit, Ranking, Strategy};
 use boxes::{hard_nbo, BoxEmbedding, BoxesError};
 
-const STRATEGIES: [Strategy; 4] = [Strategy::Flat, Strategy::Filtered, Strategy::Tree, Strategy::Auto];
+const STRATEGIES: [Strategy; 5] =
+    [Strategy::Flat, Strategy::Filtered, Strategy::Tree, Strategy::Adaptive, Strategy::Auto];
 
 fn rankings() -> Vec<Ranking> {
     vec![
@@ -164,7 +165,9 @@ fn bad_input_is_an_error() {
 fn auto_resolves_to_a_concrete_strategy() {
     let (_, small) = gallery(&BoxDistribution::default(), 100, 8, 12);
     assert_eq!(small.resolve(Strategy::Auto), Strategy::Flat);
-    let (_, large) = gallery(&BoxDistribution::default(), 5000, 8, 13);
-    assert_eq!(large.resolve(Strategy::Auto), Strategy::Auto);
-    assert_eq!(large.resolve(Strategy::Filtered), Strategy::Filtered);
+    let (_, medium) = gallery(&BoxDistribution::default(), 5000, 8, 13);
+    assert_eq!(medium.resolve(Strategy::Auto), Strategy::Flat);
+    let (_, large) = gallery(&BoxDistribution::default(), 300_000, 2, 13);
+    assert_eq!(large.resolve(Strategy::Auto), Strategy::Adaptive);
+    assert_eq!(medium.resolve(Strategy::Filtered), Strategy::Filtered);
 }
