@@ -33,6 +33,9 @@ pub struct SurfaceCloud {
     pub normals: Vec<Point3>,
     /// Number of valid depth pixels in the source map (before sampling).
     pub valid_pixels: usize,
+    /// The row-major pixel index (v·width + u) each point was back-projected from; empty
+    /// for clouds that do not come from a depth map.
+    pub pixels: Vec<u32>,
 }
 
 impl SurfaceCloud {
@@ -89,7 +92,7 @@ impl SurfaceCloud {
                 (point, normal)
             })
             .unzip();
-        Ok(Self { points, normals: if options.normals { normals } else { Vec::new() }, valid_pixels })
+        Ok(Self { points, normals: if options.normals { normals } else { Vec::new() }, valid_pixels, pixels })
     }
 
     pub fn len(&self) -> usize {

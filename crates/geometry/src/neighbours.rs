@@ -7,6 +7,8 @@
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
+use crate::camera::Camera;
+use crate::pose::Pose;
 use crate::Point3;
 
 /// The nearest point of a cloud within a radius.
@@ -261,6 +263,95 @@ impl NeighbourIndex for KdTree {
     }
 }
 
+/// Nearest neighbours among the back-projected pixels of one depth image, searched in the
+/// image: a point within distance d of a query projects into a small window around the
+/// query's projection, so after a first candidate from the 3×3 pixels under the query, a
+/// window sized from that candidate's distance holds every closer point. Exact; queries
+/// behind or too close to the camera, or with no candidate under them, go to a k-d tree.
+///
+/// Bound: for p = q + δ with |δ| ≤ d and q at camera depth z > d, the image offset is
+/// |f·(p.x/p.z − q.x/q.z)| = f·|δx·z − q.x·δz| / (p.z·z) ≤ f·d·(1 + |q.x|/z) / (z − d),
+/// and likewise in y.
+#[derive(Debug)]
+pub struct DepthImageIndex {
+    camera: Camera,
+    camera_from_world: Pose,
+    /// Per pixel, the index of its point in the cloud, or `u32::MAX`.
+    grid: Vec<u32>,
+    points: Vec<Point3>,
+    tree: KdTree,
+}
+
+impl DepthImageIndex {
+    /// Indexes `cloud`, which must have been built from a depth map seen by `camera`
+    /// ([`crate::SurfaceCloud::from_depth`] records each point's pixel).
+    pub fn build(cloud: &crate::SurfaceCloud, camera: &Camera) -> Option<Self> {
+        if cloud.pixels.len() != cloud.points.len() {
+            return None;
+        }
+        let mut grid = vec![u32::MAX; camera.width as usize * camera.height as usize];
+        for (i, &px) in cloud.pixels.iter().enumerate() {
+            *grid.get_mut(px as usize)? = i as u32;
+        }
+        Some(Self {
+            camera: *camera,
+            camera_from_world: camera.world_from_camera.inverse(),
+            grid,
+            points: cloud.points.clone(),
+            tree: KdTree::build(&cloud.points),
+        })
+    }
+
+    /// Scans pixels [u0, u1] × [v0, v1] (clipped) for the nearest point within `best`.
+    #[inline]
+    fn scan(&self, q: &Point3, u: (i64, i64), v: (i64, i64), best: &mut (f32, u32)) {
+        let (w, h) = (self.camera.width as i64, self.camera.height as i64);
+        for row in v.0.max(0)..=v.1.min(h - 1) {
+            let (first, last) = (u.0.max(0), u.1.min(w - 1));
+            if first > last {
+                return;
+            }
+            let line = &self.grid[(row * w) as usize..((row + 1) * w) as usize];
+            for &i in &line[first as usize..=last as usize] {
+                if i != u32::MAX {
+                    let d = squared_distance(q, &self.points[i as usize]);
+                    if d <= best.0 {
+                        *best = (d, i);
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl NeighbourIndex for DepthImageIndex {
+    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<u32> {
+        let q = nalgebra::Vector3::new(query[0] as f64, query[1] as f64, query[2] as f64);
+        let c = self.camera_from_world.transform(&q);
+        let k = &self.camera.intrinsics;
+        let radius = (radius_sq as f64).sqrt();
+        if c.z <= 2.0 * radius {
+            return self.tree.nearest_within(query, radius_sq);
+        }
+        let (x, y) = (k.fx * c.x / c.z + k.cx, k.fy * c.y / c.z + k.cy);
+        // Pixel (u, v) has its centre at (u + 0.5, v + 0.5).
+        let (pu, pv) = ((x - 0.5).round() as i64, (y - 0.5).round() as i64);
+        let mut best = (radius_sq, u32::MAX);
+        self.scan(query, (pu - 1, pu + 1), (pv - 1, pv + 1), &mut best);
+        if best.1 == u32::MAX {
+            return self.tree.nearest_within(query, radius_sq);
+        }
+        let d = (best.0 as f64).sqrt();
+        // A twentieth of a pixel covers the f32 rounding of the points (~1e-4 px at 2 m).
+        let wu = k.fx * d * (1.0 + (c.x / c.z).abs()) / (c.z - d) + 0.05;
+        let wv = k.fy * d * (1.0 + (c.y / c.z).abs()) / (c.z - d) + 0.05;
+        let span =
+            |centre: f64, w: f64| ((centre - 0.5 - w).floor() as i64, (centre - 0.5 + w).ceil() as i64);
+        self.scan(query, span(x, wu), span(y, wv), &mut best);
+        Some(best.1)
+    }
+}
+
 /// Points bucketed into cubic cells of side `cell` (≥ the query radius), so a query visits
 /// at most the 27 cells around it. Points are stored sorted by cell, each cell a slice.
 #[derive(Debug)]
@@ -379,6 +470,64 @@ mod tests {
         }
         assert!(hits > 200 && hits < 1900, "test cloud should have both hits and misses: {hits}");
         assert_eq!(KdTree::build(&[]).nearest_within(&[0.0; 3], 1.0), None);
+    }
+
+    #[test]
+    fn depth_image_index_agrees_with_brute_force() {
+        use crate::{CloudOptions, DepthMap, Intrinsics, PointSampling, SurfaceCloud};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let (w, h) = (96u32, 72u32);
+        let pose = Pose::new(
+            nalgebra::Rotation3::from_euler_angles(0.2, -0.3, 0.1).into_inner(),
+            nalgebra::Vector3::new(0.3, -0.2, 0.5),
+        )
+        .unwrap();
+        let camera = Camera {
+            intrinsics: Intrinsics::new(80.0, 80.0, 48.0, 36.0).unwrap(),
+            width: w,
+            height: h,
+            world_from_camera: pose,
+        };
+        // A bumpy slanted surface with holes and a depth step, 1–3 m away.
+        let depth: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let (u, v) = ((i % w) as f32, (i / w) as f32);
+                if rng.random::<f32>() < 0.1 {
+                    return 0.0;
+                }
+                let step = if u > 60.0 { 0.8 } else { 0.0 };
+                1.0 + 0.02 * u + 0.01 * v + step + 0.01 * rng.random::<f32>()
+            })
+            .collect();
+        let depth = DepthMap::new(w, h, depth).unwrap();
+        let cloud = SurfaceCloud::from_depth(
+            &depth,
+            &camera,
+            &CloudOptions { sampling: PointSampling::All, normals: false },
+        )
+        .unwrap();
+        let index = DepthImageIndex::build(&cloud, &camera).unwrap();
+        let brute = BruteForce { points: &cloud.points };
+        let mut hits = 0;
+        for k in 0..4000 {
+            let base = cloud.points[rng.random_range(0..cloud.len())];
+            let spread = if k % 4 == 0 { 0.3 } else { 0.03 };
+            let q = [
+                base[0] + rng.random_range(-spread..spread),
+                base[1] + rng.random_range(-spread..spread),
+                base[2] + rng.random_range(-spread..spread),
+            ];
+            for r2 in [0.0025f32, 0.0001] {
+                let want = brute.nearest_within(&q, r2);
+                assert_eq!(index.nearest_within(&q, r2), want, "query {q:?}");
+                hits += want.is_some() as usize;
+            }
+        }
+        assert!(hits > 2000, "{hits}");
+        // Queries behind the camera or outside its view fall back to the tree.
+        let behind = pose.transform(&nalgebra::Vector3::new(0.0, 0.0, -1.0));
+        let q = [behind.x as f32, behind.y as f32, behind.z as f32];
+        assert_eq!(index.nearest_within(&q, 4.0), brute.nearest_within(&q, 4.0));
     }
 
     #[test]

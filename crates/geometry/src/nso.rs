@@ -230,7 +230,7 @@ mod tests {
                 [v[0] / norm, v[1] / norm, v[2] / norm]
             })
             .collect();
-        SurfaceCloud { points, normals, valid_pixels: n }
+        SurfaceCloud { points, normals, valid_pixels: n, pixels: Vec::new() }
     }
 
     #[test]

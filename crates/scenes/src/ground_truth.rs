@@ -154,6 +154,7 @@ fn sample_pairs(
             points: s.source.points.iter().step_by(COARSE_STRIDE).copied().collect(),
             normals: s.source.normals.iter().step_by(COARSE_STRIDE).copied().collect(),
             valid_pixels: s.source.valid_pixels,
+            pixels: s.source.pixels.iter().step_by(COARSE_STRIDE).copied().collect(),
         })
         .collect();
     let chosen: Vec<Vec<(usize, usize)>> = (0..n)

@@ -5,8 +5,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use geometry::{
-    pair_overlap, BruteForce, CloudOptions, KdTree, NsoParams, PairOverlap, PointSampling, SurfaceCloud,
-    VoxelGrid,
+    pair_overlap, BruteForce, CloudOptions, DepthImageIndex, KdTree, NsoParams, PairOverlap, PointSampling,
+    SurfaceCloud, VoxelGrid,
 };
 
 use crate::data::{open_scene, SceneFormat};
@@ -180,6 +180,13 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         );
         pair_overlap(a, &ga, b, &gb, &params)
     });
+    let cams: Vec<(geometry::Camera, geometry::Camera)> = depths.iter().map(|(a, b)| (a.1, b.1)).collect();
+    let (full_image_ms, full_image_res) =
+        time_per(&full.iter().zip(&cams).collect::<Vec<_>>(), |((a, b), (ca, cb))| {
+            let (ia, ib) = rayon::join(|| DepthImageIndex::build(a, ca), || DepthImageIndex::build(b, cb));
+            let (ia, ib) = (ia.expect("clouds from depth maps"), ib.expect("clouds from depth maps"));
+            pair_overlap(a, &ia, b, &ib, &params)
+        });
     let (full_build_ms, full_trees) =
         time_per(&full, |(a, b)| (KdTree::build(&a.points), KdTree::build(&b.points)));
     let (full_query_ms, _) =
@@ -200,7 +207,13 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
     row("k-d tree (built once per frame)", p.clone(), tree_ms, Some(("distance matrix", brute_ms)));
     row("voxel grid (built once per frame)", p, grid_ms, Some(("distance matrix", brute_ms)));
     row("voxel grid, both built per pair", full_pts.clone(), full_grid_ms, None);
-    row("k-d tree, both built per pair", full_pts, full_tree_ms, Some(("voxel grid", full_grid_ms)));
+    row("k-d tree, both built per pair", full_pts.clone(), full_tree_ms, Some(("voxel grid", full_grid_ms)));
+    row(
+        "depth-image index, both built per pair",
+        full_pts,
+        full_image_ms,
+        Some(("voxel grid", full_grid_ms)),
+    );
     println!("{table}");
     println!(
         "index build per frame at {} points: k-d tree {:.2} ms, voxel grid {:.2} ms; full cloud with normals {:.0} ms per frame",
@@ -211,10 +224,11 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         full_build_ms / 2.0, full_query_ms
     );
     println!(
-        "results agree with brute force: k-d tree {}, voxel grid {}; full-res k-d tree vs grid {}",
+        "results agree with brute force: k-d tree {}, voxel grid {}; full-res k-d tree vs grid {}, vs depth-image index {}",
         agree(&tree_res[..brute_res.len()], &brute_res),
         agree(&grid_res[..brute_res.len()], &brute_res),
-        agree(&full_tree_res, &full_grid_res)
+        agree(&full_tree_res, &full_grid_res),
+        agree(&full_tree_res, &full_image_res)
     );
     println!(
         "reference (quoted in issue 2, same machine): NumPy distance matrix 4.2 s per pair at 5,000 points; \
@@ -222,7 +236,7 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
     );
     println!(
         "full resolution vs SciPy cKDTree (380 ms quoted): {:.1}×; a full `boxoverlap overlap` run reports its own ms per pair",
-        380.0 / full_tree_ms
+        380.0 / full_tree_ms.min(full_image_ms)
     );
     Ok(())
 }
