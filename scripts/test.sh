@@ -3,6 +3,8 @@
 # geometry tests do real work), then one closing line with the totals.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
+# OpenCV for crates/localize (a no-op once installed).
+bash scripts/install-system-deps.sh
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 status=0

@@ -1,0 +1,34 @@
+use std::path::PathBuf;
+
+/// Everything that can go wrong while localizing one query.
+#[derive(Debug, thiserror::Error)]
+pub enum LocalizeError {
+    /// An OpenCV call failed.
+    #[error("OpenCV: {0}")]
+    OpenCv(#[from] opencv::Error),
+    /// An image could not be read (missing, unreadable or empty).
+    #[error("cannot read image {path}: {message}")]
+    Image { path: PathBuf, message: String },
+    /// A frame's depth could not be loaded.
+    #[error("depth of {frame}: {source}")]
+    Depth {
+        frame: String,
+        #[source]
+        source: scenes::ScenesError,
+    },
+    /// Not enough correspondences for PnP (or for the ratio test).
+    #[error("too few matches: {0}")]
+    TooFewMatches(usize),
+    /// RANSAC found no pose.
+    #[error("PnP RANSAC found no pose ({matches} matches)")]
+    PnpFailed { matches: usize },
+    /// A configuration value is out of range.
+    #[error("invalid configuration: {0}")]
+    Config(String),
+    /// A geometric value (intrinsics, pose) was invalid.
+    #[error(transparent)]
+    Geometry(#[from] geometry::GeometryError),
+}
+
+/// This crate's result type.
+pub type Result<T, E = LocalizeError> = std::result::Result<T, E>;

@@ -1,0 +1,27 @@
+//! Camera relocalization from a retrieved gallery frame, as in the paper's Table 2: SIFT
+//! features (OpenCV defaults), FLANN matching with Lowe's ratio test, gallery keypoints lifted
+//! to 3D with the gallery frame's depth and pose, `solvePnPRansac`, and pose errors against
+//! the true query pose. Retrieval helpers that need no model (by pose, by time, random, by a
+//! score matrix) pick the gallery frame.
+//!
+//! Pixel conventions: [`geometry::Intrinsics`] put pixel centres at (u + 0.5, v + 0.5)
+//! (COLMAP); OpenCV puts them at integers. Keypoint coordinates returned by OpenCV are
+//! shifted by +0.5 before they become rays, and the K handed to OpenCV has cx, cy shifted by
+//! −0.5.
+
+mod error;
+mod features;
+mod lift;
+mod matching;
+mod pipeline;
+mod pnp;
+mod pose_error;
+pub mod retrieval;
+
+pub use error::{LocalizeError, Result};
+pub use features::{colour_intrinsics, detect, ColourIntrinsics, Features};
+pub use lift::{lift_gallery, GalleryPoints};
+pub use matching::{match_features, MatchParams};
+pub use pipeline::{localize_query, GalleryCache, LocalizeConfig, QueryResult, Timings};
+pub use pnp::{solve_pnp, PnpParams, PnpSolution};
+pub use pose_error::{pose_errors, PoseErrors};

@@ -1,0 +1,166 @@
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::time::Instant;
+
+use geometry::Pose;
+use scenes::Frame;
+
+use crate::error::{LocalizeError, Result};
+use crate::features::{detect, ColourIntrinsics};
+use crate::lift::{lift_gallery, GalleryPoints};
+use crate::matching::{match_features, MatchParams};
+use crate::pnp::{solve_pnp, PnpParams};
+use crate::pose_error::{pose_errors, PoseErrors};
+
+/// Everything that decides one localization.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LocalizeConfig {
+    /// Resize factor of the query image before detection (pre-scaling; 1 = none).
+    pub query_scale: f64,
+    /// Resize factor of the gallery image before detection (1 = none).
+    pub gallery_scale: f64,
+    /// Colour intrinsics of both images (default: the depth K).
+    pub colour: ColourIntrinsics,
+    pub matching: MatchParams,
+    pub pnp: PnpParams,
+}
+
+impl Default for LocalizeConfig {
+    fn default() -> Self {
+        Self {
+            query_scale: 1.0,
+            gallery_scale: 1.0,
+            colour: ColourIntrinsics::default(),
+            matching: MatchParams::default(),
+            pnp: PnpParams::default(),
+        }
+    }
+}
+
+/// Seconds spent per stage of one query.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Timings {
+    /// SIFT on the query, plus on the gallery frame and its lifting when not cached.
+    pub features: f64,
+    pub matching: f64,
+    pub pnp: f64,
+}
+
+impl Timings {
+    pub fn total(&self) -> f64 {
+        self.features + self.matching + self.pnp
+    }
+}
+
+/// The outcome of one query; failures are recorded, not raised.
+#[derive(Debug, Clone)]
+pub struct QueryResult {
+    pub query: String,
+    pub gallery: String,
+    /// The estimated `world_from_camera`, when PnP succeeded.
+    pub estimate: Option<Pose>,
+    /// Errors against the query frame's pose, when PnP succeeded.
+    pub errors: Option<PoseErrors>,
+    /// Ratio-test matches with a 3D point.
+    pub matches: usize,
+    /// RANSAC inliers.
+    pub inliers: usize,
+    /// Why this query has no estimate.
+    pub failure: Option<String>,
+    pub timings: Timings,
+}
+
+/// Gallery features lifted to 3D, computed once per (frame, gallery scale, colour intrinsics).
+/// A gallery frame that fails (unreadable image, no depth) is cached as its error message.
+#[derive(Debug, Default)]
+pub struct GalleryCache {
+    entries: HashMap<(String, u64, String), Result<Arc<GalleryPoints>, String>>,
+}
+
+impl GalleryCache {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Number of cached gallery frames.
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// The lifted features of `frame`, computing them on first use.
+    pub fn get(&mut self, frame: &Frame, cfg: &LocalizeConfig) -> Result<Arc<GalleryPoints>, String> {
+        let key = (frame.name.clone(), cfg.gallery_scale.to_bits(), format!("{:?}", cfg.colour));
+        self.entries
+            .entry(key)
+            .or_insert_with(|| build_gallery(frame, cfg).map(Arc::new).map_err(|e| e.to_string()))
+            .clone()
+    }
+}
+
+fn build_gallery(frame: &Frame, cfg: &LocalizeConfig) -> Result<GalleryPoints> {
+    let features = detect(frame, cfg.gallery_scale, cfg.colour)?;
+    let depth =
+        frame.load_depth().map_err(|source| LocalizeError::Depth { frame: frame.name.clone(), source })?;
+    Ok(lift_gallery(frame, features, &depth))
+}
+
+/// Localizes `query` against one retrieved `gallery` frame: SIFT on both (the gallery's from
+/// `cache`), FLANN + ratio test, PnP RANSAC on the gallery's world points, and errors against
+/// `query.camera.world_from_camera`.
+pub fn localize_query(
+    query: &Frame,
+    gallery: &Frame,
+    cfg: &LocalizeConfig,
+    cache: &mut GalleryCache,
+) -> QueryResult {
+    let mut result = QueryResult {
+        query: query.name.clone(),
+        gallery: gallery.name.clone(),
+        estimate: None,
+        errors: None,
+        matches: 0,
+        inliers: 0,
+        failure: None,
+        timings: Timings::default(),
+    };
+    if let Err(e) = run(query, gallery, cfg, cache, &mut result) {
+        result.failure = Some(e);
+    }
+    result
+}
+
+fn run(
+    query: &Frame,
+    gallery: &Frame,
+    cfg: &LocalizeConfig,
+    cache: &mut GalleryCache,
+    out: &mut QueryResult,
+) -> Result<(), String> {
+    let start = Instant::now();
+    let g = cache.get(gallery, cfg);
+    let q = detect(query, cfg.query_scale, cfg.colour);
+    out.timings.features = start.elapsed().as_secs_f64();
+    let g = g?;
+    let q = q.map_err(|e| e.to_string())?;
+
+    let start = Instant::now();
+    let matches = match_features(&q, &g.features, &cfg.matching).map_err(|e| e.to_string());
+    out.timings.matching = start.elapsed().as_secs_f64();
+    let matches = matches?;
+    out.matches = matches.len();
+
+    let start = Instant::now();
+    let image: Vec<[f64; 2]> = matches.iter().map(|&(qi, _)| q.points[qi]).collect();
+    let world: Vec<[f64; 3]> = matches.iter().map(|&(_, gi)| g.world[gi]).collect();
+    let solved = solve_pnp(&image, &world, &q.intrinsics, &cfg.pnp);
+    out.timings.pnp = start.elapsed().as_secs_f64();
+    let solved = solved.map_err(|e| e.to_string())?;
+    out.inliers = solved.inliers;
+    out.estimate = Some(solved.world_from_camera);
+    out.errors = Some(pose_errors(&solved.world_from_camera, &query.camera.world_from_camera));
+    Ok(())
+}

@@ -1,0 +1,126 @@
+//! Localization on the real 7-Scenes redkitchen frames (skipped when the data is absent).
+
+use std::path::PathBuf;
+
+use localize::{localize_query, retrieval, GalleryCache, LocalizeConfig};
+use scenes::readers::read_frame_folder;
+use scenes::{DepthSource, Frame, Scene, Split};
+
+fn data_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/7scenes-redkitchen")
+}
+
+fn scene() -> Option<Scene> {
+    let dir = data_dir();
+    if !dir.is_dir() {
+        println!("skipping: {} not found", dir.display());
+        return None;
+    }
+    Some(read_frame_folder(&dir, None).expect("redkitchen reads"))
+}
+
+/// The pose-nearest train frame (viewing direction within 30°) of test frame `qi`.
+fn nearest_train(scene: &Scene, qi: usize) -> &Frame {
+    let train: Vec<usize> = (0..scene.frames.len()).filter(|&i| Split::of_index(i) == Split::Train).collect();
+    let poses: Vec<_> = train.iter().map(|&i| scene.frames[i].camera.world_from_camera).collect();
+    let g = retrieval::by_pose(&scene.frames[qi].camera.world_from_camera, &poses, 1, 30.0)
+        .expect("a train frame within 30°");
+    &scene.frames[train[g]]
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[test]
+fn test_frames_localize_against_pose_nearest_train_frame() {
+    let Some(scene) = scene() else { return };
+    let cfg = LocalizeConfig::default();
+    let mut cache = GalleryCache::new();
+    let (mut t, mut r) = (Vec::new(), Vec::new());
+    for qi in [210, 460, 490, 740, 960] {
+        assert_eq!(Split::of_index(qi), Split::Test);
+        let gallery = nearest_train(&scene, qi);
+        let res = localize_query(&scene.frames[qi], gallery, &cfg, &mut cache);
+        println!("{res:?}");
+        let e = res.errors.unwrap_or_else(|| panic!("query {qi} failed: {:?}", res.failure));
+        assert!(res.inliers >= 6 && res.matches >= res.inliers);
+        assert!(res.timings.features > 0.0 && res.timings.pnp > 0.0);
+        t.push(e.translation);
+        r.push(e.rotation_deg);
+    }
+    assert_eq!(cache.len(), 5, "one cache entry per distinct gallery frame");
+    let (mt, mr) = (median(t), median(r));
+    println!("median translation {mt:.4} m, rotation {mr:.3}°");
+    assert!(mt < 0.05, "median translation {mt}");
+    assert!(mr < 2.0, "median rotation {mr}");
+}
+
+#[test]
+fn frame_localizes_against_its_time_neighbour_and_cache_is_reused() {
+    let Some(scene) = scene() else { return };
+    let cfg = LocalizeConfig::default();
+    let mut cache = GalleryCache::new();
+    let res = localize_query(&scene.frames[11], &scene.frames[10], &cfg, &mut cache);
+    let e = res.errors.unwrap_or_else(|| panic!("failed: {:?}", res.failure));
+    println!("{res:?}");
+    assert!(e.translation < 0.03 && e.rotation_deg < 1.5, "{e:?}");
+    // Second query against the same gallery frame: the cache holds one entry.
+    let again = localize_query(&scene.frames[12], &scene.frames[10], &cfg, &mut cache);
+    assert!(again.errors.is_some(), "{:?}", again.failure);
+    assert_eq!(cache.len(), 1);
+}
+
+#[test]
+fn pre_scaled_and_525_colour_intrinsics_still_localize() {
+    let Some(scene) = scene() else { return };
+    let mut cache = GalleryCache::new();
+    let half = LocalizeConfig { query_scale: 0.5, ..LocalizeConfig::default() };
+    let res = localize_query(&scene.frames[11], &scene.frames[10], &half, &mut cache);
+    let e = res.errors.unwrap_or_else(|| panic!("failed: {:?}", res.failure));
+    assert!(e.translation < 0.05 && e.rotation_deg < 2.0, "{e:?}");
+    let colour =
+        LocalizeConfig { colour: localize::ColourIntrinsics::Focal(525.0), ..LocalizeConfig::default() };
+    let res = localize_query(&scene.frames[11], &scene.frames[10], &colour, &mut cache);
+    let e = res.errors.unwrap_or_else(|| panic!("failed: {:?}", res.failure));
+    assert!(e.translation < 0.05 && e.rotation_deg < 2.0, "{e:?}");
+    assert_eq!(cache.len(), 2);
+}
+
+#[test]
+fn gallery_without_valid_depth_is_reported_not_panicking() {
+    let Some(scene) = scene() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let mut gallery = scene.frames[10].clone();
+    let (w, h) = (gallery.camera.width, gallery.camera.height);
+    let path = tmp.path().join("zero.depth.png");
+    image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, vec![0u16; (w * h) as usize])
+        .unwrap()
+        .save(&path)
+        .unwrap();
+    gallery.depth = DepthSource::Png16 { path, metres_per_unit: 0.001, max_is_invalid: true };
+    let mut cache = GalleryCache::new();
+    let res = localize_query(&scene.frames[11], &gallery, &LocalizeConfig::default(), &mut cache);
+    assert!(res.estimate.is_none() && res.errors.is_none());
+    assert_eq!(res.failure.as_deref(), Some("too few matches: 0"), "{res:?}");
+
+    // A gallery frame whose depth file is missing is reported too.
+    gallery.depth = DepthSource::Png16 {
+        path: tmp.path().join("missing.png"),
+        metres_per_unit: 0.001,
+        max_is_invalid: true,
+    };
+    gallery.name = "missing-depth".into();
+    let res = localize_query(&scene.frames[11], &gallery, &LocalizeConfig::default(), &mut cache);
+    assert!(res.failure.as_deref().is_some_and(|f| f.contains("depth of missing-depth")), "{res:?}");
+}
+
+#[test]
+fn true_pose_has_zero_error() {
+    let Some(scene) = scene() else { return };
+    let p = scene.frames[425].camera.world_from_camera;
+    let e = localize::pose_errors(&p, &p);
+    assert_eq!(e.translation, 0.0);
+    assert!(e.rotation_deg < 1e-9);
+}
