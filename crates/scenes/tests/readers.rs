@@ -8,7 +8,10 @@ use nalgebra::{Matrix3, Matrix4, Rotation3, Vector3};
 use scenes::readers::{
     read_frame_folder, read_seven_scenes, read_tum, tum_intrinsics, TumOptions, SEVEN_SCENES_INTRINSICS,
 };
-use scenes::{DepthSource, ScenesError};
+use scenes::DepthSource;
+
+mod common;
+use common::message_naming;
 
 fn redkitchen() -> Option<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/7scenes-redkitchen");
@@ -101,17 +104,6 @@ fn folder_with_frames(frames: &[usize]) -> tempfile::TempDir {
         write_frame(dir.path(), i);
     }
     dir
-}
-
-/// The error's message, asserting that it names `file` (and `file:line` when given).
-fn message_naming(err: ScenesError, file: &Path, line: Option<usize>) -> String {
-    let msg = err.to_string();
-    let want = match line {
-        Some(l) => format!("{}:{l}:", file.display()),
-        None => file.display().to_string(),
-    };
-    assert!(msg.contains(&want), "`{msg}` does not name `{want}`");
-    msg
 }
 
 // ---- folder layout -------------------------------------------------------------------------

@@ -13,6 +13,9 @@ use scenes::readers::{
 };
 use scenes::{read_colmap_bin, read_megadepth_h5, DepthSource, ScenesError};
 
+mod common;
+use common::message_naming;
+
 // ---- writers (the formats of COLMAP's read_write_model) -----------------------------------
 
 struct Model {
@@ -146,16 +149,6 @@ fn sample_model() -> Model {
             ColmapPoint3D { id: 8, xyz: [-1.0, 0.0, 0.0], rgb: [1, 2, 3], error: 0.0, track: vec![] },
         ],
     }
-}
-
-fn message_naming(err: ScenesError, file: &Path, line: Option<usize>) -> String {
-    let msg = err.to_string();
-    let want = match line {
-        Some(l) => format!("{}:{l}:", file.display()),
-        None => file.display().to_string(),
-    };
-    assert!(msg.contains(&want), "`{msg}` does not name `{want}`");
-    msg
 }
 
 /// Frames of `model` with a fake depth source of the camera's own size.
