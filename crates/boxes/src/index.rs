@@ -280,8 +280,15 @@ impl PartialOrd for Cand {
 }
 impl Ord for Cand {
     fn cmp(&self, other: &Self) -> Ordering {
-        self.score.total_cmp(&other.score).then_with(|| other.index.cmp(&self.index))
+        rank((self.score, self.index), (other.score, other.index))
     }
+}
+
+/// "Better" for (score, index) pairs: higher score, then lower index. The one order of both
+/// the top-k heap and the tree's best-first queue.
+#[inline]
+fn rank(a: (f32, u32), b: (f32, u32)) -> Ordering {
+    a.0.total_cmp(&b.0).then_with(|| b.1.cmp(&a.1))
 }
 
 /// The k best candidates seen so far (worst on top of a min-heap).
@@ -597,7 +604,7 @@ impl PartialOrd for NodeEntry {
 }
 impl Ord for NodeEntry {
     fn cmp(&self, other: &Self) -> Ordering {
-        self.0.total_cmp(&other.0).then_with(|| other.1.cmp(&self.1))
+        rank((self.0, self.1), (other.0, other.1))
     }
 }
 
