@@ -24,7 +24,7 @@ pub use cloud::{CloudOptions, PointSampling, SurfaceCloud};
 pub use depth::DepthMap;
 pub use error::{GeometryError, Result};
 pub use frustum::{frustum_overlap, frustum_overlap_monte_carlo, ConvexPolyhedron, Frustum};
-pub use neighbours::{BruteForce, DepthImageIndex, KdTree, NeighbourIndex, VoxelGrid};
+pub use neighbours::{BruteForce, CloudIndex, KdTree, Neighbour, NeighbourIndex, PixelIndex, VoxelGrid};
 pub use nso::{directed_overlap, pair_overlap, DirectedOverlap, NormalWeighting, NsoParams, PairOverlap};
 pub use pose::{Pose, RIGIDITY_TOLERANCE};
 pub use scale::{surface_scale, SurfaceScale};

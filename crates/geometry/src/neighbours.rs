@@ -1,24 +1,33 @@
-//! Fixed-radius nearest-neighbour search over a point cloud: a k-d tree, a hashed voxel
-//! grid, and a brute-force scan that serves as the reference in tests.
+//! Fixed-radius nearest-neighbour search over a point cloud: a k-d tree, an index over a
+//! depth map's pixels, a hashed voxel grid, and a brute-force scan that serves as the
+//! reference in tests.
 //!
-//! `boxoverlap bench overlap` measures them against each other; the k-d tree wins at both
-//! 5,000 sampled points and full resolution, so the overlap job uses it.
+//! `boxoverlap bench overlap` measures them against each other: the k-d tree wins at 5,000
+//! sampled points, the pixel index over full-resolution clouds; [`CloudIndex`] picks so.
 
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
 use crate::camera::Camera;
-use crate::pose::Pose;
 use crate::Point3;
+
+/// A point of an indexed cloud that a search found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Neighbour {
+    /// Its index in the cloud.
+    pub index: u32,
+    /// Its squared distance to the query.
+    pub squared_distance: f32,
+}
 
 /// The nearest point of a cloud within a radius.
 pub trait NeighbourIndex: Sync {
-    /// Index of the nearest point whose squared distance to `query` is ≤ `radius_sq`.
-    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<u32>;
+    /// The nearest point whose squared distance to `query` is ≤ `radius_sq`.
+    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<Neighbour>;
 
     /// The same answer, for a query that is usually close to the previous one: `hint` is
     /// per-caller state (start with `u32::MAX`) that an index may use to bound its search.
-    fn nearest_within_hinted(&self, query: &Point3, radius_sq: f32, hint: &mut u32) -> Option<u32> {
+    fn nearest_within_hinted(&self, query: &Point3, radius_sq: f32, hint: &mut u32) -> Option<Neighbour> {
         let _ = hint;
         self.nearest_within(query, radius_sq)
     }
@@ -37,15 +46,15 @@ pub struct BruteForce<'a> {
 }
 
 impl NeighbourIndex for BruteForce<'_> {
-    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<u32> {
-        let mut best = (f32::INFINITY, None);
+    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<Neighbour> {
+        let mut best = None;
         for (i, p) in self.points.iter().enumerate() {
             let d = squared_distance(query, p);
-            if d <= radius_sq && d < best.0 {
-                best = (d, Some(i as u32));
+            if d <= radius_sq && best.is_none_or(|b: Neighbour| d < b.squared_distance) {
+                best = Some(Neighbour { index: i as u32, squared_distance: d });
             }
         }
-        best.1
+        best
     }
 }
 
@@ -79,9 +88,28 @@ impl Bounds {
         })
     }
 
+    fn union(&self, other: &Self) -> Self {
+        Self {
+            min: std::array::from_fn(|k| self.min[k].min(other.min[k])),
+            max: std::array::from_fn(|k| self.max[k].max(other.max[k])),
+        }
+    }
+
     #[inline]
     fn squared_distance(&self, q: &Point3) -> f32 {
-        (0..3).map(|k| (self.min[k] - q[k]).max(q[k] - self.max[k]).max(0.0).powi(2)).sum()
+        // Branch-free selects rather than `f32::max`, whose NaN rules block vectorising.
+        let gap = |k: usize| {
+            let below = self.min[k] - q[k];
+            let above = q[k] - self.max[k];
+            let g = if below > above { below } else { above };
+            if g > 0.0 {
+                g
+            } else {
+                0.0
+            }
+        };
+        let (a, b, c) = (gap(0), gap(1), gap(2));
+        a * a + b * b + c * c
     }
 }
 
@@ -234,7 +262,7 @@ fn partition(
 }
 
 impl NeighbourIndex for KdTree {
-    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<u32> {
+    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<Neighbour> {
         let mut hint = u32::MAX;
         self.nearest_within_hinted(query, radius_sq, &mut hint)
     }
@@ -243,7 +271,7 @@ impl NeighbourIndex for KdTree {
     /// previous answer is within the radius, the search starts from its leaf and climbs
     /// only as far as needed. Still exact: every other point lies in a subtree that is
     /// searched or provably farther than a point already found.
-    fn nearest_within_hinted(&self, query: &Point3, radius_sq: f32, hint: &mut u32) -> Option<u32> {
+    fn nearest_within_hinted(&self, query: &Point3, radius_sq: f32, hint: &mut u32) -> Option<Neighbour> {
         if self.points.is_empty() {
             return None;
         }
@@ -259,101 +287,408 @@ impl NeighbourIndex for KdTree {
             return None;
         }
         *hint = best.1;
-        Some(self.original[best.1 as usize])
+        Some(Neighbour { index: self.original[best.1 as usize], squared_distance: best.0 })
     }
 }
 
-/// Nearest neighbours among the back-projected pixels of one depth image, searched in the
-/// image: a point within distance d of a query projects into a small window around the
-/// query's projection, so after a first candidate from the 3×3 pixels under the query, a
-/// window sized from that candidate's distance holds every closer point. Exact; queries
-/// behind or too close to the camera, or with no candidate under them, go to a k-d tree.
+/// Nearest neighbours among the back-projected pixels of one depth image, found through
+/// the image. The pixels are cut into 4×4 tiles, each stored as 16 coordinate lanes
+/// (scanned in one vectorised pass) with its 3D box; inner nodes cover 2×2 squares of the
+/// level below, so the hierarchy is built in one linear pass over the image instead of by
+/// 3D median splits.
 ///
-/// Bound: for p = q + δ with |δ| ≤ d and q at camera depth z > d, the image offset is
-/// |f·(p.x/p.z − q.x/q.z)| = f·|δx·z − q.x·δz| / (p.z·z) ≤ f·d·(1 + |q.x|/z) / (z − d),
-/// and likewise in y.
-#[derive(Debug)]
-pub struct DepthImageIndex {
+/// A point within distance d of a query projects into a small window around the query's
+/// projection (the bound is derived at `PixelIndex::window`). A search takes a first candidate
+/// (the previous answer, or the point under the query's projection), and then visits only
+/// the squares that meet the window its distance leaves and whose boxes are close enough.
+/// Exact; queries behind or too close to the camera are searched by the boxes alone.
+#[derive(Debug, Clone)]
+pub struct PixelIndex {
     camera: Camera,
-    camera_from_world: Pose,
-    /// Per pixel, the index of its point in the cloud, or `u32::MAX`.
-    grid: Vec<u32>,
-    points: Vec<Point3>,
-    tree: KdTree,
+    /// `camera_from_world` in single precision (the window's margin covers the rounding).
+    rotation: [[f32; 3]; 3],
+    translation: [f32; 3],
+    /// Per tile, x, y and z of its 16 pixels in row-major order; NaN where there is no
+    /// point (a NaN distance never wins a comparison).
+    tiles: Vec<[[f32; TILE_PIXELS]; 3]>,
+    /// Per tile lane (`tile · 16 + lane`), the index of its point in the cloud.
+    original: Vec<u32>,
+    /// Inner nodes' children are contiguous; the root is last.
+    nodes: Vec<SquareNode>,
+    /// Per level (tiles first), the node of each square of that level's side, or
+    /// `u32::MAX` where the square holds no point.
+    levels: Vec<Level>,
 }
 
-impl DepthImageIndex {
+#[derive(Debug, Clone, Copy)]
+struct SquareNode {
+    bounds: Bounds,
+    /// The image square `[u0, v0, u1, v1)`, in pixels, clipped to the image.
+    square: [u16; 4],
+    /// Inner nodes: children `first..last` in `nodes`; tiles: `first` is the tile and
+    /// `last == u32::MAX`.
+    first: u32,
+    last: u32,
+}
+
+#[derive(Debug, Clone)]
+struct Level {
+    side: u32,
+    columns: u32,
+    rows: u32,
+    nodes: Vec<u32>,
+}
+
+/// Side of a tile, in pixels.
+const TILE_SIDE: u32 = 4;
+const TILE_PIXELS: usize = (TILE_SIDE * TILE_SIDE) as usize;
+
+/// Pixels `[u0, u1] × [v0, v1]`, inclusive.
+type Window = [i32; 4];
+
+/// A camera-space point's image position, depth and |x/z|, |y/z|.
+#[derive(Debug, Clone, Copy)]
+struct Projected {
+    x: f32,
+    y: f32,
+    z: f32,
+    slope: [f32; 2],
+}
+
+/// ⌊t⌋ without a libm call (SSE2 has no rounding instruction), saturating far outside
+/// any image.
+#[inline]
+fn floor(t: f32) -> i32 {
+    let t = if t > 1e6 {
+        1e6
+    } else if t > -1e6 {
+        t
+    } else {
+        -1e6
+    };
+    let i = t as i32;
+    i - (t < i as f32) as i32
+}
+
+impl PixelIndex {
     /// Indexes `cloud`, which must have been built from a depth map seen by `camera`
-    /// ([`crate::SurfaceCloud::from_depth`] records each point's pixel).
+    /// ([`crate::SurfaceCloud::from_depth`] records each point's pixel); `None` otherwise.
     pub fn build(cloud: &crate::SurfaceCloud, camera: &Camera) -> Option<Self> {
-        if cloud.pixels.len() != cloud.points.len() {
+        let (w, h) = (camera.width, camera.height);
+        if cloud.pixels.len() != cloud.points.len() || w == 0 || h == 0 || w.max(h) > 1 << 15 {
             return None;
         }
-        let mut grid = vec![u32::MAX; camera.width as usize * camera.height as usize];
+        let mut by_pixel = vec![u32::MAX; w as usize * h as usize];
         for (i, &px) in cloud.pixels.iter().enumerate() {
-            *grid.get_mut(px as usize)? = i as u32;
+            *by_pixel.get_mut(px as usize)? = i as u32;
         }
-        Some(Self {
+        let inverse = camera.world_from_camera.inverse();
+        let (r, t) = (inverse.rotation, inverse.translation);
+        let top = w.max(h).next_power_of_two().max(TILE_SIDE);
+        let mut levels = Vec::new();
+        let mut side = TILE_SIDE;
+        while side <= top {
+            let (columns, rows) = (w.div_ceil(side), h.div_ceil(side));
+            levels.push(Level { side, columns, rows, nodes: vec![u32::MAX; (columns * rows) as usize] });
+            side *= 2;
+        }
+        let mut index = Self {
             camera: *camera,
-            camera_from_world: camera.world_from_camera.inverse(),
-            grid,
-            points: cloud.points.clone(),
-            tree: KdTree::build(&cloud.points),
+            rotation: std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)] as f32)),
+            translation: std::array::from_fn(|i| t[i] as f32),
+            tiles: Vec::with_capacity(cloud.len() / 8),
+            original: Vec::with_capacity(cloud.len() * 2),
+            nodes: Vec::new(),
+            levels,
+        };
+        if let Some(root) = index.build_node(&cloud.points, &by_pixel, (0, 0), top) {
+            index.push(root, top);
+        }
+        Some(index)
+    }
+
+    /// The node of the `side`-pixel square at `corner`, after pushing its descendants;
+    /// `None` when the square holds no point.
+    fn build_node(
+        &mut self,
+        points: &[Point3],
+        by_pixel: &[u32],
+        corner: (u32, u32),
+        side: u32,
+    ) -> Option<SquareNode> {
+        let (w, h) = (self.camera.width, self.camera.height);
+        if corner.0 >= w || corner.1 >= h {
+            return None;
+        }
+        let square = [corner.0, corner.1, (corner.0 + side).min(w), (corner.1 + side).min(h)];
+        let mut bounds = Bounds::empty();
+        let (first, last) = if side <= TILE_SIDE {
+            let mut tile = [[f32::NAN; TILE_PIXELS]; 3];
+            let mut original = [u32::MAX; TILE_PIXELS];
+            for v in square[1]..square[3] {
+                for u in square[0]..square[2] {
+                    let i = by_pixel[(v * w + u) as usize];
+                    if i != u32::MAX {
+                        let (p, lane) =
+                            (points[i as usize], ((v - corner.1) * TILE_SIDE + u - corner.0) as usize);
+                        bounds = bounds.including(&p);
+                        (0..3).for_each(|k| tile[k][lane] = p[k]);
+                        original[lane] = i;
+                    }
+                }
+            }
+            if bounds.min[0] > bounds.max[0] {
+                return None;
+            }
+            self.tiles.push(tile);
+            self.original.extend(original);
+            (self.tiles.len() as u32 - 1, u32::MAX)
+        } else {
+            let half = side / 2;
+            let children: [_; 4] = std::array::from_fn(|k| {
+                let (du, dv) = ((k as u32 % 2) * half, (k as u32 / 2) * half);
+                self.build_node(points, by_pixel, (corner.0 + du, corner.1 + dv), half)
+            });
+            let first = self.nodes.len() as u32;
+            for child in children.into_iter().flatten() {
+                bounds = bounds.union(&child.bounds);
+                self.push(child, half);
+            }
+            if self.nodes.len() as u32 == first {
+                return None;
+            }
+            (first, self.nodes.len() as u32)
+        };
+        Some(SquareNode { bounds, square: square.map(|x| x as u16), first, last })
+    }
+
+    /// Appends `node`, a square of `side` pixels, and enters it in its level's grid.
+    fn push(&mut self, node: SquareNode, side: u32) {
+        let level = &mut self.levels[(side / TILE_SIDE).trailing_zeros() as usize];
+        let (column, row) = (node.square[0] as u32 / side, node.square[1] as u32 / side);
+        level.nodes[(row * level.columns + column) as usize] = self.nodes.len() as u32;
+        self.nodes.push(node);
+    }
+
+    #[inline]
+    fn point(&self, lane: u32) -> Point3 {
+        let tile = &self.tiles[lane as usize / TILE_PIXELS];
+        let k = lane as usize % TILE_PIXELS;
+        [tile[0][k], tile[1][k], tile[2][k]]
+    }
+
+    #[inline]
+    fn to_camera(&self, q: &Point3) -> Point3 {
+        let (r, t) = (&self.rotation, &self.translation);
+        std::array::from_fn(|i| r[i][0] * q[0] + r[i][1] * q[1] + r[i][2] * q[2] + t[i])
+    }
+
+    /// Where camera-space point `c` lands in the image; `None` behind or at the camera.
+    #[inline]
+    fn project(&self, c: &Point3) -> Option<Projected> {
+        if c[2] <= 1e-3 {
+            return None;
+        }
+        let k = &self.camera.intrinsics;
+        let (tx, ty) = (c[0] / c[2], c[1] / c[2]);
+        Some(Projected {
+            x: k.fx as f32 * tx + k.cx as f32,
+            y: k.fy as f32 * ty + k.cy as f32,
+            z: c[2],
+            slope: [tx.abs(), ty.abs()],
         })
     }
 
-    /// Scans pixels [u0, u1] × [v0, v1] (clipped) for the nearest point within `best`.
+    /// The pixels that every point within distance `d` of the projected point projects
+    /// to, or `None` when it is too close to the camera for the bound. For p = c + δ,
+    /// |δ| ≤ d, c.z > d: |f·(p.x/p.z − c.x/c.z)| = f·|δx·c.z − c.x·δz| / (p.z·c.z)
+    /// ≤ f·d·(1 + |c.x|/c.z) / (c.z − d), and likewise in y.
     #[inline]
-    fn scan(&self, q: &Point3, u: (i64, i64), v: (i64, i64), best: &mut (f32, u32)) {
-        let (w, h) = (self.camera.width as i64, self.camera.height as i64);
-        for row in v.0.max(0)..=v.1.min(h - 1) {
-            let (first, last) = (u.0.max(0), u.1.min(w - 1));
-            if first > last {
-                return;
+    fn window(&self, p: &Projected, d: f32) -> Option<Window> {
+        if p.z <= 2.0 * d {
+            return None;
+        }
+        let k = &self.camera.intrinsics;
+        // A tenth of a pixel covers the single-precision rounding (~1e-3 px).
+        let wu = k.fx as f32 * d * (1.0 + p.slope[0]) / (p.z - d) + 0.1;
+        let wv = k.fy as f32 * d * (1.0 + p.slope[1]) / (p.z - d) + 0.1;
+        // Pixel u has its centre at u + 0.5.
+        Some([
+            floor(p.x - 0.5 - wu),
+            floor(p.y - 0.5 - wv),
+            floor(p.x - 0.5 + wu) + 1,
+            floor(p.y - 0.5 + wv) + 1,
+        ])
+    }
+
+    /// The tile under the projected point, if it holds points.
+    #[inline]
+    fn under(&self, p: &Projected) -> Option<u32> {
+        let (u, v) = (floor(p.x), floor(p.y));
+        if u < 0 || v < 0 || u >= self.camera.width as i32 || v >= self.camera.height as i32 {
+            return None;
+        }
+        let (u, v) = (u as u32, v as u32);
+        let tiles = &self.levels[0];
+        let node = tiles.nodes[((v / TILE_SIDE) * tiles.columns + u / TILE_SIDE) as usize];
+        self.nodes.get(node as usize).map(|tile| tile.first)
+    }
+
+    /// All 16 lanes of a tile at once: the nearest one if it beats `best`.
+    #[inline]
+    fn scan(&self, tile: u32, q: &Point3, best: &mut (f32, u32)) {
+        let lanes = &self.tiles[tile as usize];
+        let mut d = [0f32; TILE_PIXELS];
+        for (k, d) in d.iter_mut().enumerate() {
+            let (dx, dy, dz) = (lanes[0][k] - q[0], lanes[1][k] - q[1], lanes[2][k] - q[2]);
+            *d = dx * dx + dy * dy + dz * dz;
+        }
+        // NaN lanes never pass `<`. Four running minima, so the reduction vectorises.
+        let mut m = [f32::INFINITY; 4];
+        for quarter in d.chunks_exact(4) {
+            for (m, &x) in m.iter_mut().zip(quarter) {
+                if x < *m {
+                    *m = x;
+                }
             }
-            let line = &self.grid[(row * w) as usize..((row + 1) * w) as usize];
-            for &i in &line[first as usize..=last as usize] {
-                if i != u32::MAX {
-                    let d = squared_distance(q, &self.points[i as usize]);
-                    if d <= best.0 {
-                        *best = (d, i);
+        }
+        let lower = |a: f32, b: f32| if a < b { a } else { b };
+        let nearest = lower(lower(m[0], m[1]), lower(m[2], m[3]));
+        if nearest <= best.0 {
+            let k = d.iter().position(|&x| x == nearest).expect("the minimum is one of the lanes");
+            *best = (nearest, tile * TILE_PIXELS as u32 + k as u32);
+        }
+    }
+
+    /// Searches `window` from the nodes of the lowest level whose squares are at least as
+    /// wide as it: at most 2×2 of them cover it.
+    fn search_window(&self, q: &Point3, window: &Window, scanned: Option<u32>, best: &mut (f32, u32)) {
+        let (w, h) = (self.camera.width as i32, self.camera.height as i32);
+        let window = [window[0].max(0), window[1].max(0), window[2].min(w - 1), window[3].min(h - 1)];
+        if window[0] > window[2] || window[1] > window[3] {
+            return;
+        }
+        let span = (window[2] - window[0]).max(window[3] - window[1]) as u32 + 1;
+        if span <= 2 * TILE_SIDE {
+            // At most 3×3 tiles: test their boxes directly (but not the one already scanned).
+            let tiles = &self.levels[0];
+            let side = TILE_SIDE as i32;
+            for row in window[1] / side..=window[3] / side {
+                for column in window[0] / side..=window[2] / side {
+                    let node = tiles.nodes[(row as u32 * tiles.columns + column as u32) as usize];
+                    if let Some(tile) = self.nodes.get(node as usize) {
+                        if Some(tile.first) != scanned && tile.bounds.squared_distance(q) <= best.0 {
+                            self.scan(tile.first, q, best);
+                        }
                     }
+                }
+            }
+            return;
+        }
+        let level =
+            self.levels.iter().find(|l| l.side >= span).unwrap_or(&self.levels[self.levels.len() - 1]);
+        let side = level.side as i32;
+        for row in window[1] / side..=(window[3] / side).min(level.rows as i32 - 1) {
+            for column in window[0] / side..=(window[2] / side).min(level.columns as i32 - 1) {
+                let node = level.nodes[(row as u32 * level.columns + column as u32) as usize];
+                if node != u32::MAX {
+                    self.search(&self.nodes[node as usize], q, &window, best);
                 }
             }
         }
     }
-}
 
-impl NeighbourIndex for DepthImageIndex {
-    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<u32> {
-        let q = nalgebra::Vector3::new(query[0] as f64, query[1] as f64, query[2] as f64);
-        let c = self.camera_from_world.transform(&q);
-        let k = &self.camera.intrinsics;
-        let radius = (radius_sq as f64).sqrt();
-        if c.z <= 2.0 * radius {
-            return self.tree.nearest_within(query, radius_sq);
+    fn search(&self, node: &SquareNode, q: &Point3, window: &Window, best: &mut (f32, u32)) {
+        let s = node.square.map(i32::from);
+        if s[0] > window[2] || s[2] <= window[0] || s[1] > window[3] || s[3] <= window[1] {
+            return;
         }
-        let (x, y) = (k.fx * c.x / c.z + k.cx, k.fy * c.y / c.z + k.cy);
-        // Pixel (u, v) has its centre at (u + 0.5, v + 0.5).
-        let (pu, pv) = ((x - 0.5).round() as i64, (y - 0.5).round() as i64);
-        let mut best = (radius_sq, u32::MAX);
-        self.scan(query, (pu - 1, pu + 1), (pv - 1, pv + 1), &mut best);
-        if best.1 == u32::MAX {
-            return self.tree.nearest_within(query, radius_sq);
+        if node.bounds.squared_distance(q) > best.0 {
+            return;
         }
-        let d = (best.0 as f64).sqrt();
-        // A twentieth of a pixel covers the f32 rounding of the points (~1e-4 px at 2 m).
-        let wu = k.fx * d * (1.0 + (c.x / c.z).abs()) / (c.z - d) + 0.05;
-        let wv = k.fy * d * (1.0 + (c.y / c.z).abs()) / (c.z - d) + 0.05;
-        let span =
-            |centre: f64, w: f64| ((centre - 0.5 - w).floor() as i64, (centre - 0.5 + w).ceil() as i64);
-        self.scan(query, span(x, wu), span(y, wv), &mut best);
-        Some(best.1)
+        if node.last == u32::MAX {
+            self.scan(node.first, q, best);
+            return;
+        }
+        for child in &self.nodes[node.first as usize..node.last as usize] {
+            self.search(child, q, window, best);
+        }
     }
 }
 
-/// Points bucketed into cubic cells of side `cell` (≥ the query radius), so a query visits
-/// at most the 27 cells around it. Points are stored sorted by cell, each cell a slice.
+impl NeighbourIndex for PixelIndex {
+    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<Neighbour> {
+        let mut hint = u32::MAX;
+        self.nearest_within_hinted(query, radius_sq, &mut hint)
+    }
+
+    /// `hint` is the tile lane of the previous answer.
+    fn nearest_within_hinted(&self, query: &Point3, radius_sq: f32, hint: &mut u32) -> Option<Neighbour> {
+        let root = self.nodes.last()?;
+        let projected = self.project(&self.to_camera(query));
+        let mut best = (radius_sq, u32::MAX);
+        let previous = (*hint as usize) < self.original.len();
+        if previous {
+            let d = squared_distance(query, &self.point(*hint));
+            if d <= best.0 {
+                best = (d, *hint);
+            }
+        }
+        let under = projected.as_ref().and_then(|p| self.under(p));
+        if let Some(tile) = under {
+            self.scan(tile, query, &mut best);
+        }
+        match projected.and_then(|p| self.window(&p, best.0.sqrt())) {
+            Some(window) => self.search_window(query, &window, under, &mut best),
+            None => self.search(root, query, &[i32::MIN, i32::MIN, i32::MAX, i32::MAX], &mut best),
+        }
+        if best.1 == u32::MAX {
+            return None;
+        }
+        *hint = best.1;
+        Some(Neighbour { index: self.original[best.1 as usize], squared_distance: best.0 })
+    }
+}
+
+/// The faster index for a cloud, as `boxoverlap bench overlap` measures them: the
+/// [`PixelIndex`] for a full-resolution depth-map cloud (its build is 5× and its search
+/// about 1.3–2× faster there), the [`KdTree`] for a sampled one.
+#[derive(Debug, Clone)]
+pub enum CloudIndex {
+    KdTree(KdTree),
+    Pixels(PixelIndex),
+}
+
+impl CloudIndex {
+    /// Indexes `cloud`, seen by `camera` when it came from a depth map.
+    pub fn build(cloud: &crate::SurfaceCloud, camera: &Camera) -> Self {
+        let every_pixel = cloud.len() == cloud.valid_pixels && !cloud.is_empty();
+        match every_pixel.then(|| PixelIndex::build(cloud, camera)).flatten() {
+            Some(pixels) => Self::Pixels(pixels),
+            None => Self::KdTree(KdTree::build(&cloud.points)),
+        }
+    }
+}
+
+impl NeighbourIndex for CloudIndex {
+    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<Neighbour> {
+        match self {
+            Self::KdTree(tree) => tree.nearest_within(query, radius_sq),
+            Self::Pixels(pixels) => pixels.nearest_within(query, radius_sq),
+        }
+    }
+
+    fn nearest_within_hinted(&self, query: &Point3, radius_sq: f32, hint: &mut u32) -> Option<Neighbour> {
+        match self {
+            Self::KdTree(tree) => tree.nearest_within_hinted(query, radius_sq, hint),
+            Self::Pixels(pixels) => pixels.nearest_within_hinted(query, radius_sq, hint),
+        }
+    }
+}
+
+/// Points bucketed into cubic cells of side `cell` (best: the query radius), so a query
+/// visits the 27 cells around it (more for a larger radius). Points are stored sorted by
+/// cell, each cell a slice.
 #[derive(Debug)]
 pub struct VoxelGrid {
     cell: f32,
@@ -363,7 +698,7 @@ pub struct VoxelGrid {
 }
 
 impl VoxelGrid {
-    /// Builds a grid whose cells are `cell` wide; queries must use radius ≤ `cell`.
+    /// Builds a grid whose cells are `cell` wide.
     pub fn build(points: &[Point3], cell: f32) -> Self {
         assert!(cell > 0.0 && cell.is_finite(), "voxel size must be positive");
         let mut keyed: Vec<(u64, u32)> =
@@ -384,13 +719,14 @@ impl VoxelGrid {
 }
 
 impl NeighbourIndex for VoxelGrid {
-    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<u32> {
-        debug_assert!(radius_sq <= self.cell * self.cell * 1.0001, "radius larger than the voxel size");
+    fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<Neighbour> {
         let c = cell_of(query, self.cell);
+        let reach =
+            if radius_sq <= self.cell * self.cell { 1 } else { (radius_sq.sqrt() / self.cell).ceil() as i32 };
         let mut best = (f32::INFINITY, None);
-        for dz in -1..=1 {
-            for dy in -1..=1 {
-                for dx in -1..=1 {
+        for dz in -reach..=reach {
+            for dy in -reach..=reach {
+                for dx in -reach..=reach {
                     let Some(&(s, e)) = self.cells.get(&cell_key([c[0] + dx, c[1] + dy, c[2] + dz])) else {
                         continue;
                     };
@@ -403,7 +739,7 @@ impl NeighbourIndex for VoxelGrid {
                 }
             }
         }
-        best.1.map(|j| self.original[j as usize])
+        best.1.map(|j| Neighbour { index: self.original[j as usize], squared_distance: best.0 })
     }
 }
 
@@ -444,6 +780,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     use super::*;
+    use crate::Pose;
 
     #[test]
     fn kd_tree_and_voxel_grid_agree_with_brute_force() {
@@ -467,32 +804,39 @@ mod tests {
             assert_eq!(tree.nearest_within(q, radius * radius), want);
             assert_eq!(grid.nearest_within(q, radius * radius), want);
             hits += want.is_some() as usize;
+            // Radii beyond the voxel size (an NSO miss measures its clearance so).
+            let far = 9.0 * radius * radius;
+            assert_eq!(grid.nearest_within(q, far), brute.nearest_within(q, far));
+            assert_eq!(tree.nearest_within(q, far), brute.nearest_within(q, far));
         }
         assert!(hits > 200 && hits < 1900, "test cloud should have both hits and misses: {hits}");
         assert_eq!(KdTree::build(&[]).nearest_within(&[0.0; 3], 1.0), None);
     }
 
-    #[test]
-    fn depth_image_index_agrees_with_brute_force() {
-        use crate::{CloudOptions, DepthMap, Intrinsics, PointSampling, SurfaceCloud};
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
-        let (w, h) = (96u32, 72u32);
+    /// A bumpy slanted surface 1–3 m away with holes and a depth step, seen by a camera
+    /// whose image size is not a multiple of the tile side.
+    fn depth_surface(
+        rng: &mut impl Rng,
+        w: u32,
+        h: u32,
+        sampling: crate::PointSampling,
+    ) -> (crate::SurfaceCloud, Camera) {
+        use crate::{CloudOptions, DepthMap, Intrinsics, SurfaceCloud};
         let pose = Pose::new(
             nalgebra::Rotation3::from_euler_angles(0.2, -0.3, 0.1).into_inner(),
             nalgebra::Vector3::new(0.3, -0.2, 0.5),
         )
         .unwrap();
         let camera = Camera {
-            intrinsics: Intrinsics::new(80.0, 80.0, 48.0, 36.0).unwrap(),
+            intrinsics: Intrinsics::new(80.0, 80.0, w as f64 / 2.0, h as f64 / 2.0).unwrap(),
             width: w,
             height: h,
             world_from_camera: pose,
         };
-        // A bumpy slanted surface with holes and a depth step, 1–3 m away.
         let depth: Vec<f32> = (0..w * h)
             .map(|i| {
                 let (u, v) = ((i % w) as f32, (i / w) as f32);
-                if rng.random::<f32>() < 0.1 {
+                if rng.random::<f32>() < 0.1 || (u > 20.0 && u < 30.0 && v > 10.0 && v < 25.0) {
                     return 0.0;
                 }
                 let step = if u > 60.0 { 0.8 } else { 0.0 };
@@ -500,34 +844,51 @@ mod tests {
             })
             .collect();
         let depth = DepthMap::new(w, h, depth).unwrap();
-        let cloud = SurfaceCloud::from_depth(
-            &depth,
-            &camera,
-            &CloudOptions { sampling: PointSampling::All, normals: false },
-        )
-        .unwrap();
-        let index = DepthImageIndex::build(&cloud, &camera).unwrap();
-        let brute = BruteForce { points: &cloud.points };
-        let mut hits = 0;
-        for k in 0..4000 {
-            let base = cloud.points[rng.random_range(0..cloud.len())];
-            let spread = if k % 4 == 0 { 0.3 } else { 0.03 };
-            let q = [
-                base[0] + rng.random_range(-spread..spread),
-                base[1] + rng.random_range(-spread..spread),
-                base[2] + rng.random_range(-spread..spread),
-            ];
-            for r2 in [0.0025f32, 0.0001] {
-                let want = brute.nearest_within(&q, r2);
-                assert_eq!(index.nearest_within(&q, r2), want, "query {q:?}");
-                hits += want.is_some() as usize;
+        let options = CloudOptions { sampling, normals: false };
+        (SurfaceCloud::from_depth(&depth, &camera, &options).unwrap(), camera)
+    }
+
+    #[test]
+    fn pixel_index_agrees_with_brute_force() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        for (w, h) in [(97u32, 70u32), (64, 64), (5, 131)] {
+            let (cloud, camera) = depth_surface(&mut rng, w, h, crate::PointSampling::All);
+            let index = PixelIndex::build(&cloud, &camera).unwrap();
+            let brute = BruteForce { points: &cloud.points };
+            let (mut hits, mut hint) = (0, u32::MAX);
+            for k in 0..3000 {
+                let base = cloud.points[rng.random_range(0..cloud.len())];
+                // Mostly near the surface (with the previous answer as a hint), some far off.
+                let spread = if k % 4 == 0 { 0.5 } else { 0.03 };
+                let q: Point3 = std::array::from_fn(|a| base[a] + rng.random_range(-spread..spread));
+                for r2 in [0.0025f32, 0.0001, 0.09] {
+                    let want = brute.nearest_within(&q, r2);
+                    assert_eq!(index.nearest_within(&q, r2), want, "{w}×{h}, query {q:?}, r² {r2}");
+                    assert_eq!(index.nearest_within_hinted(&q, r2, &mut hint), want, "{w}×{h}, hinted {q:?}");
+                    hits += want.is_some() as usize;
+                }
+            }
+            assert!(hits > 3000 && hits < 8500, "{w}×{h}: both hits and misses expected, got {hits}");
+            // Behind, beside and right in front of the camera: searched by the boxes alone.
+            for c in [[0.0, 0.0, -1.0], [5.0, 0.0, 0.5], [0.0, 0.1, 0.02], [0.0, 0.0, 0.0]] {
+                let p = camera.world_from_camera.transform(&nalgebra::Vector3::new(c[0], c[1], c[2]));
+                let q = [p.x as f32, p.y as f32, p.z as f32];
+                for r2 in [0.01f32, 1.0, 25.0] {
+                    assert_eq!(index.nearest_within(&q, r2), brute.nearest_within(&q, r2), "{c:?}");
+                }
             }
         }
-        assert!(hits > 2000, "{hits}");
-        // Queries behind the camera or outside its view fall back to the tree.
-        let behind = pose.transform(&nalgebra::Vector3::new(0.0, 0.0, -1.0));
-        let q = [behind.x as f32, behind.y as f32, behind.z as f32];
-        assert_eq!(index.nearest_within(&q, 4.0), brute.nearest_within(&q, 4.0));
+        // A sampled cloud is indexed too (sparse tiles); clouds without pixels are refused.
+        let (sparse, camera) =
+            depth_surface(&mut rng, 97, 70, crate::PointSampling::Random { count: 500, seed: 1 });
+        let index = PixelIndex::build(&sparse, &camera).unwrap();
+        let brute = BruteForce { points: &sparse.points };
+        for p in sparse.points.iter().step_by(7) {
+            let q = [p[0] + 0.01, p[1] - 0.02, p[2]];
+            assert_eq!(index.nearest_within(&q, 0.01), brute.nearest_within(&q, 0.01));
+        }
+        let bare = crate::SurfaceCloud { pixels: Vec::new(), ..sparse };
+        assert!(PixelIndex::build(&bare, &camera).is_none());
     }
 
     #[test]
@@ -561,7 +922,7 @@ mod tests {
             (0..5000).map(|i| [(i % 100) as f32 * 0.01, 0.0, (i / 100) as f32 * 0.01]).collect();
         let tree = KdTree::build(&wall);
         for (i, p) in wall.iter().enumerate().step_by(37) {
-            assert_eq!(tree.nearest_within(p, 1e-8), Some(i as u32));
+            assert_eq!(tree.nearest_within(p, 1e-8).map(|n| n.index), Some(i as u32));
         }
     }
 }

@@ -124,6 +124,12 @@ impl PairOverlap {
 /// Parallel over fixed chunks of consecutive points, each searched with the previous
 /// answer as its hint; returns one accumulator per chunk, in order, so that combining them
 /// in order does not depend on how rayon splits the work.
+///
+/// Points without a neighbour come in runs (a wall the other camera does not see), and
+/// proving a miss is a search's most expensive case. So a miss also measures its clearance
+/// D, the distance to the nearest indexed point (up to twice the radius): no indexed point
+/// lies within D − r of a later point that is closer than D − r to this one, whose miss
+/// then needs no search.
 pub(crate) fn fold_neighbours<A: Send>(
     points: &[Point3],
     index: &impl NeighbourIndex,
@@ -132,19 +138,42 @@ pub(crate) fn fold_neighbours<A: Send>(
     visit: impl Fn(A, usize, u32) -> A + Sync,
 ) -> Vec<A> {
     const CHUNK: usize = 2048;
+    const CLEARANCE: f32 = 3.0;
+    let radius = radius_sq.sqrt();
+    // Covers the single-precision rounding of the distances (~1e-7 relative) with room.
+    let margin = 1e-4 * radius;
     points
         .par_chunks(CHUNK)
         .enumerate()
         .map(|(c, chunk)| {
             let mut hint = u32::MAX;
+            // A ball around `clear.0` of squared radius `clear.1` from which every point
+            // is a proven miss.
+            let mut clear = ([f32::NAN; 3], 0.0f32);
             chunk.iter().enumerate().fold(init(), |acc, (k, p)| {
+                if squared_distance(p, &clear.0) < clear.1 {
+                    return acc;
+                }
                 match index.nearest_within_hinted(p, radius_sq, &mut hint) {
-                    Some(j) => visit(acc, c * CHUNK + k, j),
-                    None => acc,
+                    Some(found) => visit(acc, c * CHUNK + k, found.index),
+                    None => {
+                        let clearance = index
+                            .nearest_within_hinted(p, CLEARANCE * CLEARANCE * radius_sq, &mut hint)
+                            .map_or(CLEARANCE * radius, |far| far.squared_distance.sqrt());
+                        let reach = clearance - radius - margin;
+                        clear = if reach > 0.0 { (*p, reach * reach) } else { ([f32::NAN; 3], 0.0) };
+                        acc
+                    }
                 }
             })
         })
         .collect()
+}
+
+#[inline]
+fn squared_distance(a: &Point3, b: &Point3) -> f32 {
+    let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+    dx * dx + dy * dy + dz * dz
 }
 
 /// Overlap of `x` onto `y`, where `y_index` indexes `y.points`. Parallel over x's points.
@@ -269,6 +298,61 @@ mod tests {
             assert!((brute.nso() - want).abs() < 1e-12, "{weighting:?}: {} vs {want}", brute.nso());
             assert!(want > 0.05 && want < 0.6, "overlap should be partial: {want}");
         }
+    }
+
+    /// Counts the searches an index answers.
+    struct Counting<'a> {
+        inner: BruteForce<'a>,
+        searches: std::sync::atomic::AtomicUsize,
+    }
+
+    impl NeighbourIndex for Counting<'_> {
+        fn nearest_within(&self, query: &Point3, radius_sq: f32) -> Option<crate::Neighbour> {
+            self.searches.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            self.inner.nearest_within(query, radius_sq)
+        }
+    }
+
+    #[test]
+    fn runs_of_misses_are_proven_without_searching_and_stay_exact() {
+        // x: a 1 cm grid on a 1.5 m × 0.6 m wall, in image order. y: its left sixth, strips
+        // 4.5 and 5.5 cm in front of it (just inside and just outside the radius), and one
+        // 3 cm in front after a long gap.
+        let grid = |u0: usize, u1: usize, z: f32| -> Vec<Point3> {
+            (0..60).flat_map(|v| (u0..u1).map(move |u| [u as f32 * 0.01, v as f32 * 0.01, z])).collect()
+        };
+        let mut y_points = grid(0, 27, 0.0);
+        y_points.extend(grid(40, 46, 0.045));
+        y_points.extend(grid(60, 66, 0.055));
+        // An island after a long gap: a miss's clearance must see it coming.
+        y_points.extend(grid(100, 104, 0.03));
+        let cloud = |points: Vec<Point3>| {
+            let normals = vec![[0.0, 0.0, 1.0]; points.len()];
+            SurfaceCloud { valid_pixels: points.len(), points, normals, pixels: Vec::new() }
+        };
+        let (x, y) = (cloud(grid(0, 150, 0.0)), cloud(y_points));
+        let params = NsoParams { radius: 0.05, weighting: NormalWeighting::Cos01 };
+        let index = Counting { inner: BruteForce { points: &y.points }, searches: Default::default() };
+        let got = directed_overlap(&x, &y, &index, &params).unwrap();
+        // Every point on its own, without the fold: the reference.
+        let want_hits = x.points.iter().filter(|p| index.inner.nearest_within(p, 0.0025).is_some()).count();
+        assert_eq!(got.hits as usize, want_hits);
+        assert!((got.nso() - distance_matrix_nso(&x, &y, &params)).abs() < 1e-12);
+        assert!(want_hits > 1000 && want_hits < 4000, "{want_hits}");
+        for other in [
+            directed_overlap(&x, &y, &KdTree::build(&y.points), &params).unwrap(),
+            directed_overlap(&x, &y, &VoxelGrid::build(&y.points, params.radius), &params).unwrap(),
+        ] {
+            assert_eq!(other.hits, got.hits);
+            assert!((other.weighted - got.weighted).abs() < 1e-9);
+        }
+        let searches = index.searches.load(std::sync::atomic::Ordering::Relaxed);
+        // Without the proofs every point would take a search and every miss a second one.
+        assert!(
+            searches < x.len() * 4 / 5,
+            "misses should mostly be proven: {searches} searches for {} points",
+            x.len()
+        );
     }
 
     #[test]

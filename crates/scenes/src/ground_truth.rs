@@ -1,5 +1,5 @@
 //! The ground-truth job: NSO in both directions and frustum overlap for many pairs of a
-//! scene's frames, with every frame's cloud, normals and k-d tree built once, rayon over
+//! scene's frames, with every frame's cloud, normals and search index built once, rayon over
 //! pairs, and a checkpoint so an interrupted run resumes without recomputing finished pairs.
 
 use std::collections::HashSet;
@@ -7,8 +7,8 @@ use std::io::{BufRead, Write};
 use std::path::Path;
 
 use geometry::{
-    directed_overlap, frustum_overlap, CloudOptions, Frustum, KdTree, NsoParams, PairOverlap, PointSampling,
-    SurfaceCloud, SurfaceScale,
+    directed_overlap, frustum_overlap, CloudIndex, CloudOptions, Frustum, NsoParams, PairOverlap,
+    PointSampling, SurfaceCloud, SurfaceScale,
 };
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -70,13 +70,13 @@ pub struct FrameSurface {
     pub source: SurfaceCloud,
     /// The points other frames' points look for; `None` when they are `source`.
     target: Option<SurfaceCloud>,
-    /// Indexes the target points.
-    pub tree: KdTree,
+    /// Indexes the target points (a k-d tree, or a pixel index when they are every pixel).
+    pub index: CloudIndex,
     pub frustum: Frustum,
 }
 
 impl FrameSurface {
-    /// Loads the frame's depth and builds its clouds (seeded per frame name), tree and
+    /// Loads the frame's depth and builds its clouds (seeded per frame name), index and
     /// frustum.
     pub fn build(frame: &Frame, config: &OverlapConfig) -> Result<Self> {
         let depth = frame.load_depth()?;
@@ -99,11 +99,11 @@ impl FrameSurface {
         };
         let frustum = Frustum::new(frame.camera, 0.0, config.frustum_far)
             .map_err(|e| ScenesError::geometry(path, e))?;
-        let tree = KdTree::build(&target.as_ref().unwrap_or(&source).points);
-        Ok(Self { source, target, tree, frustum })
+        let index = CloudIndex::build(target.as_ref().unwrap_or(&source), &frame.camera);
+        Ok(Self { source, target, index, frustum })
     }
 
-    /// The points searched for neighbours (indexed by `tree`).
+    /// The points searched for neighbours (indexed by `index`).
     pub fn target(&self) -> &SurfaceCloud {
         self.target.as_ref().unwrap_or(&self.source)
     }
@@ -113,7 +113,7 @@ impl FrameSurface {
     /// that have a neighbour among y's target points within `radius` (usually the NSO
     /// radius) and lie inside y's image; > 1 when the shared surface appears larger in y.
     pub fn surface_scale(&self, y: &FrameSurface, radius: f32) -> Option<SurfaceScale> {
-        geometry::surface_scale(&self.source, &self.frustum.camera, &y.tree, &y.frustum.camera, radius)
+        geometry::surface_scale(&self.source, &self.frustum.camera, &y.index, &y.frustum.camera, radius)
     }
 }
 
@@ -184,9 +184,9 @@ fn sample_pairs(
         .map(|i| -> Result<Vec<(usize, usize)>> {
             let mut strata: Vec<Vec<usize>> = vec![Vec::new(); STRATA.len()];
             for j in (0..n).filter(|&j| j != i) {
-                let fwd = directed_overlap(&coarse[i], surfaces[j].target(), &surfaces[j].tree, params)
+                let fwd = directed_overlap(&coarse[i], surfaces[j].target(), &surfaces[j].index, params)
                     .map_err(|e| ScenesError::invalid("<pair sampling>", e.to_string()))?;
-                let bwd = directed_overlap(&coarse[j], surfaces[i].target(), &surfaces[i].tree, params)
+                let bwd = directed_overlap(&coarse[j], surfaces[i].target(), &surfaces[i].index, params)
                     .map_err(|e| ScenesError::invalid("<pair sampling>", e.to_string()))?;
                 let sym = 0.5 * (fwd.nso() + bwd.nso());
                 strata[STRATA.iter().position(|&edge| sym < edge).unwrap_or(STRATA.len() - 1)].push(j);
@@ -221,8 +221,8 @@ pub fn compute_pair(
     params: &NsoParams,
 ) -> geometry::Result<PairRecord> {
     let pair = PairOverlap {
-        forward: directed_overlap(&a.source, b.target(), &b.tree, params)?,
-        backward: directed_overlap(&b.source, a.target(), &a.tree, params)?,
+        forward: directed_overlap(&a.source, b.target(), &b.index, params)?,
+        backward: directed_overlap(&b.source, a.target(), &a.index, params)?,
     };
     Ok(PairRecord {
         name_a: names.0.to_owned(),

@@ -5,8 +5,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use geometry::{
-    pair_overlap, BruteForce, CloudOptions, DepthImageIndex, KdTree, NsoParams, PairOverlap, PointSampling,
-    SurfaceCloud, VoxelGrid,
+    directed_overlap, pair_overlap, BruteForce, CloudOptions, KdTree, NsoParams, PairOverlap, PixelIndex,
+    PointSampling, SurfaceCloud, VoxelGrid,
 };
 
 use crate::data::{open_scene, SceneFormat};
@@ -92,6 +92,10 @@ pub struct OverlapArgs {
     pub brute_pairs: usize,
     #[arg(long, default_value_t = 5000)]
     pub points: usize,
+    /// Python with SciPy for the cKDTree baseline [default: the project's .venv/bin/python];
+    /// the row is skipped when it has no SciPy.
+    #[arg(long)]
+    pub python: Option<PathBuf>,
 }
 
 pub fn run(args: &Args) -> Result<()> {
@@ -100,6 +104,62 @@ pub fn run(args: &Args) -> Result<()> {
         Bench::Query(a) => query(a),
         Bench::Train(a) => train(a),
     }
+}
+
+/// The SciPy reference of the full-resolution rows, run by the virtualenv's Python.
+const SCIPY_OVERLAP: &str = include_str!("bench_overlap.py");
+
+/// SciPy's timing of the same pairs: mean ms per pair and, per pair, its hits both ways.
+struct SciPyRun {
+    ms: f64,
+    hits: Vec<[u64; 2]>,
+}
+
+fn scipy_baseline(
+    pairs: &[(SurfaceCloud, SurfaceCloud)],
+    radius: f32,
+    workers: usize,
+    python: Option<&std::path::Path>,
+) -> Result<SciPyRun> {
+    let python = match python {
+        Some(p) => p.to_owned(),
+        None => crate::data::project_venv_python()?,
+    };
+    let dir = tempfile::tempdir().context("temporary folder")?;
+    let write = |name: String, values: &[geometry::Point3]| {
+        let bytes: Vec<u8> = values.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+        std::fs::write(dir.path().join(name), bytes)
+    };
+    for (k, (a, b)) in pairs.iter().enumerate() {
+        for (side, cloud) in [("a", a), ("b", b)] {
+            write(format!("{k}-{side}-points.f32"), &cloud.points)?;
+            write(format!("{k}-{side}-normals.f32"), &cloud.normals)?;
+        }
+    }
+    let script = dir.path().join("bench_overlap.py");
+    std::fs::write(&script, SCIPY_OVERLAP)?;
+    let out = std::process::Command::new(&python)
+        .arg(&script)
+        .arg(dir.path())
+        .args([pairs.len().to_string(), radius.to_string(), workers.to_string()])
+        .output()
+        .with_context(|| format!("running {}", python.display()))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let rows: Vec<(f64, [u64; 2])> = text
+        .lines()
+        .filter_map(|l| {
+            let f: Vec<&str> = l.strip_prefix("pair ")?.split_whitespace().collect();
+            Some((f.get(1)?.parse().ok()?, [f.get(2)?.parse().ok()?, f.get(3)?.parse().ok()?]))
+        })
+        .collect();
+    if !out.status.success() || rows.len() != pairs.len() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        anyhow::bail!("{} failed: {}", python.display(), err.lines().last().unwrap_or("no output"));
+    }
+    Ok(SciPyRun {
+        ms: rows.iter().map(|r| r.0).sum::<f64>() / rows.len() as f64,
+        hits: rows.into_iter().map(|r| r.1).collect(),
+    })
 }
 
 /// The PyTorch reference, run by the virtualenv's Python.
@@ -291,9 +351,17 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         (1e3 * start.elapsed().as_secs_f64() / (2 * depths.len()) as f64, full)
     };
     bar.finish_and_clear();
+    let cams: Vec<(geometry::Camera, geometry::Camera)> = depths.iter().map(|(a, b)| (a.1, b.1)).collect();
+    let pixel_index =
+        |cloud: &SurfaceCloud, camera| PixelIndex::build(cloud, camera).expect("a depth map's cloud");
+    let with_cams: Vec<_> = full.iter().zip(&cams).collect();
     let (full_tree_ms, full_tree_res) = time_per(&full, |(a, b)| {
         let (ta, tb) = rayon::join(|| KdTree::build(&a.points), || KdTree::build(&b.points));
         pair_overlap(a, &ta, b, &tb, &params)
+    });
+    let (full_pixel_ms, full_pixel_res) = time_per(&with_cams, |((a, b), (ca, cb))| {
+        let (ia, ib) = rayon::join(|| pixel_index(a, ca), || pixel_index(b, cb));
+        pair_overlap(a, &ia, b, &ib, &params)
     });
     let (full_grid_ms, full_grid_res) = time_per(&full, |(a, b)| {
         let (ga, gb) = rayon::join(
@@ -302,19 +370,35 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         );
         pair_overlap(a, &ga, b, &gb, &params)
     });
-    let cams: Vec<(geometry::Camera, geometry::Camera)> = depths.iter().map(|(a, b)| (a.1, b.1)).collect();
-    let (full_image_ms, full_image_res) =
-        time_per(&full.iter().zip(&cams).collect::<Vec<_>>(), |((a, b), (ca, cb))| {
-            let (ia, ib) = rayon::join(|| DepthImageIndex::build(a, ca), || DepthImageIndex::build(b, cb));
-            let (ia, ib) = (ia.expect("clouds from depth maps"), ib.expect("clouds from depth maps"));
-            pair_overlap(a, &ia, b, &ib, &params)
-        });
-    let (full_build_ms, full_trees) =
+    // Builds and queries on their own, and the `--target-points all` case: sampled points
+    // of each frame searched among every pixel of the other.
+    let (tree_build_ms, full_trees) =
         time_per(&full, |(a, b)| (KdTree::build(&a.points), KdTree::build(&b.points)));
-    let (full_query_ms, _) =
+    let (pixel_build_ms, full_pixels) =
+        time_per(&with_cams, |((a, b), (ca, cb))| (pixel_index(a, ca), pixel_index(b, cb)));
+    let (tree_query_ms, _) =
         time_per(&full.iter().zip(&full_trees).collect::<Vec<_>>(), |((a, b), (ta, tb))| {
             pair_overlap(a, ta, b, tb, &params)
         });
+    let (pixel_query_ms, _) =
+        time_per(&full.iter().zip(&full_pixels).collect::<Vec<_>>(), |((a, b), (ia, ib))| {
+            pair_overlap(a, ia, b, ib, &params)
+        });
+    let (sampled_tree_ms, sampled_tree_res) = time_per(&(0..full.len()).collect::<Vec<_>>(), |&k| {
+        let ((sa, sb), (fa, fb), (ta, tb)) = (&sampled[k], &full[k], &full_trees[k]);
+        Ok::<_, geometry::GeometryError>((
+            directed_overlap(sa, fb, tb, &params)?,
+            directed_overlap(sb, fa, ta, &params)?,
+        ))
+    });
+    let (sampled_pixel_ms, sampled_pixel_res) = time_per(&(0..full.len()).collect::<Vec<_>>(), |&k| {
+        let ((sa, sb), (fa, fb), (ia, ib)) = (&sampled[k], &full[k], &full_pixels[k]);
+        Ok::<_, geometry::GeometryError>((
+            directed_overlap(sa, fb, ib, &params)?,
+            directed_overlap(sb, fa, ia, &params)?,
+        ))
+    });
+    let scipy = scipy_baseline(&full, params.radius, rayon::current_num_threads(), args.python.as_deref());
     let mean_points =
         full.iter().map(|(a, b)| (a.len() + b.len()) as f64 / 2.0).sum::<f64>() / full.len() as f64;
 
@@ -327,14 +411,29 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
     let full_pts = format!("{mean_points:.0}");
     row("distance matrix (released generator's method)", p.clone(), brute_ms, None);
     row("k-d tree (built once per frame)", p.clone(), tree_ms, Some(("distance matrix", brute_ms)));
-    row("voxel grid (built once per frame)", p, grid_ms, Some(("distance matrix", brute_ms)));
-    row("voxel grid, both built per pair", full_pts.clone(), full_grid_ms, None);
-    row("k-d tree, both built per pair", full_pts.clone(), full_tree_ms, Some(("voxel grid", full_grid_ms)));
+    row("voxel grid (built once per frame)", p.clone(), grid_ms, Some(("distance matrix", brute_ms)));
+    let full_baseline = match &scipy {
+        Ok(sci) => {
+            row("SciPy cKDTree, both built per pair", full_pts.clone(), sci.ms, None);
+            ("SciPy", sci.ms)
+        }
+        Err(_) => ("voxel grid", full_grid_ms),
+    };
     row(
-        "depth-image index, both built per pair",
-        full_pts,
-        full_image_ms,
-        Some(("voxel grid", full_grid_ms)),
+        "voxel grid, both built per pair",
+        full_pts.clone(),
+        full_grid_ms,
+        scipy.as_ref().ok().map(|_| full_baseline),
+    );
+    row("k-d tree, both built per pair", full_pts.clone(), full_tree_ms, Some(full_baseline));
+    row("pixel index, both built per pair", full_pts.clone(), full_pixel_ms, Some(full_baseline));
+    let to_full = format!("{p} → {full_pts}");
+    row("k-d tree over every pixel (built once per frame)", to_full.clone(), sampled_tree_ms, None);
+    row(
+        "pixel index over every pixel (built once per frame)",
+        to_full,
+        sampled_pixel_ms,
+        Some(("k-d tree", sampled_tree_ms)),
     );
     println!("{table}");
     println!(
@@ -342,23 +441,37 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         args.points, build_tree_ms / 2.0, grid_build_ms / 2.0, cloud_ms
     );
     println!(
-        "full resolution k-d tree: {:.1} ms per tree build (one thread per half above 100k points), {:.1} ms per pair for both queries",
-        full_build_ms / 2.0, full_query_ms
+        "full resolution, per frame: k-d tree build {:.1} ms (two threads above 100k points), pixel index build {:.1} ms; \
+         per pair, both directions' queries: k-d tree {:.1} ms, pixel index {:.1} ms",
+        tree_build_ms / 2.0,
+        pixel_build_ms / 2.0,
+        tree_query_ms,
+        pixel_query_ms
     );
     println!(
-        "results agree with brute force: k-d tree {}, voxel grid {}; full-res k-d tree vs grid {}, vs depth-image index {}",
+        "results agree with brute force: k-d tree {}, voxel grid {}; full resolution, pixel index vs k-d tree {}, vs grid {}; \
+         sampled against every pixel, pixel index vs k-d tree {}",
         agree(&tree_res[..brute_res.len()], &brute_res),
         agree(&grid_res[..brute_res.len()], &brute_res),
-        agree(&full_tree_res, &full_grid_res),
-        agree(&full_tree_res, &full_image_res)
+        agree(&full_pixel_res, &full_tree_res),
+        agree(&full_pixel_res, &full_grid_res),
+        sampled_pixel_res.iter().zip(&sampled_tree_res).all(|(a, b)| matches!((a, b), (Ok(a), Ok(b)) if a == b)),
     );
-    println!(
-        "reference (quoted in issue 2, same machine): NumPy distance matrix 4.2 s per pair at 5,000 points; \
-              SciPy cKDTree 380 ms per full-resolution pair with 2 workers"
-    );
-    println!(
-        "full resolution vs SciPy cKDTree (380 ms quoted): {:.1}×; a full `boxoverlap overlap` run reports its own ms per pair",
-        380.0 / full_tree_ms.min(full_image_ms)
-    );
+    match &scipy {
+        Ok(sci) => {
+            let ours = full_pixel_res.iter().filter_map(|r| r.as_ref().ok());
+            let differ: u64 = ours
+                .zip(&sci.hits)
+                .map(|(o, s)| (o.forward.hits as i64 - s[0] as i64).unsigned_abs() + (o.backward.hits as i64 - s[1] as i64).unsigned_abs())
+                .sum();
+            println!(
+                "SciPy (float64) vs ours (float32): {differ} of {:.0} points differ in having a neighbour (ties at the radius)",
+                2.0 * mean_points * full.len() as f64
+            );
+        }
+        Err(why) => println!(
+            "SciPy baseline skipped ({why:#}); issue 2 quoted SciPy's cKDTree at 380 ms per full-resolution pair on this machine"
+        ),
+    }
     Ok(())
 }
