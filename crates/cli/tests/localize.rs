@@ -78,12 +78,12 @@ fn localize_with_oracles_a_model_and_pre_scaling() {
     let csv = std::fs::read_to_string(out.join("queries.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), 1 + 14 * 10);
-    assert!(lines[0].starts_with("method,k,candidates,prescaled,query,gallery"));
+    assert!(lines[0].starts_with("method,k,candidates,pooled,prescaled,query,gallery"));
     // Pre-scaled rows record the factors they used; downsampling only.
     let header: Vec<&str> = lines[0].split(',').collect();
     let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
     let mut scaled = 0;
-    for line in lines.iter().skip(1).filter(|l| l.starts_with("nso,1,1,true")) {
+    for line in lines.iter().skip(1).filter(|l| l.starts_with("nso,1,1,false,true")) {
         let fields: Vec<&str> = line.split(',').collect();
         let (qs, gs): (f64, f64) = (
             fields[column("query_scale")].parse().unwrap(),
@@ -97,22 +97,47 @@ fn localize_with_oracles_a_model_and_pre_scaling() {
         assert!(out.join(picture).metadata().unwrap().len() > 100, "{picture}");
     }
 
-    // Geometric verification: the best of three candidates by inliers.
+    // Geometric verification: the best of three candidates by inliers, and the three pooled.
     let verified = path("verified");
     let stdout = ok(&boxoverlap(
         &[
-            &["localize", s(&scene), "--nso-gt", s(&gt), "--baselines", "none", "--candidates", "3"][..],
+            &[
+                "localize",
+                s(&scene),
+                "--nso-gt",
+                s(&gt),
+                "--baselines",
+                "none",
+                "--candidates",
+                "3",
+                "--pool",
+            ][..],
             &block,
             &["--out", s(&verified)],
         ]
         .concat(),
     ));
-    assert!(stdout.contains("nso"), "{stdout}");
+    assert!(stdout.contains("3 pooled"), "{stdout}");
     let rows: Vec<serde_json::Value> =
         serde_json::from_slice(&std::fs::read(verified.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(rows.len(), 1);
-    assert_eq!(rows[0]["candidates"], 3);
-    assert!(rows[0]["within_5cm_5deg"].as_f64().unwrap() >= 0.7, "{}", rows[0]);
+    assert_eq!(rows.len(), 2);
+    for (row, pooled) in rows.iter().zip([false, true]) {
+        assert_eq!((row["candidates"].as_u64(), row["pooled"].as_bool()), (Some(3), Some(pooled)), "{row}");
+        assert!(row["within_5cm_5deg"].as_f64().unwrap() >= 0.7, "{row}");
+    }
+    let csv = std::fs::read_to_string(verified.join("queries.csv")).unwrap();
+    let rows_of = |prefix: &str| -> Vec<Vec<&str>> {
+        csv.lines().filter(|l| l.starts_with(prefix)).map(|l| l.split(',').collect()).collect()
+    };
+    let (best, pooled) = (rows_of("nso,1,3,false,false"), rows_of("nso,1,3,true,false"));
+    assert_eq!((best.len(), pooled.len()), (10, 10));
+    let matches = column("matches");
+    for (b, p) in best.iter().zip(&pooled) {
+        // The three frames' names, and at least the matches of the best one alone.
+        assert_eq!(p[column("gallery")].split('+').count(), 3, "{p:?}");
+        assert!(p[column("gallery")].contains(b[column("gallery")]), "{p:?} {b:?}");
+        assert!(p[matches].parse::<u32>().unwrap() >= b[matches].parse::<u32>().unwrap(), "{p:?} {b:?}");
+    }
 
     // Images without poses: model and random retrieval, estimates without errors.
     let list = tmp.path().join("queries.txt");

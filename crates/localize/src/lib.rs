@@ -22,6 +22,8 @@ pub use error::{LocalizeError, Result};
 pub use features::{colour_intrinsics, detect, ColourIntrinsics, Features};
 pub use lift::{lift_gallery, GalleryPoints};
 pub use matching::{match_features, MatchParams};
-pub use pipeline::{localize_query, GalleryCache, LocalizeConfig, Query, QueryResult, Timings};
+pub use pipeline::{
+    localize_query, localize_query_pooled, GalleryCache, LocalizeConfig, Query, QueryResult, Timings,
+};
 pub use pnp::{solve_pnp, PnpParams, PnpSolution};
 pub use pose_error::{pose_errors, PoseErrors};

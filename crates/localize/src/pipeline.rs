@@ -147,9 +147,24 @@ pub fn localize_query(
     cfg: &LocalizeConfig,
     cache: &GalleryCache,
 ) -> QueryResult {
+    localize_query_pooled(query, &[gallery], cfg, cache)
+}
+
+/// Localizes `query` against several retrieved gallery frames at once: the query's features
+/// are matched against each frame's, and one PnP RANSAC runs on all the 2D–3D matches
+/// together (the frames share one world frame). More of the query's surface is covered than
+/// by any single frame, so the pose rests on more, and more spread out, inliers. The
+/// result's `gallery` names the frames joined by `+`.
+pub fn localize_query_pooled(
+    query: &Query<'_>,
+    galleries: &[&Frame],
+    cfg: &LocalizeConfig,
+    cache: &GalleryCache,
+) -> QueryResult {
+    let names: Vec<&str> = galleries.iter().map(|g| g.name.as_str()).collect();
     let mut result = QueryResult {
         query: query.name.to_owned(),
-        gallery: gallery.name.clone(),
+        gallery: names.join("+"),
         estimate: None,
         errors: None,
         matches: 0,
@@ -157,7 +172,7 @@ pub fn localize_query(
         failure: None,
         timings: Timings::default(),
     };
-    if let Err(e) = run(query, gallery, cfg, cache, &mut result) {
+    if let Err(e) = run(query, galleries, cfg, cache, &mut result) {
         result.failure = Some(e);
     }
     result
@@ -165,27 +180,45 @@ pub fn localize_query(
 
 fn run(
     query: &Query<'_>,
-    gallery: &Frame,
+    galleries: &[&Frame],
     cfg: &LocalizeConfig,
     cache: &GalleryCache,
     out: &mut QueryResult,
 ) -> Result<(), String> {
     let start = Instant::now();
-    let g = cache.get(gallery, cfg);
+    let lifted: Vec<CachedGallery> = galleries.iter().map(|g| cache.get(g, cfg)).collect();
     let q = detect(query.image, query.camera, cfg.query_scale, cfg.colour);
     out.timings.features = start.elapsed().as_secs_f64();
-    let g = g?;
     let q = q.map_err(|e| e.to_string())?;
 
-    let start = Instant::now();
-    let matches = match_features(&q, &g.features, &cfg.matching).map_err(|e| e.to_string());
-    out.timings.matching = start.elapsed().as_secs_f64();
-    let matches = matches?;
-    out.matches = matches.len();
+    // A frame that fails (unreadable, no features) is left out of the pool; the query fails
+    // with the first such error only when no frame gave matches.
+    let (mut image, mut world): (Vec<[f64; 2]>, Vec<[f64; 3]>) = (Vec::new(), Vec::new());
+    let mut first_error = None;
+    for g in lifted {
+        let start = Instant::now();
+        let q = &q;
+        let matches = g.and_then(|g| {
+            let m = match_features(q, &g.features, &cfg.matching).map_err(|e| e.to_string())?;
+            Ok(m.into_iter().map(|(qi, gi)| (q.points[qi], g.world[gi])).collect::<Vec<_>>())
+        });
+        out.timings.matching += start.elapsed().as_secs_f64();
+        match matches {
+            Ok(pairs) => pairs.into_iter().for_each(|(p, w)| {
+                image.push(p);
+                world.push(w);
+            }),
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    out.matches = image.len();
+    if let (true, Some(e)) = (image.is_empty(), first_error) {
+        return Err(e);
+    }
 
     let start = Instant::now();
-    let image: Vec<[f64; 2]> = matches.iter().map(|&(qi, _)| q.points[qi]).collect();
-    let world: Vec<[f64; 3]> = matches.iter().map(|&(_, gi)| g.world[gi]).collect();
     let solved = solve_pnp(&image, &world, &q.intrinsics, &cfg.pnp);
     out.timings.pnp = start.elapsed().as_secs_f64();
     let solved = solved.map_err(|e| e.to_string())?;

@@ -290,6 +290,7 @@ fn localize_test_views(args: &Args, scene_dir: &Path, overlap_dir: &Path, learne
         baselines: vec![localize::Baseline::Pose, localize::Baseline::Random],
         k: vec![1],
         candidates: vec![1],
+        pool: false,
         prescale: true,
         colour_focal: None,
         max_angle: 30.0,

@@ -33,10 +33,12 @@ use crate::{plot, ui};
     --prescale adds, for the methods that predict both directions (box models, nso), rows where the query or \
     the gallery image is first downsampled by the relative scale s = sqrt(O(g→q)/O(q→g)) (the paper's Fig. 5; \
     intrinsics scaled to match).\n\n\
+    --candidates N verifies the frames ranked k … k + N − 1 and keeps the pose with the most RANSAC inliers; \
+    --pool adds rows where their matches go into one PnP instead (the gallery column joins their names with +).\n\n\
     Outputs in --out:\n  \
-    queries.csv        one line per method, k, candidates, pre-scaling and query: the gallery frame, scales, matches, \
+    queries.csv        one line per method, k, candidates, pooling, pre-scaling and query: the gallery frame, scales, matches, \
     inliers, errors, failure, estimated camera centre and rotation (quaternion w x y z), seconds per stage\n  \
-    summary.csv/.json  one line per method, k, candidates, pre-scaling: median errors, share < 5 cm & 5°, failures, seconds\n  \
+    summary.csv/.json  one line per method, k, candidates, pooling, pre-scaling: median errors, share < 5 cm & 5°, failures, seconds\n  \
     rotation_errors.svg/.png  sorted rotation errors of every k = first --k row (the paper's Fig. 5)\n\n\
     Examples:\n  \
     boxoverlap overlap --split test --against train --out runs/gt-test-train\n  \
@@ -89,6 +91,11 @@ pub struct Args {
     /// inliers is kept (retrieval, then geometric verification; costs N localizations).
     #[arg(long, value_delimiter = ',', default_value = "1")]
     pub candidates: Vec<usize>,
+    /// Also run each --candidates N > 1 pooled: the query's matches with all N frames go
+    /// into one PnP RANSAC (the frames share the world frame), so the pose rests on more,
+    /// and more spread out, inliers than any one frame gives.
+    #[arg(long)]
+    pub pool: bool,
     /// Also run the direction-aware methods with pre-scaling by the relative scale.
     #[arg(long)]
     pub prescale: bool,
@@ -154,6 +161,7 @@ struct Method {
 }
 
 /// The gallery frame a method picked for a query.
+#[derive(Debug, Clone, Copy)]
 struct Pick {
     gallery: usize,
     /// (O(q→g), O(g→q)) of the picked pair, for direction-aware methods.
@@ -239,8 +247,10 @@ impl Method {
 pub struct SummaryRow {
     pub method: String,
     pub k: usize,
-    /// Gallery frames tried per query (the one with the most inliers kept).
+    /// Gallery frames tried per query (the one with the most inliers kept, or all pooled).
     pub candidates: usize,
+    /// The candidates' matches pooled into one PnP.
+    pub pooled: bool,
     pub prescaled: bool,
     pub queries: usize,
     /// Medians over all queries, failures counted as infinite (None when over half failed).
@@ -268,15 +278,19 @@ struct Outcome {
 struct RowSpec {
     method: usize,
     k: usize,
-    /// Gallery frames tried (ranks k … k + candidates − 1); the most inliers wins.
+    /// Gallery frames tried (ranks k … k + candidates − 1); the most inliers wins, or
+    /// with `pooled` their matches go into one PnP.
     candidates: usize,
+    pooled: bool,
     prescaled: bool,
 }
 
 impl RowSpec {
     fn label(&self, method: &str) -> String {
         let mut label = format!("{method} k = {}", self.k);
-        if self.candidates > 1 {
+        if self.pooled {
+            label += &format!(", top {} pooled", self.candidates);
+        } else if self.candidates > 1 {
             label += &format!(", best of {}", self.candidates);
         }
         if self.prescaled {
@@ -354,9 +368,14 @@ pub fn run(args: &Args) -> Result<()> {
     for (m, method) in methods.iter().enumerate() {
         for &k in &args.k {
             for &candidates in &args.candidates {
-                plan.push(RowSpec { method: m, k, candidates, prescaled: false });
+                let row = RowSpec { method: m, k, candidates, pooled: false, prescaled: false };
+                plan.push(row);
                 if args.prescale && method.directional() {
-                    plan.push(RowSpec { method: m, k, candidates, prescaled: true });
+                    plan.push(RowSpec { prescaled: true, ..row });
+                }
+                // Pooled frames have a scale each, so pooled rows are not pre-scaled.
+                if args.pool && candidates > 1 {
+                    plan.push(RowSpec { pooled: true, ..row });
                 }
             }
         }
@@ -581,6 +600,9 @@ fn localize_one(
     colour: ColourIntrinsics,
     cache: &GalleryCache,
 ) -> Outcome {
+    if spec.pooled {
+        return localize_pooled(method, frames, q, spec, colour, cache);
+    }
     let mut best: Option<Outcome> = None;
     let mut spent = localize::Timings::default();
     let mut retrieval_s = 0.0;
@@ -607,6 +629,35 @@ fn localize_one(
         result.timings = spent;
     }
     best
+}
+
+/// Localizes query `q` against the frames ranked k … k + candidates − 1 at once; the
+/// outcome's pick is the first of them (its overlaps and retrieval time, for all).
+fn localize_pooled(
+    method: &Method,
+    frames: &Frames<'_>,
+    q: usize,
+    spec: RowSpec,
+    colour: ColourIntrinsics,
+    cache: &GalleryCache,
+) -> Outcome {
+    let picks: Vec<Pick> =
+        (spec.k..spec.k + spec.candidates).map_while(|rank| method.pick(frames, q, rank)).collect();
+    let Some(&first) = picks.first() else {
+        return Outcome { pick: None, query_scale: 1.0, gallery_scale: 1.0, result: None };
+    };
+    let galleries: Vec<&scenes::Frame> = picks.iter().map(|p| frames.gallery_frame(p.gallery)).collect();
+    let cfg = LocalizeConfig { colour, ..LocalizeConfig::default() };
+    let result = localize::localize_query_pooled(&frames.queries[q].query(), &galleries, &cfg, cache);
+    // The query is embedded once however many candidates are ranked.
+    let retrieval_s =
+        picks.iter().map(|p| p.retrieval_s).sum::<f64>() - (picks.len() - 1) as f64 * method.per_query_s();
+    Outcome {
+        pick: Some(Pick { retrieval_s, ..first }),
+        query_scale: 1.0,
+        gallery_scale: 1.0,
+        result: Some(result),
+    }
 }
 
 /// Localizes query `q` against the picked gallery frame, pre-scaled when asked.
@@ -645,6 +696,15 @@ impl Outcome {
         Some((e.translation, e.rotation_deg))
     }
 
+    /// The gallery frame localized against (`+`-joined when pooled); empty without a pick.
+    fn gallery_name(&self, frames: &Frames<'_>) -> String {
+        match (&self.result, &self.pick) {
+            (Some(r), _) => r.gallery.clone(),
+            (None, Some(p)) => frames.gallery_frame(p.gallery).name.clone(),
+            (None, None) => String::new(),
+        }
+    }
+
     fn failure(&self) -> String {
         match (&self.pick, &self.result) {
             (None, _) => "no gallery frame at this rank".into(),
@@ -670,6 +730,7 @@ fn summarise(name: &str, run: &RowRun) -> SummaryRow {
         method: name.to_owned(),
         k: run.spec.k,
         candidates: run.spec.candidates,
+        pooled: run.spec.pooled,
         prescaled: run.spec.prescaled,
         queries: n,
         median_translation_m: median_with_failures(errors.iter().map(|e| e.0).collect(), n),
@@ -690,6 +751,7 @@ fn write_queries_csv(path: &Path, methods: &[Method], frames: &Frames<'_>, runs:
         "method",
         "k",
         "candidates",
+        "pooled",
         "prescaled",
         "query",
         "gallery",
@@ -729,9 +791,10 @@ fn write_queries_csv(path: &Path, methods: &[Method], frames: &Frames<'_>, runs:
                 methods[run.spec.method].name.clone(),
                 run.spec.k.to_string(),
                 run.spec.candidates.to_string(),
+                run.spec.pooled.to_string(),
                 run.spec.prescaled.to_string(),
                 frames.queries[q].name.clone(),
-                pick.map_or(String::new(), |p| frames.gallery_frame(p.gallery).name.clone()),
+                o.gallery_name(frames),
                 opt(pick.and_then(|p| p.overlaps).map(|o| f64::from(o.0))),
                 opt(pick.and_then(|p| p.overlaps).map(|o| f64::from(o.1))),
                 format!("{:.4}", o.query_scale),
@@ -769,6 +832,15 @@ fn write_summary(out: &Path, rows: &[SummaryRow]) -> Result<()> {
     Ok(())
 }
 
+/// "3" for the best of three, "3 pooled" for three frames' matches in one PnP.
+fn candidates_cell(candidates: usize, pooled: bool) -> String {
+    if pooled {
+        format!("{candidates} pooled")
+    } else {
+        candidates.to_string()
+    }
+}
+
 fn print_summary(rows: &[SummaryRow]) {
     let mut table = ui::table([
         "retrieval",
@@ -788,7 +860,7 @@ fn print_summary(rows: &[SummaryRow]) {
         table.add_row(vec![
             r.method.clone(),
             r.k.to_string(),
-            r.candidates.to_string(),
+            candidates_cell(r.candidates, r.pooled),
             if r.prescaled { "yes" } else { "no" }.into(),
             r.median_translation_m.map_or("–".into(), |v| format!("{v:.3} m")),
             r.median_rotation_deg.map_or("–".into(), |v| format!("{v:.2}°")),
@@ -826,9 +898,9 @@ fn print_estimates(methods: &[Method], frames: &Frames<'_>, runs: &[RowRun]) {
                 frames.queries[q].name.clone(),
                 methods[run.spec.method].name.clone(),
                 run.spec.k.to_string(),
-                run.spec.candidates.to_string(),
+                candidates_cell(run.spec.candidates, run.spec.pooled),
                 if run.spec.prescaled { "yes" } else { "no" }.into(),
-                o.pick.as_ref().map_or("–".into(), |p| frames.gallery_frame(p.gallery).name.clone()),
+                Some(o.gallery_name(frames)).filter(|n| !n.is_empty()).unwrap_or_else(|| "–".into()),
                 result.map_or(0, |r| r.inliers).to_string(),
                 result.and_then(|r| r.estimate).map_or("–".into(), |p| {
                     let c = p.centre();
