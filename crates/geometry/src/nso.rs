@@ -127,9 +127,10 @@ impl PairOverlap {
 ///
 /// Points without a neighbour come in runs (a wall the other camera does not see), and
 /// proving a miss is a search's most expensive case. So a miss also measures its clearance
-/// D, the distance to the nearest indexed point (up to twice the radius): no indexed point
-/// lies within D − r of a later point that is closer than D − r to this one, whose miss
-/// then needs no search.
+/// D, the distance to the nearest indexed point (up to three radii): a later point closer
+/// than D − r to this one has no indexed point within r, and its miss needs no search. Only
+/// where consecutive points lie within a radius of each other (full-resolution clouds, not
+/// sparse samples) can that pay for the second search, so only there is it made.
 pub(crate) fn fold_neighbours<A: Send>(
     points: &[Point3],
     index: &impl NeighbourIndex,
@@ -150,12 +151,16 @@ pub(crate) fn fold_neighbours<A: Send>(
             // A ball around `clear.0` of squared radius `clear.1` from which every point
             // is a proven miss.
             let mut clear = ([f32::NAN; 3], 0.0f32);
+            let mut previous = [f32::NAN; 3];
             chunk.iter().enumerate().fold(init(), |acc, (k, p)| {
+                let dense = squared_distance(p, &previous) < radius_sq;
+                previous = *p;
                 if squared_distance(p, &clear.0) < clear.1 {
                     return acc;
                 }
                 match index.nearest_within_hinted(p, radius_sq, &mut hint) {
                     Some(found) => visit(acc, c * CHUNK + k, found.index),
+                    None if !dense => acc,
                     None => {
                         let clearance = index
                             .nearest_within_hinted(p, CLEARANCE * CLEARANCE * radius_sq, &mut hint)

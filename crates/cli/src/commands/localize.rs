@@ -621,7 +621,7 @@ fn localize_one(
         }
     }
     let Some(mut best) = best else {
-        return Outcome { pick: None, query_scale: 1.0, gallery_scale: 1.0, result: None };
+        return Outcome::NO_PICK;
     };
     // The row pays for every candidate it tried.
     if let (Some(pick), Some(result)) = (best.pick.as_mut(), best.result.as_mut()) {
@@ -644,7 +644,7 @@ fn localize_pooled(
     let picks: Vec<Pick> =
         (spec.k..spec.k + spec.candidates).map_while(|rank| method.pick(frames, q, rank)).collect();
     let Some(&first) = picks.first() else {
-        return Outcome { pick: None, query_scale: 1.0, gallery_scale: 1.0, result: None };
+        return Outcome::NO_PICK;
     };
     let galleries: Vec<&scenes::Frame> = picks.iter().map(|p| frames.gallery_frame(p.gallery)).collect();
     let cfg = LocalizeConfig { colour, ..LocalizeConfig::default() };
@@ -690,6 +690,9 @@ fn localize_pick(
 }
 
 impl Outcome {
+    /// No gallery frame at the asked rank.
+    const NO_PICK: Outcome = Outcome { pick: None, query_scale: 1.0, gallery_scale: 1.0, result: None };
+
     /// (translation m, rotation °) when localized.
     fn errors(&self) -> Option<(f64, f64)> {
         let e = self.result.as_ref()?.errors?;
