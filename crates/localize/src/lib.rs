@@ -23,7 +23,8 @@ pub use features::{colour_intrinsics, detect, ColourIntrinsics, Features};
 pub use lift::{lift_gallery, GalleryPoints};
 pub use matching::{match_features, MatchParams};
 pub use pipeline::{
-    localize_query, localize_query_pooled, GalleryCache, LocalizeConfig, Query, QueryResult, Timings,
+    localize_detected, localize_query, localize_query_pooled, DetectedQuery, GalleryCache, LocalizeConfig,
+    Query, QueryResult, Timings,
 };
 pub use pnp::{solve_pnp, PnpParams, PnpSolution};
 pub use pose_error::{pose_errors, PoseErrors};

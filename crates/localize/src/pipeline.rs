@@ -161,6 +161,47 @@ pub fn localize_query_pooled(
     cfg: &LocalizeConfig,
     cache: &GalleryCache,
 ) -> QueryResult {
+    let detected = DetectedQuery::detect(query, cfg);
+    let mut result = localize_detected(query, &detected, galleries, cfg, cache);
+    result.timings.features += detected.seconds;
+    result
+}
+
+/// A query's SIFT features at one query scale and colour intrinsics, detected once for all
+/// the gallery frames it is tried against.
+#[derive(Debug)]
+pub struct DetectedQuery {
+    features: Result<crate::Features, String>,
+    scale: f64,
+    colour: ColourIntrinsics,
+    /// Seconds the detection took.
+    pub seconds: f64,
+}
+
+impl DetectedQuery {
+    /// Detects `query`'s features at `cfg.query_scale` with `cfg.colour`.
+    pub fn detect(query: &Query<'_>, cfg: &LocalizeConfig) -> Self {
+        let start = Instant::now();
+        let features =
+            detect(query.image, query.camera, cfg.query_scale, cfg.colour).map_err(|e| e.to_string());
+        Self { features, scale: cfg.query_scale, colour: cfg.colour, seconds: start.elapsed().as_secs_f64() }
+    }
+
+    /// Whether these features serve `cfg`.
+    pub fn fits(&self, cfg: &LocalizeConfig) -> bool {
+        self.scale == cfg.query_scale && self.colour == cfg.colour
+    }
+}
+
+/// [`localize_query_pooled`] with the query's features already detected (for `cfg`); the
+/// result's feature seconds cover the gallery frames only.
+pub fn localize_detected(
+    query: &Query<'_>,
+    detected: &DetectedQuery,
+    galleries: &[&Frame],
+    cfg: &LocalizeConfig,
+    cache: &GalleryCache,
+) -> QueryResult {
     let names: Vec<&str> = galleries.iter().map(|g| g.name.as_str()).collect();
     let mut result = QueryResult {
         query: query.name.to_owned(),
@@ -172,7 +213,7 @@ pub fn localize_query_pooled(
         failure: None,
         timings: Timings::default(),
     };
-    if let Err(e) = run(query, galleries, cfg, cache, &mut result) {
+    if let Err(e) = run(query, detected, galleries, cfg, cache, &mut result) {
         result.failure = Some(e);
     }
     result
@@ -180,16 +221,22 @@ pub fn localize_query_pooled(
 
 fn run(
     query: &Query<'_>,
+    detected: &DetectedQuery,
     galleries: &[&Frame],
     cfg: &LocalizeConfig,
     cache: &GalleryCache,
     out: &mut QueryResult,
 ) -> Result<(), String> {
+    if !detected.fits(cfg) {
+        return Err(format!(
+            "the query's features were detected at scale {} with {:?}, not for this localization",
+            detected.scale, detected.colour
+        ));
+    }
     let start = Instant::now();
     let lifted: Vec<CachedGallery> = galleries.iter().map(|g| cache.get(g, cfg)).collect();
-    let q = detect(query.image, query.camera, cfg.query_scale, cfg.colour);
     out.timings.features = start.elapsed().as_secs_f64();
-    let q = q.map_err(|e| e.to_string())?;
+    let q = detected.features.as_ref().map_err(Clone::clone)?;
 
     // A frame that fails (unreadable, no features) is left out of the pool; the query fails
     // with the first such error only when no frame gave matches.
@@ -197,7 +244,6 @@ fn run(
     let mut first_error = None;
     for g in lifted {
         let start = Instant::now();
-        let q = &q;
         let matches = g.and_then(|g| {
             let m = match_features(q, &g.features, &cfg.matching).map_err(|e| e.to_string())?;
             Ok(m.into_iter().map(|(qi, gi)| (q.points[qi], g.world[gi])).collect::<Vec<_>>())

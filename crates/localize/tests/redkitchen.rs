@@ -73,6 +73,29 @@ fn frame_localizes_against_its_time_neighbour_and_cache_is_reused() {
 }
 
 #[test]
+fn query_features_are_detected_once_for_several_frames_and_pooled() {
+    let Some(scene) = scene() else { return };
+    let (cfg, cache) = (LocalizeConfig::default(), GalleryCache::new());
+    let query = (&scene.frames[11]).into();
+    let detected = localize::DetectedQuery::detect(&query, &cfg);
+    for gallery in [&scene.frames[10], &scene.frames[12]] {
+        let res = localize::localize_detected(&query, &detected, &[gallery], &cfg, &cache);
+        let e = res.errors.unwrap_or_else(|| panic!("failed: {:?}", res.failure));
+        assert!(e.translation < 0.03 && e.rotation_deg < 1.5, "{e:?}");
+    }
+    // Both frames in one PnP: their matches add up.
+    let pooled =
+        localize::localize_query_pooled(&query, &[&scene.frames[10], &scene.frames[12]], &cfg, &cache);
+    let e = pooled.errors.unwrap_or_else(|| panic!("failed: {:?}", pooled.failure));
+    assert!(e.translation < 0.03 && e.rotation_deg < 1.5, "{e:?}");
+    assert_eq!(pooled.gallery, format!("{}+{}", scene.frames[10].name, scene.frames[12].name));
+    // Features of another scale are refused, not silently used.
+    let half = LocalizeConfig { query_scale: 0.5, ..LocalizeConfig::default() };
+    let res = localize::localize_detected(&query, &detected, &[&scene.frames[10]], &half, &cache);
+    assert!(res.failure.as_deref().is_some_and(|f| f.contains("scale 1")), "{:?}", res.failure);
+}
+
+#[test]
 fn pre_scaled_and_525_colour_intrinsics_still_localize() {
     let Some(scene) = scene() else { return };
     let cache = GalleryCache::new();

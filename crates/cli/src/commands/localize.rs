@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use boxes::{relative_scale, ScalePolicy};
 use localize::{
-    localize_query, retrieval, ColourIntrinsics, GalleryCache, LocalizeConfig, Query, QueryResult,
+    retrieval, ColourIntrinsics, DetectedQuery, GalleryCache, LocalizeConfig, Query, QueryResult,
 };
 use rayon::prelude::*;
 use scenes::{Frame, Scene, Split};
@@ -606,11 +606,13 @@ fn localize_one(
     let mut best: Option<Outcome> = None;
     let mut spent = localize::Timings::default();
     let mut retrieval_s = 0.0;
+    // The query's SIFT, per query scale (one unless pre-scaling), shared by the candidates.
+    let mut detected: Vec<DetectedQuery> = Vec::new();
     for rank in spec.k..spec.k + spec.candidates {
         let Some(pick) = method.pick(frames, q, rank) else { break };
         // The query is embedded once however many candidates are tried.
         retrieval_s += pick.retrieval_s - if rank > spec.k { method.per_query_s() } else { 0.0 };
-        let outcome = localize_pick(frames, q, pick, spec.prescaled, colour, cache);
+        let outcome = localize_pick(frames, q, pick, spec.prescaled, colour, cache, &mut detected);
         let result = outcome.result.as_ref().expect("a pick is localized");
         spent.features += result.timings.features;
         spent.matching += result.timings.matching;
@@ -623,6 +625,7 @@ fn localize_one(
     let Some(mut best) = best else {
         return Outcome::NO_PICK;
     };
+    spent.features += detected.iter().map(|d| d.seconds).sum::<f64>();
     // The row pays for every candidate it tried.
     if let (Some(pick), Some(result)) = (best.pick.as_mut(), best.result.as_mut()) {
         pick.retrieval_s = retrieval_s;
@@ -660,7 +663,9 @@ fn localize_pooled(
     }
 }
 
-/// Localizes query `q` against the picked gallery frame, pre-scaled when asked.
+/// Localizes query `q` against the picked gallery frame, pre-scaled when asked, with the
+/// query's features from `detected` (detected and added there when not yet at this scale);
+/// the result's feature seconds leave out the query's detection.
 fn localize_pick(
     frames: &Frames<'_>,
     q: usize,
@@ -668,6 +673,7 @@ fn localize_pick(
     prescaled: bool,
     colour: ColourIntrinsics,
     cache: &GalleryCache,
+    detected: &mut Vec<DetectedQuery>,
 ) -> Outcome {
     let (query, gallery) = (&frames.queries[q], frames.gallery_frame(pick.gallery));
     let (mut query_scale, mut gallery_scale) = (1.0, 1.0);
@@ -685,7 +691,14 @@ fn localize_pick(
         }
     }
     let cfg = LocalizeConfig { query_scale, gallery_scale, colour, ..LocalizeConfig::default() };
-    let result = localize_query(&query.query(), gallery, &cfg, cache);
+    let features = match detected.iter().position(|d| d.fits(&cfg)) {
+        Some(i) => &detected[i],
+        None => {
+            detected.push(DetectedQuery::detect(&query.query(), &cfg));
+            &detected[detected.len() - 1]
+        }
+    };
+    let result = localize::localize_detected(&query.query(), features, &[gallery], &cfg, cache);
     Outcome { pick: Some(pick), query_scale, gallery_scale, result: Some(result) }
 }
 
