@@ -34,7 +34,7 @@ pub trait NeighbourIndex: Sync {
 }
 
 #[inline]
-fn squared_distance(a: &Point3, b: &Point3) -> f32 {
+pub(crate) fn squared_distance(a: &Point3, b: &Point3) -> f32 {
     let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
     dx * dx + dy * dy + dz * dz
 }
@@ -561,7 +561,8 @@ impl PixelIndex {
     }
 
     /// Searches `window` from the nodes of the lowest level whose squares are at least as
-    /// wide as it: at most 2×2 of them cover it.
+    /// wide as it (at most 2×2 of them cover it), or from the tiles themselves when it is
+    /// at most two tiles wide; tile `scanned` is skipped.
     fn search_window(&self, q: &Point3, window: &Window, scanned: Option<u32>, best: &mut (f32, u32)) {
         let (w, h) = (self.camera.width as i32, self.camera.height as i32);
         let window = [window[0].max(0), window[1].max(0), window[2].min(w - 1), window[3].min(h - 1)];
@@ -569,31 +570,22 @@ impl PixelIndex {
             return;
         }
         let span = (window[2] - window[0]).max(window[3] - window[1]) as u32 + 1;
-        if span <= 2 * TILE_SIDE {
-            // At most 3×3 tiles: test their boxes directly (but not the one already scanned).
-            let tiles = &self.levels[0];
-            let side = TILE_SIDE as i32;
-            for row in window[1] / side..=window[3] / side {
-                for column in window[0] / side..=window[2] / side {
-                    let node = tiles.nodes[(row as u32 * tiles.columns + column as u32) as usize];
-                    if let Some(tile) = self.nodes.get(node as usize) {
-                        if Some(tile.first) != scanned && tile.bounds.squared_distance(q) <= best.0 {
-                            self.scan(tile.first, q, best);
-                        }
-                    }
-                }
-            }
-            return;
-        }
-        let level =
-            self.levels.iter().find(|l| l.side >= span).unwrap_or(&self.levels[self.levels.len() - 1]);
+        // Up to twice a tile wide: the (at most 3×3) tiles themselves, without the descent.
+        let level = if span <= 2 * TILE_SIDE {
+            &self.levels[0]
+        } else {
+            self.levels.iter().find(|l| l.side >= span).unwrap_or(&self.levels[self.levels.len() - 1])
+        };
         let side = level.side as i32;
         for row in window[1] / side..=(window[3] / side).min(level.rows as i32 - 1) {
             for column in window[0] / side..=(window[2] / side).min(level.columns as i32 - 1) {
                 let node = level.nodes[(row as u32 * level.columns + column as u32) as usize];
-                if node != u32::MAX {
-                    self.search(&self.nodes[node as usize], q, &window, best);
+                let Some(node) = self.nodes.get(node as usize) else { continue };
+                // The tile under the projection was scanned already.
+                if node.last == u32::MAX && Some(node.first) == scanned {
+                    continue;
                 }
+                self.search(node, q, &window, best);
             }
         }
     }

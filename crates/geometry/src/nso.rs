@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::cloud::SurfaceCloud;
 use crate::error::{GeometryError, Result};
-use crate::neighbours::NeighbourIndex;
+use crate::neighbours::{squared_distance, NeighbourIndex};
 use crate::Point3;
 
 /// Weight of an overlapping point i whose nearest neighbour in the other cloud is j.
@@ -173,12 +173,6 @@ pub(crate) fn fold_neighbours<A: Send>(
             })
         })
         .collect()
-}
-
-#[inline]
-fn squared_distance(a: &Point3, b: &Point3) -> f32 {
-    let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
-    dx * dx + dy * dy + dz * dz
 }
 
 /// Overlap of `x` onto `y`, where `y_index` indexes `y.points`. Parallel over x's points.

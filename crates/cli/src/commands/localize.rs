@@ -600,18 +600,22 @@ fn localize_one(
     colour: ColourIntrinsics,
     cache: &GalleryCache,
 ) -> Outcome {
+    let picks: Vec<Pick> =
+        (spec.k..spec.k + spec.candidates).map_while(|rank| method.pick(frames, q, rank)).collect();
+    if picks.is_empty() {
+        return Outcome::NO_PICK;
+    }
+    // The query is embedded once however many candidates are ranked.
+    let retrieval_s =
+        picks.iter().map(|p| p.retrieval_s).sum::<f64>() - (picks.len() - 1) as f64 * method.per_query_s();
     if spec.pooled {
-        return localize_pooled(method, frames, q, spec, colour, cache);
+        return localize_pooled(frames, q, &picks, retrieval_s, colour, cache);
     }
     let mut best: Option<Outcome> = None;
     let mut spent = localize::Timings::default();
-    let mut retrieval_s = 0.0;
     // The query's SIFT, per query scale (one unless pre-scaling), shared by the candidates.
     let mut detected: Vec<DetectedQuery> = Vec::new();
-    for rank in spec.k..spec.k + spec.candidates {
-        let Some(pick) = method.pick(frames, q, rank) else { break };
-        // The query is embedded once however many candidates are tried.
-        retrieval_s += pick.retrieval_s - if rank > spec.k { method.per_query_s() } else { 0.0 };
+    for &pick in &picks {
         let outcome = localize_pick(frames, q, pick, spec.prescaled, colour, cache, &mut detected);
         let result = outcome.result.as_ref().expect("a pick is localized");
         spent.features += result.timings.features;
@@ -622,9 +626,7 @@ fn localize_one(
             best = Some(outcome);
         }
     }
-    let Some(mut best) = best else {
-        return Outcome::NO_PICK;
-    };
+    let mut best = best.expect("at least one pick");
     spent.features += detected.iter().map(|d| d.seconds).sum::<f64>();
     // The row pays for every candidate it tried.
     if let (Some(pick), Some(result)) = (best.pick.as_mut(), best.result.as_mut()) {
@@ -634,29 +636,21 @@ fn localize_one(
     best
 }
 
-/// Localizes query `q` against the frames ranked k … k + candidates − 1 at once; the
-/// outcome's pick is the first of them (its overlaps and retrieval time, for all).
+/// Localizes query `q` against all of `picks` at once; the outcome's pick is the first of
+/// them (its overlaps), with the retrieval time of all.
 fn localize_pooled(
-    method: &Method,
     frames: &Frames<'_>,
     q: usize,
-    spec: RowSpec,
+    picks: &[Pick],
+    retrieval_s: f64,
     colour: ColourIntrinsics,
     cache: &GalleryCache,
 ) -> Outcome {
-    let picks: Vec<Pick> =
-        (spec.k..spec.k + spec.candidates).map_while(|rank| method.pick(frames, q, rank)).collect();
-    let Some(&first) = picks.first() else {
-        return Outcome::NO_PICK;
-    };
     let galleries: Vec<&scenes::Frame> = picks.iter().map(|p| frames.gallery_frame(p.gallery)).collect();
     let cfg = LocalizeConfig { colour, ..LocalizeConfig::default() };
     let result = localize::localize_query_pooled(&frames.queries[q].query(), &galleries, &cfg, cache);
-    // The query is embedded once however many candidates are ranked.
-    let retrieval_s =
-        picks.iter().map(|p| p.retrieval_s).sum::<f64>() - (picks.len() - 1) as f64 * method.per_query_s();
     Outcome {
-        pick: Some(Pick { retrieval_s, ..first }),
+        pick: Some(Pick { retrieval_s, ..picks[0] }),
         query_scale: 1.0,
         gallery_scale: 1.0,
         result: Some(result),
