@@ -37,6 +37,17 @@ fn train_eval_embed_query_scale() {
     ok(&train(&["--steps", "6", "--val-every", "2", "--resume"]));
     let curves = std::fs::read_to_string(run.join("curves.csv")).unwrap();
     assert_eq!(curves.lines().count(), 1 + 3, "{curves}");
+    assert!(curves.starts_with("step,") && curves.lines().next().unwrap().ends_with(",val_retrieval"));
+    // Validation on the training frames has no query to score retrieval with.
+    let err = fails(&boxoverlap(
+        &[
+            &["train", s(&scene), "--train-gt", s(&gt), "--val-gt", s(&gt), "--select", "retrieval"],
+            &small[..],
+            &["--steps", "2", "--out", s(&tmp.path().join("by-retrieval"))],
+        ]
+        .concat(),
+    ));
+    assert!(err.contains("retrieval needs validation frames"), "{err}");
 
     // A checkpoint as the authors released theirs: a legacy (pre-zip) pickle that nests the
     // state dict beside the epoch, DataParallel `module.` names and the `layer0` stem
@@ -78,6 +89,10 @@ fn train_eval_embed_query_scale() {
         table.contains("NSO_sym") && table.contains("constant") && table.contains("small box D=8"),
         "{table}"
     );
+    // top-1 retrieval: ranking by the truth is the ceiling; the constant cannot rank.
+    let nso_row = table.lines().find(|l| l.contains("NSO_sym")).unwrap();
+    assert!(table.contains("top-1") && nso_row.trim_end_matches(['│', ' ']).ends_with("100.0%"), "{table}");
+    assert!(table.lines().find(|l| l.contains("constant")).unwrap().contains('—'), "{table}");
 
     let gallery = tmp.path().join("gallery");
     let best = run.join("best");

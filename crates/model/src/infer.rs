@@ -4,6 +4,7 @@ use tch::{Kind, Tensor};
 use crate::data::ImageSet;
 use crate::metrics::PairPrediction;
 use crate::net::{Embedding, HeadKind, OverlapNet};
+use crate::targets::{OverlapTargets, Target};
 
 /// Embeds every image of `images` (evaluation mode, no gradients), `batch` at a time; the
 /// result lives on the CPU.
@@ -90,11 +91,44 @@ pub fn evaluate_pairs(
     pairs: &[(usize, usize, [f32; 2])],
     batch: usize,
 ) -> Vec<PairPrediction> {
-    let embedding = embed_images(net, images, batch);
+    pair_predictions(&embed_images(net, images, batch), &net.config.head, pairs)
+}
+
+/// [`evaluate_pairs`] for images already embedded.
+#[must_use]
+pub fn pair_predictions(
+    embedding: &Embedding,
+    head: &HeadKind,
+    pairs: &[(usize, usize, [f32; 2])],
+) -> Vec<PairPrediction> {
     let index: Vec<(usize, usize)> = pairs.iter().map(|p| (p.0, p.1)).collect();
-    predict_pairs(&embedding, &net.config.head, &index)
+    predict_pairs(embedding, head, &index)
         .into_iter()
         .zip(pairs)
         .map(|(predicted, p)| PairPrediction { truth: p.2, predicted })
         .collect()
+}
+
+/// [`crate::metrics::top1_retrieval`] of `embedding` (the frames of `targets`, in order) on
+/// the NSO of `targets`, for the frames `queries`: every pair known both ways is predicted.
+#[must_use]
+pub fn retrieval_quality(
+    embedding: &Embedding,
+    head: &HeadKind,
+    targets: &OverlapTargets,
+    queries: &[usize],
+) -> Option<f64> {
+    let n = targets.len();
+    let known: Vec<(usize, usize)> = (0..n)
+        .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+        .filter(|&(i, j)| {
+            targets.value(Target::Nso, i, j).is_finite() && targets.value(Target::Nso, j, i).is_finite()
+        })
+        .collect();
+    let mut predicted = vec![f32::NAN; n * n];
+    for (&(i, j), [ab, ba]) in known.iter().zip(predict_pairs(embedding, head, &known)) {
+        predicted[i * n + j] = ab;
+        predicted[j * n + i] = ba;
+    }
+    crate::metrics::top1_retrieval(n, targets.matrix(Target::Nso), &predicted, queries.iter().copied())
 }

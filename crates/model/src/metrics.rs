@@ -47,9 +47,82 @@ impl Metrics {
     }
 }
 
+/// Top-1 retrieval quality: how close ranking by a predicted overlap comes to retrieving,
+/// for each frame, the frame it overlaps most — what retrieval for localization needs and
+/// L1 / RMSE / Acc<0.1 over random pairs do not measure (a model can predict most pairs
+/// well and still rank the few high ones badly).
+///
+/// `truth` and `predicted` are row-major `n × n` directed matrices (NaN where unknown). Both
+/// are ranked by their symmetric value ½(o(i→j) + o(j→i)), as retrieval ranks (box:
+/// ½(enclosure + concentration)). For every query frame i (of `queries`) with a known
+/// partner of positive overlap, the score is NSO_sym(i, j*) / max_j NSO_sym(i, j), where j*
+/// maximises the prediction; the result is the mean over those frames (1 for a perfect
+/// ranking), `None` when there are none.
+#[must_use]
+pub fn top1_retrieval(
+    n: usize,
+    truth: &[f32],
+    predicted: &[f32],
+    queries: impl IntoIterator<Item = usize>,
+) -> Option<f64> {
+    assert_eq!(truth.len(), n * n, "truth is not n × n");
+    assert_eq!(predicted.len(), n * n, "predictions are not n × n");
+    let symmetric = |m: &[f32], i: usize, j: usize| 0.5 * (m[i * n + j] + m[j * n + i]);
+    let (mut sum, mut scored) = (0.0f64, 0usize);
+    for i in queries {
+        let known = (0..n).filter(|&j| j != i && symmetric(truth, i, j).is_finite());
+        let (mut best, mut pick) = (0.0f32, None::<(f32, f32)>);
+        for j in known {
+            let (t, p) = (symmetric(truth, i, j), symmetric(predicted, i, j));
+            best = best.max(t);
+            if p.is_finite() && pick.is_none_or(|(q, _)| p > q) {
+                pick = Some((p, t));
+            }
+        }
+        if let (Some((_, t)), true) = (pick, best > 0.0) {
+            sum += f64::from(t / best);
+            scored += 1;
+        }
+    }
+    (scored > 0).then(|| sum / scored as f64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn top1_retrieval_hand_worked() {
+        let nan = f32::NAN;
+        // Frame 0's partners: 1 (sym 0.8) and 2 (sym 0.4); frame 3 knows only 0 (sym 0.5).
+        #[rustfmt::skip]
+        let truth = [
+            1.0, 0.9, 0.5, 0.5,
+            0.7, 1.0, nan, nan,
+            0.3, nan, 1.0, nan,
+            0.5, nan, nan, 1.0,
+        ];
+        // The prediction prefers 2 for frame 0 (0.45 > 0.3): frame 0 scores 0.4 / 0.8.
+        // Frame 1 and 2 know only frame 0 and get it: 1. Frame 3's pick is 0: 1.
+        #[rustfmt::skip]
+        let predicted = [
+            1.0, 0.2, 0.5, 0.1,
+            0.4, 1.0, 0.9, 0.9,
+            0.4, 0.9, 1.0, 0.9,
+            0.1, 0.9, 0.9, 1.0,
+        ];
+        let q = top1_retrieval(4, &truth, &predicted, 0..4).unwrap();
+        assert!((q - (0.5 + 1.0 + 1.0 + 1.0) / 4.0).abs() < 1e-6, "{q}");
+        // Only some frames as queries.
+        let q = top1_retrieval(4, &truth, &predicted, [0, 3]).unwrap();
+        assert!((q - (0.5 + 1.0) / 2.0).abs() < 1e-6, "{q}");
+        // Ranking by the truth itself is perfect.
+        assert!((top1_retrieval(4, &truth, &truth, 0..4).unwrap() - 1.0).abs() < 1e-12);
+        // No known pair, or no query: nothing to measure.
+        let unknown = [1.0, nan, nan, 1.0];
+        assert!(top1_retrieval(2, &unknown, &unknown, 0..2).is_none());
+        assert!(top1_retrieval(4, &truth, &truth, []).is_none());
+    }
 
     #[test]
     fn hand_worked_pairs() {

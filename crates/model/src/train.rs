@@ -12,7 +12,7 @@ use tch::{Device, Kind, Tensor};
 use crate::checkpoint::{self, OPTIMIZER_FILE, STATE_FILE};
 use crate::data::{Augment, ImageSet};
 use crate::error::{ModelError, Result};
-use crate::infer::evaluate_pairs;
+use crate::infer::{embed_images, pair_predictions, retrieval_quality};
 use crate::metrics::Metrics;
 use crate::net::{Embedding, HeadKind, NetConfig, OverlapNet};
 use crate::optim::{Adam, AdamConfig};
@@ -42,6 +42,21 @@ pub struct TrainConfig {
     /// Validate and write `last/` every this many steps.
     pub val_every: u64,
     pub seed: u64,
+    /// The validation score that picks `best/` (absent in runs from before it existed: Acc<0.1).
+    #[serde(default)]
+    pub select: Selection,
+}
+
+/// Which validation score decides the `best/` checkpoint.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Selection {
+    /// Acc<0.1 on the sampled validation pairs (the paper's Table-1 metric).
+    #[default]
+    Acc,
+    /// Top-1 retrieval quality of the validation queries ([`EvalSet::queries`],
+    /// [`crate::metrics::top1_retrieval`]): what retrieval for localization needs.
+    Retrieval,
 }
 
 /// Which pairs of which set a model is validated on.
@@ -49,6 +64,32 @@ pub struct TrainConfig {
 pub struct EvalSet {
     pub images: ImageSet,
     pub pairs: Vec<(usize, usize, [f32; 2])>,
+    /// All targets among the images (same order), for the retrieval score.
+    pub targets: OverlapTargets,
+    /// The frames whose retrieval is scored: those not trained on. With ground truth
+    /// between the validation and the training split (`overlap --split val --against
+    /// train`) they retrieve among the training frames, as localization queries do.
+    pub queries: Vec<usize>,
+}
+
+impl EvalSet {
+    /// Validation on `pairs` random pairs of `targets` (drawn with `seed`, see
+    /// [`OverlapTargets::sample_pairs`]) and on the retrieval of its frames that `trained`
+    /// does not name.
+    pub fn new(
+        images: ImageSet,
+        targets: OverlapTargets,
+        pairs: usize,
+        seed: u64,
+        trained: &[String],
+    ) -> Result<Self> {
+        if images.names != targets.names {
+            return Err(ModelError::Data("the validation images and targets name different frames".into()));
+        }
+        let trained: std::collections::HashSet<&str> = trained.iter().map(String::as_str).collect();
+        let queries = (0..targets.len()).filter(|&i| !trained.contains(targets.names[i].as_str())).collect();
+        Ok(EvalSet { pairs: targets.sample_pairs(pairs, seed), images, targets, queries })
+    }
 }
 
 /// Training images with their targets, in the same order.
@@ -71,6 +112,9 @@ pub struct CurvePoint {
     pub val_l1: Option<f64>,
     pub val_rmse: Option<f64>,
     pub val_acc: Option<f64>,
+    /// Top-1 retrieval quality of the validation queries (`EvalSet::queries`).
+    #[serde(default)]
+    pub val_retrieval: Option<f64>,
 }
 
 /// `state.json` beside the optimizer state in `last/`.
@@ -78,7 +122,9 @@ pub struct CurvePoint {
 pub struct TrainState {
     pub step: u64,
     pub elapsed_s: f64,
-    pub best_val_acc: Option<f64>,
+    /// The best validation score of `config.select` so far.
+    #[serde(alias = "best_val_acc")]
+    pub best_val: Option<f64>,
     pub best_step: Option<u64>,
     pub curves: Vec<CurvePoint>,
     pub config: TrainConfig,
@@ -235,6 +281,13 @@ pub fn train(
             return Err(ModelError::Data("the validation split has no pairs".into()));
         }
     }
+    if config.select == Selection::Retrieval && val.is_none_or(|v| v.queries.is_empty()) {
+        return Err(ModelError::Config(
+            "selecting by retrieval needs validation frames that are not trained on (--val-gt of another \
+             split, best `overlap --split val --against train`)"
+                .into(),
+        ));
+    }
     let data_hash = format!("{:016x}", train_set.targets.hash());
     let last = out.join("last");
     let best = out.join("best");
@@ -257,7 +310,7 @@ pub fn train(
         let state = TrainState {
             step: 0,
             elapsed_s: 0.0,
-            best_val_acc: None,
+            best_val: None,
             best_step: None,
             curves: Vec::new(),
             config: config.clone(),
@@ -311,7 +364,13 @@ pub fn train(
         progress(Progress::Step { step: state.step, total: config.steps, loss, acc });
         let finished = state.step >= config.steps || out_of_time(&state);
         if state.step % config.val_every == 0 || finished {
-            let metrics = val.and_then(|v| Metrics::of(&evaluate_pairs(&net, &v.images, &v.pairs, 32)));
+            let embedded = val.map(|v| (v, embed_images(&net, &v.images, 32)));
+            let metrics = embedded
+                .as_ref()
+                .and_then(|(v, e)| Metrics::of(&pair_predictions(e, &config.net.head, &v.pairs)));
+            let retrieval = embedded
+                .as_ref()
+                .and_then(|(v, e)| retrieval_quality(e, &config.net.head, &v.targets, &v.queries));
             let point = CurvePoint {
                 step: state.step,
                 epoch,
@@ -322,15 +381,24 @@ pub fn train(
                 val_l1: metrics.map(|m| m.l1),
                 val_rmse: metrics.map(|m| m.rmse),
                 val_acc: metrics.map(|m| m.acc_01),
+                val_retrieval: retrieval,
             };
             (loss_sum, acc_sum, since) = (0.0, 0.0, 0);
             progress(Progress::Point(&point));
             state.curves.push(point);
             let summary = serde_json::json!({ "config": config, "data_hash": data_hash, "step": state.step });
-            let metrics_json = metrics.map(|m| serde_json::to_value(m).expect("metrics serialise"));
-            if let Some(m) = metrics {
-                if state.best_val_acc.is_none_or(|b| m.acc_01 > b) {
-                    state.best_val_acc = Some(m.acc_01);
+            let metrics_json = metrics.map(|m| {
+                let mut json = serde_json::to_value(m).expect("metrics serialise");
+                json["top1"] = serde_json::json!(retrieval);
+                json
+            });
+            let score = match config.select {
+                Selection::Acc => metrics.map(|m| m.acc_01),
+                Selection::Retrieval => retrieval,
+            };
+            if let Some(score) = score {
+                if state.best_val.is_none_or(|b| score > b) {
+                    state.best_val = Some(score);
                     state.best_step = Some(state.step);
                     checkpoint::save(&best, &net, Some(summary.clone()), metrics_json.clone(), &|_| Ok(()))?;
                 }
@@ -351,10 +419,11 @@ pub fn train(
 /// Writes the curves as CSV, atomically.
 pub fn write_curves(path: &Path, curves: &[CurvePoint]) -> Result<()> {
     let fmt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.6}"));
-    let mut text = String::from("step,epoch,lr,elapsed_s,train_loss,train_acc,val_l1,val_rmse,val_acc\n");
+    let mut text =
+        String::from("step,epoch,lr,elapsed_s,train_loss,train_acc,val_l1,val_rmse,val_acc,val_retrieval\n");
     for c in curves {
         text.push_str(&format!(
-            "{},{},{:.3e},{:.1},{:.6},{:.6},{},{},{}\n",
+            "{},{},{:.3e},{:.1},{:.6},{:.6},{},{},{},{}\n",
             c.step,
             c.epoch,
             c.lr,
@@ -363,7 +432,8 @@ pub fn write_curves(path: &Path, curves: &[CurvePoint]) -> Result<()> {
             c.train_acc,
             fmt(c.val_l1),
             fmt(c.val_rmse),
-            fmt(c.val_acc)
+            fmt(c.val_acc),
+            fmt(c.val_retrieval)
         ));
     }
     Ok(scenes::atomic::write_bytes_atomic(path, text.as_bytes())?)

@@ -6,7 +6,7 @@ use model::data::Augment;
 use model::infer::embed_images;
 use model::net::{Embedding, HeadKind, NetConfig, OverlapNet};
 use model::optim::AdamConfig;
-use model::train::{self, EvalSet, Progress, Start, TrainConfig, TrainSet};
+use model::train::{self, EvalSet, Progress, Selection, Start, TrainConfig, TrainSet};
 use model::{BackboneKind, BoxVolume, Target};
 use tch::{Device, Tensor};
 
@@ -31,6 +31,7 @@ fn train_config(steps: u64) -> TrainConfig {
         minutes: None,
         val_every: 3,
         seed: 7,
+        select: Selection::Acc,
     }
 }
 
@@ -109,7 +110,7 @@ fn resume_continues_bit_for_bit() {
     let dir = tempfile::tempdir().unwrap();
     let targets = common::ground_truth(dir.path(), 10);
     let set = TrainSet { images: common::random_images(10, INPUT, 2), targets };
-    let val = EvalSet { images: common::random_images(10, INPUT, 2), pairs: set.targets.sample_pairs(20, 0) };
+    let val = EvalSet::new(common::random_images(10, INPUT, 2), set.targets.clone(), 20, 0, &[]).unwrap();
     let straight = run(&train_config(6), &set, &val, &dir.path().join("a"), &Start::Fresh { weights: None });
     assert_eq!(straight.state.step, 6);
     let first = run(&train_config(3), &set, &val, &dir.path().join("b"), &Start::Fresh { weights: None });
@@ -155,7 +156,7 @@ fn training_fits_a_small_problem() {
     let dir = tempfile::tempdir().unwrap();
     let targets = common::ground_truth(dir.path(), 8);
     let set = TrainSet { images: common::random_images(8, INPUT, 3), targets };
-    let val = EvalSet { images: common::random_images(8, INPUT, 3), pairs: set.targets.sample_pairs(28, 0) };
+    let val = EvalSet::new(common::random_images(8, INPUT, 3), set.targets.clone(), 28, 0, &[]).unwrap();
     let config = TrainConfig {
         batch: 8,
         group: 2,
@@ -173,11 +174,47 @@ fn training_fits_a_small_problem() {
 }
 
 #[test]
+fn retrieval_selection_keeps_the_checkpoint_with_the_best_top1() {
+    tch::set_num_threads(1);
+    let dir = tempfile::tempdir().unwrap();
+    let targets = common::ground_truth(dir.path(), 8);
+    let set = TrainSet { images: common::random_images(8, INPUT, 5), targets };
+    // Frames f0 and f1 count as trained on: only the other six are scored as queries.
+    let trained = ["f0".to_string(), "f1".to_string()];
+    let val = EvalSet::new(common::random_images(8, INPUT, 5), set.targets.clone(), 28, 0, &trained).unwrap();
+    assert_eq!(val.queries, (2..8).collect::<Vec<_>>());
+    let config = TrainConfig { val_every: 2, select: Selection::Retrieval, ..train_config(10) };
+    let out = run(&config, &set, &val, &dir.path().join("r"), &Start::Fresh { weights: None });
+    let scores: Vec<f64> = out.state.curves.iter().map(|c| c.val_retrieval.unwrap()).collect();
+    assert!(scores.iter().all(|s| (0.0..=1.0 + 1e-9).contains(s)), "{scores:?}");
+    let (best_step, best) = out
+        .state
+        .curves
+        .iter()
+        .map(|c| (c.step, c.val_retrieval.unwrap()))
+        .fold((0, f64::MIN), |acc, (st, s)| if s > acc.1 { (st, s) } else { acc });
+    assert_eq!((out.state.best_step, out.state.best_val), (Some(best_step), Some(best)));
+    // best/ holds that step's network: its top-1 score on the validation frames is the one recorded.
+    let net = checkpoint::load(out.best.as_ref().unwrap(), Device::Cpu).unwrap().0;
+    let again = model::infer::retrieval_quality(
+        &embed_images(&net, &val.images, 4),
+        &net.config.head,
+        &val.targets,
+        &val.queries,
+    );
+    assert!((again.unwrap() - best).abs() < 1e-6, "{again:?} vs {best}");
+    let csv = std::fs::read_to_string(dir.path().join("r/curves.csv")).unwrap();
+    assert!(csv.lines().next().unwrap().ends_with(",val_acc,val_retrieval"), "{csv}");
+}
+
+#[test]
 fn bad_training_data_is_refused_before_training() {
     let dir = tempfile::tempdir().unwrap();
     let targets = common::ground_truth(dir.path(), 6);
     let set = TrainSet { images: common::random_images(5, INPUT, 4), targets };
-    let val = EvalSet { images: common::random_images(5, INPUT, 4), pairs: vec![] };
+    let val = EvalSet::new(common::random_images(6, INPUT, 4), set.targets.clone(), 0, 0, &[]).unwrap();
+    let err = EvalSet::new(common::random_images(5, INPUT, 4), set.targets.clone(), 3, 0, &[]).unwrap_err();
+    assert!(err.to_string().contains("validation images and targets"), "{err}");
     let err = train::train(
         &train_config(3),
         &set,

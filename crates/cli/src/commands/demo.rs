@@ -114,7 +114,7 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
     let cache = args.out.join("models/cache");
     let images = |t: &model::OverlapTargets| train::load_images(&scene, &t.names, input, &cache);
     let train_set = TrainSet { images: images(&train_targets)?, targets: train_targets };
-    let val = EvalSet { images: images(&val_targets)?, pairs: val_targets.sample_pairs(500, args.seed) };
+    let val = EvalSet::new(images(&val_targets)?, val_targets, 500, args.seed, &train_set.targets.names)?;
     let mut nets = Vec::new();
     let mut checkpoints = Vec::new();
     for head in [HeadKind::Box { volume: model::BoxVolume::default() }, HeadKind::Vector] {
@@ -133,6 +133,7 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
             minutes: None,
             val_every: 100,
             seed: args.seed,
+            select: model::train::Selection::Acc,
         };
         let out = args.out.join("models").join(head.name());
         let _ = std::fs::remove_dir_all(&out);
@@ -161,7 +162,8 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
     }
     let pairs = test_targets.sample_pairs(1000, args.seed);
     let mean = (eval::mean_overlap(&train_set.targets), "train mean");
-    let rows = eval::table_rows(&nets, &pairs, mean, |input| {
+    let queries: Vec<usize> = (0..test_targets.len()).collect();
+    let rows = eval::table_rows(&nets, (&test_targets, &queries), &pairs, mean, |input| {
         train::load_images(&scene, &test_targets.names, input, &cache)
     })?;
     println!("Table 1 on the {} test frames ({} pairs, both directions):", test_targets.len(), pairs.len());

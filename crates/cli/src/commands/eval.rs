@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use boxes::{Relation, RelationConfusion, RelationThresholds};
 use model::data::ImageSet;
-use model::metrics::{Metrics, PairPrediction};
-use model::{infer, OverlapNet};
+use model::metrics::{top1_retrieval, Metrics, PairPrediction};
+use model::{infer, OverlapNet, OverlapTargets, Target};
 use serde::Serialize;
 
 use crate::commands::embed::load_model;
@@ -23,6 +23,11 @@ use crate::ui;
     Floors printed with every table: `constant` predicts the mean training NSO for every pair (the \
     mean of the evaluated pairs without --train-gt); `NSO_sym` predicts ½(NSO(a→b) + NSO(b→a)) both ways, \
     the best any symmetric predictor (a vector embedding) can do.\n\n\
+    top-1: retrieval quality over the frames of --gt that --train-gt does not name: the mean of \
+    NSO_sym(frame, the frame the predictor ranks first by ½(NBO(a→b) + NBO(b→a))) / the highest NSO_sym \
+    that frame has (100% for NSO_sym itself). Within one split every frame has a neighbour in time and this \
+    saturates; with ground truth between test and train (`overlap --split test --against train`) and \
+    --train-gt, the test frames retrieve among the training frames, which is what localization does.\n\n\
     Box models also get a relation confusion matrix (zoom-in, zoom-out, clone-like, crop-out, unrelated of b \
     to a, true from NSO against read from the predictions, thresholds as in `query --help`), and with --scale the \
     relative-scale accuracy: s = sqrt(O(b→a)/O(a→b)) against the geometric scale from depth, as the median \
@@ -74,6 +79,9 @@ pub struct Row {
     pub kind: String,
     #[serde(flatten)]
     pub metrics: Metrics,
+    /// Top-1 retrieval quality over all frames of the ground truth
+    /// ([`model::metrics::top1_retrieval`]); none for the constant floor, which cannot rank.
+    pub top1: Option<f64>,
     /// True relations (rows) against those read from the predictions (columns), for
     /// predictors that give both directions.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -129,12 +137,20 @@ fn evaluate(args: &Args) -> Result<(Vec<Row>, Option<Vec<ScaleRow>>)> {
         .map(|m| Ok((m.display().to_string(), load_model(m)?.0)))
         .collect::<Result<Vec<_>>>()?;
     let scene = crate::data::open_scene_or_default(args.scene.as_deref(), args.format)?;
-    let mean = match &args.train_gt {
-        Some(t) => (mean_overlap(&read_targets(t)?), "train mean"),
+    let train = args.train_gt.as_ref().map(|t| read_targets(t)).transpose()?;
+    let mean = match &train {
+        Some(t) => (mean_overlap(t), "train mean"),
         None => (mean_overlap(&targets), "mean of these pairs"),
     };
-    let rows =
-        table_rows(&nets, &pairs, mean, |input| load_images(&scene, &targets.names, input, &args.cache))?;
+    // Frames trained on are no queries: with --gt between test and train, the test frames
+    // retrieve among the training frames, as localization does.
+    let trained: std::collections::HashSet<&str> =
+        train.iter().flat_map(|t| t.names.iter().map(String::as_str)).collect();
+    let queries: Vec<usize> =
+        (0..targets.len()).filter(|&i| !trained.contains(targets.names[i].as_str())).collect();
+    let rows = table_rows(&nets, (&targets, &queries), &pairs, mean, |input| {
+        load_images(&scene, &targets.names, input, &args.cache)
+    })?;
     let scales = if args.scale {
         let truth = geometric_scales(&scene, &targets.names, &pairs, args.scale_min_overlap)?;
         Some(scale_rows(&box_predictions(&rows), &pairs, &truth))
@@ -144,22 +160,27 @@ fn evaluate(args: &Args) -> Result<(Vec<Row>, Option<Vec<ScaleRow>>)> {
     Ok((rows, scales))
 }
 
-/// Rows for `nets` on `pairs` (indices into the frames `images` decodes at a given input
-/// size), then the constant `mean.0` floor (described by `mean.1`) and NSO_sym.
+/// Rows for `nets` on `pairs` of `targets` (indices into its frames, which `images` decodes
+/// at a given input size), then the constant `mean.0` floor (described by `mean.1`) and
+/// NSO_sym; top-1 retrieval is measured for the frames `queries` of `targets`.
 pub fn table_rows(
     nets: &[(String, OverlapNet)],
+    (targets, queries): (&OverlapTargets, &[usize]),
     pairs: &[(usize, usize, [f32; 2])],
     mean: (f32, &str),
     images: impl Fn([i64; 2]) -> Result<ImageSet>,
 ) -> Result<Vec<Row>> {
+    let nso = targets.matrix(Target::Nso);
     let mut rows = Vec::new();
     for (name, net) in nets {
-        let predictions = infer::evaluate_pairs(net, &images(net.config.input)?, pairs, 32);
+        let embedding = infer::embed_images(net, &images(net.config.input)?, 32);
+        let predictions = infer::pair_predictions(&embedding, &net.config.head, pairs);
         let directional = matches!(net.config.head, model::HeadKind::Box { .. });
         rows.push(Row {
             name: name.clone(),
             kind: format!("{} {} D={}", net.config.backbone, net.config.head.name(), net.config.dim),
             metrics: Metrics::of(&predictions).context("no pairs")?,
+            top1: infer::retrieval_quality(&embedding, &net.config.head, targets, queries),
             relations: directional.then(|| relation_confusion(&predictions)),
             box_predictions: directional.then(|| predictions.clone()),
         });
@@ -171,6 +192,7 @@ pub fn table_rows(
         name: format!("constant {:.3}", mean.0),
         kind: format!("floor ({})", mean.1),
         metrics: Metrics::of(&predict(&|_| [mean.0, mean.0])).context("no pairs")?,
+        top1: None,
         relations: None,
         box_predictions: None,
     });
@@ -178,6 +200,8 @@ pub fn table_rows(
         name: "NSO_sym".into(),
         kind: "best symmetric predictor".into(),
         metrics: Metrics::of(&predict(&|t| [0.5 * (t[0] + t[1]); 2])).context("no pairs")?,
+        // Ranking by the truth: the ceiling of the column.
+        top1: top1_retrieval(targets.len(), nso, nso, queries.iter().copied()),
         relations: None,
         box_predictions: None,
     });
@@ -338,7 +362,7 @@ pub fn print_confusion(name: &str, c: &RelationConfusion) {
 
 /// The table of [`table_rows`].
 pub fn print_rows(rows: &[Row]) {
-    let mut table = ui::table(["predictor", "kind", "pairs", "L1", "RMSE", "Acc<0.1"]);
+    let mut table = ui::table(["predictor", "kind", "pairs", "L1", "RMSE", "Acc<0.1", "top-1"]);
     for r in rows {
         table.add_row(vec![
             r.name.clone(),
@@ -347,6 +371,7 @@ pub fn print_rows(rows: &[Row]) {
             format!("{:.3}", r.metrics.l1),
             format!("{:.3}", r.metrics.rmse),
             format!("{:.1}%", 100.0 * r.metrics.acc_01),
+            r.top1.map_or("—".into(), |t| format!("{:.1}%", 100.0 * t)),
         ]);
     }
     println!("{table}");

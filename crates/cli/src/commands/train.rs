@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use model::data::{Augment, ImageSet};
 use model::net::{HeadKind, NetConfig};
 use model::optim::AdamConfig;
-use model::train::{self, EvalSet, Progress, Start, TrainConfig, TrainSet};
+use model::train::{self, EvalSet, Progress, Selection, Start, TrainConfig, TrainSet};
 use model::{BackboneKind, BoxVolume, OverlapTargets, Target};
 
 use crate::data::{open_scene_or_default, SceneFormat};
@@ -18,8 +18,8 @@ use crate::{plot, ui};
     mix high and zero overlaps.\n\n\
     Outputs in --out:\n  \
     last/          model.safetensors + config.json + optimizer.safetensors + state.json (for --resume)\n  \
-    best/          the checkpoint with the best validation Acc<0.1\n  \
-    curves.csv     step, epoch, lr, elapsed_s, train_loss, train_acc, val_l1, val_rmse, val_acc\n  \
+    best/          the checkpoint with the best validation score (--select)\n  \
+    curves.csv     step, epoch, lr, elapsed_s, train_loss, train_acc, val_l1, val_rmse, val_acc,\n                 val_retrieval (top-1 retrieval quality, see --select)\n  \
     curves.png / curves.svg  the same as pictures\n  \
     cache/         the decoded, resized images (reused by the next run)\n\n\
     Examples:\n  \
@@ -42,6 +42,12 @@ pub struct Args {
     /// Random validation pairs (counted once, both directions).
     #[arg(long, default_value_t = 1000)]
     pub val_pairs: usize,
+    /// The validation score that picks best/: acc (Acc<0.1 on the validation pairs, the paper's
+    /// metric) or retrieval (top-1 retrieval quality among all validation frames: the mean of
+    /// NSO_sym(frame, the frame ranked first) / the highest NSO_sym it has; what retrieval for
+    /// localization needs). Both are in curves.csv either way.
+    #[arg(long, value_enum, default_value_t = SelectArg::Acc)]
+    pub select: SelectArg,
     /// Output folder.
     #[arg(long, short)]
     pub out: PathBuf,
@@ -138,6 +144,12 @@ pub enum HeadArg {
 pub enum BoxKindArg {
     Smooth,
     Gumbel,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SelectArg {
+    Acc,
+    Retrieval,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -255,6 +267,10 @@ pub fn run(args: &Args) -> Result<()> {
         minutes: args.minutes,
         val_every: args.val_every,
         seed: args.seed,
+        select: match args.select {
+            SelectArg::Acc => Selection::Acc,
+            SelectArg::Retrieval => Selection::Retrieval,
+        },
     };
     config.net.check()?;
     // Everything is read and checked before the first step.
@@ -267,9 +283,8 @@ pub fn run(args: &Args) -> Result<()> {
         Some(v) => {
             let targets =
                 read_targets(v).with_context(|| format!("validation ground truth {}", v.display()))?;
-            let pairs = targets.sample_pairs(args.val_pairs, args.seed);
             let images = load_images(&scene, &targets.names, config.net.input, &cache)?;
-            Some(EvalSet { images, pairs })
+            Some(EvalSet::new(images, targets, args.val_pairs, args.seed, &train_targets.names)?)
         }
         None => None,
     };
@@ -300,7 +315,7 @@ pub fn run(args: &Args) -> Result<()> {
         }
         Progress::Point(c) => bar.suspend(|| {
             eprintln!(
-                "step {:>6}  epoch {:>3}  lr {:.2e}  {:>6.0} s  train loss {:.4} acc {:.1}%{}",
+                "step {:>6}  epoch {:>3}  lr {:.2e}  {:>6.0} s  train loss {:.4} acc {:.1}%{}{}",
                 c.step,
                 c.epoch,
                 c.lr,
@@ -311,7 +326,8 @@ pub fn run(args: &Args) -> Result<()> {
                     (Some(l1), Some(rmse), Some(acc)) =>
                         format!("  val L1 {l1:.3} RMSE {rmse:.3} Acc<0.1 {:.1}%", 100.0 * acc),
                     _ => String::new(),
-                }
+                },
+                c.val_retrieval.map_or(String::new(), |r| format!(" top-1 {:.1}%", 100.0 * r))
             )
         }),
     };
@@ -325,9 +341,16 @@ pub fn run(args: &Args) -> Result<()> {
         s.step,
         s.elapsed_s,
         outcome.last.display(),
-        match (&outcome.best, s.best_step, s.best_val_acc) {
-            (Some(b), Some(step), Some(acc)) =>
-                format!("; best {} (step {step}, val Acc<0.1 {:.1}%)", b.display(), 100.0 * acc),
+        match (&outcome.best, s.best_step, s.best_val) {
+            (Some(b), Some(step), Some(score)) => format!(
+                "; best {} (step {step}, val {} {:.1}%)",
+                b.display(),
+                match config.select {
+                    Selection::Acc => "Acc<0.1",
+                    Selection::Retrieval => "top-1 retrieval",
+                },
+                100.0 * score
+            ),
             _ => String::new(),
         }
     );

@@ -247,7 +247,8 @@ fn draw_line(img: &mut image::RgbImage, a: (f64, f64), b: (f64, f64), colour: [u
 }
 
 /// `curves.svg` / `curves.png` of a training run: train and validation Acc<0.1, validation
-/// L1 (halved, so that it fits [0, 1]) and the training loss, over steps.
+/// L1 (halved, so that it fits [0, 1]), the training loss and the validation top-1
+/// retrieval quality, over steps.
 pub fn curves(out: &Path, curves: &[model::train::CurvePoint]) -> Result<()> {
     let series = |f: &dyn Fn(&model::train::CurvePoint) -> Option<f64>| -> Vec<(f64, f64)> {
         curves.iter().filter_map(|c| f(c).map(|v| (c.step as f64, v))).collect()
@@ -261,6 +262,7 @@ pub fn curves(out: &Path, curves: &[model::train::CurvePoint]) -> Result<()> {
             ("val Acc<0.1", PALETTE[1], series(&|c| c.val_acc)),
             ("val L1 / 2", PALETTE[2], series(&|c| c.val_l1.map(|v| v / 2.0))),
             ("train loss", PALETTE[3], series(&|c| Some(c.train_loss))),
+            ("val top-1 retrieval", PALETTE[4], series(&|c| c.val_retrieval)),
         ],
     }
     .write(&out.join("curves"))
