@@ -77,6 +77,14 @@ impl OverlapTargets {
         }
     }
 
+    /// Positions of the frames that `names` does not name (in order): the queries of a
+    /// retrieval score when `names` are the frames trained on.
+    #[must_use]
+    pub fn positions_not_in(&self, names: &[String]) -> Vec<usize> {
+        let names: std::collections::HashSet<&str> = names.iter().map(String::as_str).collect();
+        (0..self.len()).filter(|&i| !names.contains(self.names[i].as_str())).collect()
+    }
+
     /// Number of frames.
     #[must_use]
     pub fn len(&self) -> usize {

@@ -86,8 +86,7 @@ impl EvalSet {
         if images.names != targets.names {
             return Err(ModelError::Data("the validation images and targets name different frames".into()));
         }
-        let trained: std::collections::HashSet<&str> = trained.iter().map(String::as_str).collect();
-        let queries = (0..targets.len()).filter(|&i| !trained.contains(targets.names[i].as_str())).collect();
+        let queries = targets.positions_not_in(trained);
         Ok(EvalSet { pairs: targets.sample_pairs(pairs, seed), images, targets, queries })
     }
 }

@@ -144,10 +144,7 @@ fn evaluate(args: &Args) -> Result<(Vec<Row>, Option<Vec<ScaleRow>>)> {
     };
     // Frames trained on are no queries: with --gt between test and train, the test frames
     // retrieve among the training frames, as localization does.
-    let trained: std::collections::HashSet<&str> =
-        train.iter().flat_map(|t| t.names.iter().map(String::as_str)).collect();
-    let queries: Vec<usize> =
-        (0..targets.len()).filter(|&i| !trained.contains(targets.names[i].as_str())).collect();
+    let queries = targets.positions_not_in(train.as_ref().map_or(&[], |t| &t.names));
     let rows = table_rows(&nets, (&targets, &queries), &pairs, mean, |input| {
         load_images(&scene, &targets.names, input, &args.cache)
     })?;
