@@ -94,6 +94,22 @@ fn checkpoints_round_trip_and_report_foreign_keys() {
     assert!(err.contains("model.safetensors") && err.contains("missing"), "{err}");
 }
 
+/// `n` frames of ground truth with random images (`seed`), validated on the same frames:
+/// `val_pairs` pairs, and retrieval of the frames `trained` does not name.
+fn small_problem(
+    n: usize,
+    seed: u64,
+    val_pairs: usize,
+    trained: &[String],
+) -> (tempfile::TempDir, TrainSet, EvalSet) {
+    let dir = tempfile::tempdir().unwrap();
+    let targets = common::ground_truth(dir.path(), n);
+    let set = TrainSet { images: common::random_images(n, INPUT, seed), targets };
+    let val = EvalSet::new(common::random_images(n, INPUT, seed), set.targets.clone(), val_pairs, 0, trained)
+        .unwrap();
+    (dir, set, val)
+}
+
 fn run(
     config: &TrainConfig,
     set: &TrainSet,
@@ -107,10 +123,7 @@ fn run(
 #[test]
 fn resume_continues_bit_for_bit() {
     tch::set_num_threads(1);
-    let dir = tempfile::tempdir().unwrap();
-    let targets = common::ground_truth(dir.path(), 10);
-    let set = TrainSet { images: common::random_images(10, INPUT, 2), targets };
-    let val = EvalSet::new(common::random_images(10, INPUT, 2), set.targets.clone(), 20, 0, &[]).unwrap();
+    let (dir, set, val) = small_problem(10, 2, 20, &[]);
     let straight = run(&train_config(6), &set, &val, &dir.path().join("a"), &Start::Fresh { weights: None });
     assert_eq!(straight.state.step, 6);
     let first = run(&train_config(3), &set, &val, &dir.path().join("b"), &Start::Fresh { weights: None });
@@ -153,10 +166,7 @@ fn resume_continues_bit_for_bit() {
 #[test]
 fn training_fits_a_small_problem() {
     tch::set_num_threads(1);
-    let dir = tempfile::tempdir().unwrap();
-    let targets = common::ground_truth(dir.path(), 8);
-    let set = TrainSet { images: common::random_images(8, INPUT, 3), targets };
-    let val = EvalSet::new(common::random_images(8, INPUT, 3), set.targets.clone(), 28, 0, &[]).unwrap();
+    let (dir, set, val) = small_problem(8, 3, 28, &[]);
     let config = TrainConfig {
         batch: 8,
         group: 2,
@@ -176,23 +186,19 @@ fn training_fits_a_small_problem() {
 #[test]
 fn retrieval_selection_keeps_the_checkpoint_with_the_best_top1() {
     tch::set_num_threads(1);
-    let dir = tempfile::tempdir().unwrap();
-    let targets = common::ground_truth(dir.path(), 8);
-    let set = TrainSet { images: common::random_images(8, INPUT, 5), targets };
     // Frames f0 and f1 count as trained on: only the other six are scored as queries.
-    let trained = ["f0".to_string(), "f1".to_string()];
-    let val = EvalSet::new(common::random_images(8, INPUT, 5), set.targets.clone(), 28, 0, &trained).unwrap();
+    let (dir, set, val) = small_problem(8, 5, 28, &["f0".to_string(), "f1".to_string()]);
     assert_eq!(val.queries, (2..8).collect::<Vec<_>>());
     let config = TrainConfig { val_every: 2, select: Selection::Retrieval, ..train_config(10) };
     let out = run(&config, &set, &val, &dir.path().join("r"), &Start::Fresh { weights: None });
     let scores: Vec<f64> = out.state.curves.iter().map(|c| c.val_retrieval.unwrap()).collect();
     assert!(scores.iter().all(|s| (0.0..=1.0 + 1e-9).contains(s)), "{scores:?}");
-    let (best_step, best) = out
-        .state
-        .curves
-        .iter()
-        .map(|c| (c.step, c.val_retrieval.unwrap()))
-        .fold((0, f64::MIN), |acc, (st, s)| if s > acc.1 { (st, s) } else { acc });
+    let (best_step, best) =
+        out.state
+            .curves
+            .iter()
+            .zip(&scores)
+            .fold((0, f64::MIN), |acc, (c, &s)| if s > acc.1 { (c.step, s) } else { acc });
     assert_eq!((out.state.best_step, out.state.best_val), (Some(best_step), Some(best)));
     // best/ holds that step's network: its top-1 score on the validation frames is the one recorded.
     let net = checkpoint::load(out.best.as_ref().unwrap(), Device::Cpu).unwrap().0;

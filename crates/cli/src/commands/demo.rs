@@ -163,7 +163,7 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
     let pairs = test_targets.sample_pairs(1000, args.seed);
     let mean = (eval::mean_overlap(&train_set.targets), "train mean");
     let queries: Vec<usize> = (0..test_targets.len()).collect();
-    let rows = eval::table_rows(&nets, (&test_targets, &queries), &pairs, mean, |input| {
+    let rows = eval::table_rows(&nets, &test_targets, &queries, &pairs, mean, |input| {
         train::load_images(&scene, &test_targets.names, input, &cache)
     })?;
     println!("Table 1 on the {} test frames ({} pairs, both directions):", test_targets.len(), pairs.len());

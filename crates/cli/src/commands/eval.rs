@@ -145,7 +145,7 @@ fn evaluate(args: &Args) -> Result<(Vec<Row>, Option<Vec<ScaleRow>>)> {
     // Frames trained on are no queries: with --gt between test and train, the test frames
     // retrieve among the training frames, as localization does.
     let queries = targets.positions_not_in(train.as_ref().map_or(&[], |t| &t.names));
-    let rows = table_rows(&nets, (&targets, &queries), &pairs, mean, |input| {
+    let rows = table_rows(&nets, &targets, &queries, &pairs, mean, |input| {
         load_images(&scene, &targets.names, input, &args.cache)
     })?;
     let scales = if args.scale {
@@ -162,7 +162,8 @@ fn evaluate(args: &Args) -> Result<(Vec<Row>, Option<Vec<ScaleRow>>)> {
 /// NSO_sym; top-1 retrieval is measured for the frames `queries` of `targets`.
 pub fn table_rows(
     nets: &[(String, OverlapNet)],
-    (targets, queries): (&OverlapTargets, &[usize]),
+    targets: &OverlapTargets,
+    queries: &[usize],
     pairs: &[(usize, usize, [f32; 2])],
     mean: (f32, &str),
     images: impl Fn([i64; 2]) -> Result<ImageSet>,
