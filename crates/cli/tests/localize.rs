@@ -3,7 +3,11 @@
 
 mod common;
 
+use std::path::Path;
+
 use common::{boxoverlap, fails, ok, s, synth};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use scenes::Split;
 
 #[test]
 fn localize_with_oracles_a_model_and_pre_scaling() {
@@ -45,7 +49,18 @@ fn localize_with_oracles_a_model_and_pre_scaling() {
     let model = format!("box={}", run.join("last").display());
     let stdout = ok(&boxoverlap(
         &[
-            &["localize", s(&scene), "--nso-gt", s(&gt), "--model", &model, "--k", "1,2", "--prescale"][..],
+            &[
+                "localize",
+                s(&scene),
+                "--nso-gt",
+                s(&gt),
+                "--model",
+                &model,
+                "--k",
+                "1,2",
+                "--prescale",
+                "--refine",
+            ][..],
             &block,
             &["--out", s(&out)],
         ]
@@ -58,11 +73,16 @@ fn localize_with_oracles_a_model_and_pre_scaling() {
     let row = |method: &str, k: u64, prescaled: bool| {
         summary
             .iter()
-            .find(|r| r["method"] == method && r["k"] == k && r["prescaled"] == prescaled)
+            .find(|r| {
+                r["method"] == method && r["k"] == k && r["prescaled"] == prescaled && r["refined"] == false
+            })
             .unwrap_or_else(|| panic!("no row {method} k={k} prescaled={prescaled}"))
     };
-    // time, pose, random, nso, box at k = 1 and 2; nso and box also pre-scaled.
-    assert_eq!(summary.len(), 5 * 2 + 2 * 2);
+    // time, pose, random, nso, box at k = 1 and 2; nso and box also pre-scaled; each of them
+    // but pose also refined.
+    let unrefined = 5 * 2 + 2 * 2;
+    assert_eq!(summary.len(), unrefined + (unrefined - 2));
+    assert_eq!(summary.iter().filter(|r| r["refined"] == true).count(), unrefined - 2);
     for r in &summary {
         assert_eq!(r["queries"], 10);
         let (failures, within) = (r["failures"].as_u64().unwrap(), r["within_5cm_5deg"].as_f64().unwrap());
@@ -77,13 +97,13 @@ fn localize_with_oracles_a_model_and_pre_scaling() {
 
     let csv = std::fs::read_to_string(out.join("queries.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
-    assert_eq!(lines.len(), 1 + 14 * 10);
-    assert!(lines[0].starts_with("method,k,candidates,pooled,prescaled,query,gallery"));
+    assert_eq!(lines.len(), 1 + summary.len() * 10);
+    assert!(lines[0].starts_with("method,k,candidates,pooled,prescaled,refined,query,gallery,refined_from"));
     // Pre-scaled rows record the factors they used; downsampling only.
     let header: Vec<&str> = lines[0].split(',').collect();
     let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
     let mut scaled = 0;
-    for line in lines.iter().skip(1).filter(|l| l.starts_with("nso,1,1,false,true")) {
+    for line in lines.iter().skip(1).filter(|l| l.starts_with("nso,1,1,false,true,false")) {
         let fields: Vec<&str> = line.split(',').collect();
         let (qs, gs): (f64, f64) = (
             fields[column("query_scale")].parse().unwrap(),
@@ -93,6 +113,7 @@ fn localize_with_oracles_a_model_and_pre_scaling() {
         scaled += usize::from(qs < 1.0 || gs < 1.0);
     }
     assert!(scaled > 0, "the synthetic zoom pairs need some rescaling");
+    assert!(refinements_moved(&csv, &scene) > 0, "some first estimates have a nearer train camera");
     for picture in ["rotation_errors.svg", "rotation_errors.png", "summary.csv"] {
         assert!(out.join(picture).metadata().unwrap().len() > 100, "{picture}");
     }
@@ -161,6 +182,67 @@ fn localize_with_oracles_a_model_and_pre_scaling() {
     assert_eq!(rows.len(), 2 * 3, "random and box, three queries each");
     assert!(rows.iter().all(|r| r[column("translation_error_m")].is_empty()), "no errors without poses");
     assert!(rows.iter().any(|r| !r[column("centre_x")].is_empty()), "some query gets a pose");
+}
+
+/// Checks every refined line of `queries.csv` against the unrefined line it started from: the
+/// first refinement step goes to the train camera nearest to the first estimate (centre,
+/// viewing direction within 30°), found here by brute force over the scene's poses. Returns
+/// how many queries moved to another frame.
+fn refinements_moved(csv: &str, scene: &Path) -> usize {
+    let frames = scenes::readers::read_frame_folder(scene, None).unwrap().frames;
+    let train: Vec<&scenes::Frame> =
+        scenes::split::select_in(&frames, Split::Train, 5).into_iter().map(|(_, f)| f).collect();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let key = |r: &[&str]| {
+        ["method", "k", "candidates", "pooled", "prescaled", "query"].map(|c| r[col(c)].to_owned())
+    };
+    let mut moved = 0;
+    for refined in rows.iter().filter(|r| r[col("refined")] == "true") {
+        let first = rows
+            .iter()
+            .find(|r| r[col("refined")] == "false" && key(r) == key(refined))
+            .expect("the unrefined line");
+        if first[col("centre_x")].is_empty() {
+            // No first estimate: nothing to refine.
+            assert_eq!((refined[col("gallery")], refined[col("refined_from")]), (first[col("gallery")], ""));
+            continue;
+        }
+        let number = |name: &str| first[col(name)].parse::<f64>().unwrap();
+        let centre = Vector3::new(number("centre_x"), number("centre_y"), number("centre_z"));
+        let rotation = UnitQuaternion::from_quaternion(Quaternion::new(
+            number("qw"),
+            number("qx"),
+            number("qy"),
+            number("qz"),
+        ));
+        let view = rotation * Vector3::z();
+        let distance = |f: &&scenes::Frame| (f.camera.world_from_camera.centre() - centre).norm();
+        let nearest = train
+            .iter()
+            .filter(|f| {
+                (f.camera.world_from_camera.rotation * Vector3::z()).dot(&view) >= 30f64.to_radians().cos()
+            })
+            .min_by(|a, b| distance(a).total_cmp(&distance(b)));
+        if refined[col("refined_from")].is_empty() {
+            // The first frame was the nearest, or PnP failed on the nearest: the first pose stays.
+            assert_eq!(refined[col("centre_x")], first[col("centre_x")], "{refined:?}");
+            assert_eq!(refined[col("gallery")], first[col("gallery")], "{refined:?}");
+        } else {
+            // The path starts at the first frame; the next one is the nearest to the first
+            // estimate (a wrong first pose may look where no train camera looks: then nothing
+            // moves).
+            let path: Vec<&str> =
+                refined[col("refined_from")].split('>').chain([refined[col("gallery")]]).collect();
+            assert_eq!(path[0], first[col("gallery")], "{refined:?}");
+            assert_eq!(Some(path[1]), nearest.map(|f| f.name.as_str()), "{refined:?}");
+            assert!((1..path.len()).all(|i| !path[..i].contains(&path[i])), "no frame twice: {path:?}");
+            moved += 1;
+        }
+    }
+    moved
 }
 
 #[test]

@@ -294,6 +294,7 @@ fn localize_test_views(args: &Args, scene_dir: &Path, overlap_dir: &Path, learne
         candidates: vec![1],
         pool: false,
         prescale: true,
+        refine: true,
         colour_focal: None,
         max_angle: 30.0,
         seed: args.seed,

@@ -35,10 +35,16 @@ use crate::{plot, ui};
     intrinsics scaled to match).\n\n\
     --candidates N verifies the frames ranked k … k + N − 1 and keeps the pose with the most RANSAC inliers; \
     --pool adds rows where their matches go into one PnP instead (the gallery column joins their names with +).\n\n\
+    --refine adds, for every row but the pose oracle's, a row that starts from its estimate: the gallery camera \
+    nearest to the estimated one (centre distance; viewing directions within --max-angle) is localized against, and again from that pose, up to 3 rounds, until the \
+    nearest camera is one already tried; the last pose PnP gave is kept (refined_from in queries.csv lists the \
+    frames before it, joined by >). Retrieval finds the place; the map's poses then find the view \
+    nearest to the query, which a retrieval by appearance need not rank first.\n\n\
     Outputs in --out:\n  \
-    queries.csv        one line per method, k, candidates, pooling, pre-scaling and query: the gallery frame, scales, matches, \
+    queries.csv        one line per method, k, candidates, pooling, pre-scaling, refinement and query: the gallery frame \
+    (and refined_from), scales, matches, \
     inliers, errors, failure, estimated camera centre and rotation (quaternion w x y z), seconds per stage\n  \
-    summary.csv/.json  one line per method, k, candidates, pooling, pre-scaling: median errors, share < 5 cm & 5°, failures, seconds\n  \
+    summary.csv/.json  one line per method, k, candidates, pooling, pre-scaling, refinement: median errors, share < 5 cm & 5°, failures, seconds\n  \
     rotation_errors.svg/.png  sorted rotation errors of every k = first --k row (the paper's Fig. 5)\n\n\
     Examples:\n  \
     boxoverlap overlap --split test --against train --out runs/gt-test-train\n  \
@@ -99,12 +105,18 @@ pub struct Args {
     /// Also run the direction-aware methods with pre-scaling by the relative scale.
     #[arg(long)]
     pub prescale: bool,
+    /// Also give every row (but the `pose` oracle's) a refined copy: the gallery camera
+    /// nearest to the first estimate (centre, viewing direction within --max-angle) is
+    /// localized against, and again from that pose (up to 3 rounds); the last pose PnP gave
+    /// is kept.
+    #[arg(long)]
+    pub refine: bool,
     /// Colour focal length in pixels at the depth image's width, about the image centre
     /// (7-Scenes' colour camera: about 525). Default: the data set's documented K for colour
     /// and depth (585 on 7-Scenes), i.e. colour and depth treated as registered.
     #[arg(long)]
     pub colour_focal: Option<f64>,
-    /// Largest angle between viewing directions for the `pose` oracle (degrees).
+    /// Largest angle between viewing directions for the `pose` oracle and --refine (degrees).
     #[arg(long, default_value_t = 30.0)]
     pub max_angle: f64,
     /// Seed of the `random` method.
@@ -137,10 +149,8 @@ fn parse_named(s: &str) -> Result<(String, PathBuf), String> {
 /// How a method ranks the gallery for one query.
 enum Ranker {
     Time,
-    /// `gallery` holds the gallery frames' poses, gathered once.
     Pose {
         max_angle: f64,
-        gallery: Vec<geometry::Pose>,
     },
     Random {
         seed: u64,
@@ -190,6 +200,8 @@ struct Frames<'a> {
     scene: &'a Scene,
     /// Scene indices of the gallery frames.
     gallery: Vec<usize>,
+    /// Their poses, in the same order.
+    gallery_poses: Vec<geometry::Pose>,
     queries: Vec<QueryItem>,
 }
 
@@ -211,9 +223,9 @@ impl Method {
             Ranker::Time => {
                 (retrieval::by_time(frames.queries[q].scene_index?, &frames.gallery, k)?, None, 0.0)
             }
-            Ranker::Pose { max_angle, gallery } => {
+            Ranker::Pose { max_angle } => {
                 let query = frames.queries[q].truth.as_ref()?;
-                (retrieval::by_pose(query, gallery, k, *max_angle)?, None, 0.0)
+                (retrieval::by_pose(query, &frames.gallery_poses, k, *max_angle)?, None, 0.0)
             }
             Ranker::Random { seed } => (retrieval::random(ng, *seed ^ k as u64, q as u64)?, None, 0.0),
             Ranker::Overlaps { forward, backward, directional, seconds_per_query } => {
@@ -252,6 +264,8 @@ pub struct SummaryRow {
     /// The candidates' matches pooled into one PnP.
     pub pooled: bool,
     pub prescaled: bool,
+    /// Re-localized against the gallery camera nearest to the first estimate (--refine).
+    pub refined: bool,
     pub queries: usize,
     /// Medians over all queries, failures counted as infinite (None when over half failed).
     pub median_translation_m: Option<f64>,
@@ -271,10 +285,13 @@ struct Outcome {
     query_scale: f64,
     gallery_scale: f64,
     result: Option<QueryResult>,
+    /// When --refine replaced the first pose: the frames localized against before the one
+    /// whose pose is kept, the first localization's first, joined by `>`.
+    refined_from: Option<String>,
 }
 
 /// What one row of the table runs.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct RowSpec {
     method: usize,
     k: usize,
@@ -283,6 +300,8 @@ struct RowSpec {
     candidates: usize,
     pooled: bool,
     prescaled: bool,
+    /// Re-localized from the row without refinement, which runs before it.
+    refined: bool,
 }
 
 impl RowSpec {
@@ -295,6 +314,9 @@ impl RowSpec {
         }
         if self.prescaled {
             label += ", pre-scaled";
+        }
+        if self.refined {
+            label += ", refined";
         }
         label
     }
@@ -315,6 +337,7 @@ pub fn run(args: &Args) -> Result<()> {
     if args.queries == Some(0) {
         bail!("--queries must be at least 1");
     }
+
     let scene = crate::data::open_scene_or_default(args.scene.as_deref(), args.format)?;
     let frames = select_frames(&scene, args)?;
     let colour = match args.colour_focal {
@@ -368,54 +391,66 @@ pub fn run(args: &Args) -> Result<()> {
     for (m, method) in methods.iter().enumerate() {
         for &k in &args.k {
             for &candidates in &args.candidates {
-                let row = RowSpec { method: m, k, candidates, pooled: false, prescaled: false };
-                plan.push(row);
+                let row =
+                    RowSpec { method: m, k, candidates, pooled: false, prescaled: false, refined: false };
+                let mut rows = vec![row];
                 if args.prescale && method.directional() {
-                    plan.push(RowSpec { prescaled: true, ..row });
+                    rows.push(RowSpec { prescaled: true, ..row });
                 }
                 // Pooled frames have a scale each, so pooled rows are not pre-scaled.
                 if args.pool && candidates > 1 {
-                    plan.push(RowSpec { pooled: true, ..row });
+                    rows.push(RowSpec { pooled: true, ..row });
+                }
+                for row in rows {
+                    plan.push(row);
+                    // Refining the pose oracle would look for the frame it already has.
+                    if args.refine && !matches!(method.ranker, Ranker::Pose { .. }) {
+                        plan.push(RowSpec { refined: true, ..row });
+                    }
                 }
             }
         }
     }
     let cache = GalleryCache::new();
     let bar = ui::progress((plan.len() * frames.queries.len()) as u64, "localize");
-    let runs: Vec<RowRun> = plan
-        .iter()
-        .enumerate()
-        .map(|(row, &spec)| {
-            let outcomes = pool.install(|| {
-                (0..frames.queries.len())
-                    .into_par_iter()
-                    .map(|q| {
-                        let outcome = localize_one(&methods[spec.method], &frames, q, spec, colour, &cache);
-                        bar.inc(1);
-                        outcome
-                    })
-                    .collect()
-            });
-            let run = RowRun { spec, outcomes };
-            // One line per finished row, so that a long run in a log shows its progress.
-            let done = summarise(&methods[spec.method].name, &run);
-            bar.suspend(|| {
-                let accuracy = if frames.posed() {
-                    format!("{:.1}% < 5 cm & 5°, ", 100.0 * done.within_5cm_5deg)
-                } else {
-                    String::new()
-                };
-                eprintln!(
-                    "row {}/{}: {}: {accuracy}{} failures",
-                    row + 1,
-                    plan.len(),
-                    spec.label(&done.method),
-                    done.failures
-                );
-            });
-            run
-        })
-        .collect();
+    let mut runs: Vec<RowRun> = Vec::with_capacity(plan.len());
+    for (row, &spec) in plan.iter().enumerate() {
+        // A refined row starts from the outcomes of the same row unrefined, planned before it.
+        let first = spec.refined.then(|| {
+            runs.iter().find(|r| r.spec == RowSpec { refined: false, ..spec }).expect("planned before")
+        });
+        let outcomes = pool.install(|| {
+            (0..frames.queries.len())
+                .into_par_iter()
+                .map(|q| {
+                    let outcome = match first {
+                        Some(first) => refine(&first.outcomes[q], &frames, q, args.max_angle, colour, &cache),
+                        None => localize_one(&methods[spec.method], &frames, q, spec, colour, &cache),
+                    };
+                    bar.inc(1);
+                    outcome
+                })
+                .collect()
+        });
+        let run = RowRun { spec, outcomes };
+        // One line per finished row, so that a long run in a log shows its progress.
+        let done = summarise(&methods[spec.method].name, &run);
+        bar.suspend(|| {
+            let accuracy = if frames.posed() {
+                format!("{:.1}% < 5 cm & 5°, ", 100.0 * done.within_5cm_5deg)
+            } else {
+                String::new()
+            };
+            eprintln!(
+                "row {}/{}: {}: {accuracy}{} failures",
+                row + 1,
+                plan.len(),
+                spec.label(&done.method),
+                done.failures
+            );
+        });
+        runs.push(run);
+    }
     bar.finish_and_clear();
 
     let summary: Vec<SummaryRow> = runs.iter().map(|r| summarise(&methods[r.spec.method].name, r)).collect();
@@ -476,7 +511,8 @@ fn select_frames<'a>(scene: &'a Scene, args: &Args) -> Result<Frames<'a>> {
                 queries.into_iter().enumerate().filter(|(i, _)| keep.contains(i)).map(|(_, q)| q).collect();
         }
     }
-    Ok(Frames { scene, gallery, queries })
+    let gallery_poses = gallery.iter().map(|&i| scene.frames[i].camera.world_from_camera).collect();
+    Ok(Frames { scene, gallery, gallery_poses, queries })
 }
 
 /// Images without poses (a folder of .jpg/.png or a list file), all with the camera of
@@ -509,12 +545,7 @@ fn build_methods(args: &Args, frames: &Frames<'_>) -> Result<Vec<Method>> {
     for b in &args.baselines {
         let (name, ranker) = match b {
             Baseline::Time => ("time", Ranker::Time),
-            Baseline::Pose => {
-                let gallery = (0..frames.gallery.len())
-                    .map(|g| frames.gallery_frame(g).camera.world_from_camera)
-                    .collect();
-                ("pose", Ranker::Pose { max_angle: args.max_angle, gallery })
-            }
+            Baseline::Pose => ("pose", Ranker::Pose { max_angle: args.max_angle }),
             Baseline::Random => ("random", Ranker::Random { seed: args.seed }),
             Baseline::None => continue,
         };
@@ -654,6 +685,7 @@ fn localize_pooled(
         query_scale: 1.0,
         gallery_scale: 1.0,
         result: Some(result),
+        refined_from: None,
     }
 }
 
@@ -693,12 +725,73 @@ fn localize_pick(
         }
     };
     let result = localize::localize_detected(&query.query(), features, &[gallery], &cfg, cache);
-    Outcome { pick: Some(pick), query_scale, gallery_scale, result: Some(result) }
+    Outcome { pick: Some(pick), query_scale, gallery_scale, result: Some(result), refined_from: None }
+}
+
+/// Rounds of [`refine`] at most: each re-localizes against the gallery camera nearest to the
+/// last estimate, so a first pose a few decimetres off gets closer.
+const REFINE_ROUNDS: usize = 3;
+
+/// Pose-guided re-retrieval of query `q` after its `first` localization: the gallery camera
+/// nearest to the estimated one (centre, viewing direction within `max_angle`) is localized
+/// against, and again from that estimate, until the nearest camera is the frame just used,
+/// one already tried, or PnP fails on it ([`REFINE_ROUNDS`] at most). The last pose PnP gave
+/// is kept; a first localization without an estimate stays as it is. The outcome pays for
+/// every round.
+fn refine(
+    first: &Outcome,
+    frames: &Frames<'_>,
+    q: usize,
+    max_angle: f64,
+    colour: ColourIntrinsics,
+    cache: &GalleryCache,
+) -> Outcome {
+    let Some(first_result) = first.result.as_ref() else {
+        return Outcome { result: None, refined_from: None, ..*first };
+    };
+    let query = frames.queries[q].query();
+    let cfg = LocalizeConfig { colour, ..LocalizeConfig::default() };
+    let mut current = first_result.clone();
+    let mut tried = vec![first_result.gallery.clone()];
+    let (mut timings, mut search_s) = (first_result.timings, 0.0);
+    for _ in 0..REFINE_ROUNDS {
+        let Some(estimate) = current.estimate else { break };
+        let started = Instant::now();
+        let nearest = retrieval::by_pose(&estimate, &frames.gallery_poses, 1, max_angle);
+        search_s += started.elapsed().as_secs_f64();
+        let Some(frame) = nearest.map(|g| frames.gallery_frame(g)) else { break };
+        if tried.contains(&frame.name) {
+            break;
+        }
+        tried.push(frame.name.clone());
+        let next = localize::localize_query(&query, frame, &cfg, cache);
+        timings.features += next.timings.features;
+        timings.matching += next.timings.matching;
+        timings.pnp += next.timings.pnp;
+        if next.estimate.is_none() {
+            break;
+        }
+        current = next;
+    }
+    let moved = current.gallery != first_result.gallery;
+    // The frames localized against before the one whose pose is kept.
+    let path = tried.iter().take_while(|name| **name != current.gallery).cloned().collect::<Vec<_>>();
+    let pick = first.pick.map(|p| Pick { retrieval_s: p.retrieval_s + search_s, ..p });
+    let (query_scale, gallery_scale) =
+        if moved { (1.0, 1.0) } else { (first.query_scale, first.gallery_scale) };
+    Outcome {
+        pick,
+        query_scale,
+        gallery_scale,
+        result: Some(QueryResult { timings, ..current }),
+        refined_from: moved.then(|| path.join(">")),
+    }
 }
 
 impl Outcome {
     /// No gallery frame at the asked rank.
-    const NO_PICK: Outcome = Outcome { pick: None, query_scale: 1.0, gallery_scale: 1.0, result: None };
+    const NO_PICK: Outcome =
+        Outcome { pick: None, query_scale: 1.0, gallery_scale: 1.0, result: None, refined_from: None };
 
     /// (translation m, rotation °) when localized.
     fn errors(&self) -> Option<(f64, f64)> {
@@ -742,6 +835,7 @@ fn summarise(name: &str, run: &RowRun) -> SummaryRow {
         candidates: run.spec.candidates,
         pooled: run.spec.pooled,
         prescaled: run.spec.prescaled,
+        refined: run.spec.refined,
         queries: n,
         median_translation_m: median_with_failures(errors.iter().map(|e| e.0).collect(), n),
         median_rotation_deg: median_with_failures(errors.iter().map(|e| e.1).collect(), n),
@@ -763,8 +857,10 @@ fn write_queries_csv(path: &Path, methods: &[Method], frames: &Frames<'_>, runs:
         "candidates",
         "pooled",
         "prescaled",
+        "refined",
         "query",
         "gallery",
+        "refined_from",
         "overlap_qg",
         "overlap_gq",
         "query_scale",
@@ -803,8 +899,10 @@ fn write_queries_csv(path: &Path, methods: &[Method], frames: &Frames<'_>, runs:
                 run.spec.candidates.to_string(),
                 run.spec.pooled.to_string(),
                 run.spec.prescaled.to_string(),
+                run.spec.refined.to_string(),
                 frames.queries[q].name.clone(),
                 o.gallery_name(frames),
+                o.refined_from.clone().unwrap_or_default(),
                 opt(pick.and_then(|p| p.overlaps).map(|o| f64::from(o.0))),
                 opt(pick.and_then(|p| p.overlaps).map(|o| f64::from(o.1))),
                 format!("{:.4}", o.query_scale),
@@ -851,12 +949,17 @@ fn candidates_cell(candidates: usize, pooled: bool) -> String {
     }
 }
 
+fn yes_no(flag: bool) -> String {
+    if flag { "yes" } else { "no" }.into()
+}
+
 fn print_summary(rows: &[SummaryRow]) {
     let mut table = ui::table([
         "retrieval",
         "k",
         "candidates",
         "pre-scaled",
+        "refined",
         "median t",
         "median R",
         "< 5 cm & 5°",
@@ -871,7 +974,8 @@ fn print_summary(rows: &[SummaryRow]) {
             r.method.clone(),
             r.k.to_string(),
             candidates_cell(r.candidates, r.pooled),
-            if r.prescaled { "yes" } else { "no" }.into(),
+            yes_no(r.prescaled),
+            yes_no(r.refined),
             r.median_translation_m.map_or("–".into(), |v| format!("{v:.3} m")),
             r.median_rotation_deg.map_or("–".into(), |v| format!("{v:.2}°")),
             format!("{:.1}%", 100.0 * r.within_5cm_5deg),
@@ -896,6 +1000,7 @@ fn print_estimates(methods: &[Method], frames: &Frames<'_>, runs: &[RowRun]) {
         "k",
         "candidates",
         "pre-scaled",
+        "refined",
         "gallery frame",
         "inliers",
         "camera centre",
@@ -909,7 +1014,8 @@ fn print_estimates(methods: &[Method], frames: &Frames<'_>, runs: &[RowRun]) {
                 methods[run.spec.method].name.clone(),
                 run.spec.k.to_string(),
                 candidates_cell(run.spec.candidates, run.spec.pooled),
-                if run.spec.prescaled { "yes" } else { "no" }.into(),
+                yes_no(run.spec.prescaled),
+                yes_no(run.spec.refined),
                 Some(o.gallery_name(frames)).filter(|n| !n.is_empty()).unwrap_or_else(|| "–".into()),
                 result.map_or(0, |r| r.inliers).to_string(),
                 result.and_then(|r| r.estimate).map_or("–".into(), |p| {
