@@ -2,7 +2,8 @@
 //! features (OpenCV defaults), FLANN matching with Lowe's ratio test, gallery keypoints lifted
 //! to 3D with the gallery frame's depth and pose, `solvePnPRansac`, and pose errors against
 //! the true query pose. Retrieval helpers that need no model (by pose, by time, random, by a
-//! score matrix) pick the gallery frame.
+//! score matrix) pick the gallery frame; [`refine_by_pose`] re-localizes against the gallery
+//! view nearest to a first estimate.
 //!
 //! Pixel conventions: [`geometry::Intrinsics`] put pixel centres at (u + 0.5, v + 0.5)
 //! (COLMAP); OpenCV puts them at integers. Keypoint coordinates returned by OpenCV are
@@ -16,6 +17,7 @@ mod matching;
 mod pipeline;
 mod pnp;
 mod pose_error;
+mod refine;
 pub mod retrieval;
 
 pub use error::{LocalizeError, Result};
@@ -28,3 +30,4 @@ pub use pipeline::{
 };
 pub use pnp::{solve_pnp, PnpParams, PnpSolution};
 pub use pose_error::{pose_errors, PoseErrors};
+pub use refine::{refine_by_pose, PosedGallery, Refined, REFINE_ROUNDS};

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use localize::{localize_query, retrieval, GalleryCache, LocalizeConfig};
+use localize::{localize_query, refine_by_pose, retrieval, GalleryCache, LocalizeConfig, PosedGallery};
 use scenes::readers::read_frame_folder;
 use scenes::{DepthSource, Frame, Scene, Split};
 
@@ -19,13 +19,28 @@ fn scene() -> Option<Scene> {
     Some(read_frame_folder(&dir, None).expect("redkitchen reads"))
 }
 
-/// The pose-nearest train frame (viewing direction within 30°) of test frame `qi`.
-fn nearest_train(scene: &Scene, qi: usize) -> &Frame {
-    let train: Vec<usize> = (0..scene.frames.len()).filter(|&i| Split::of_index(i) == Split::Train).collect();
-    let poses: Vec<_> = train.iter().map(|&i| scene.frames[i].camera.world_from_camera).collect();
-    let g = retrieval::by_pose(&scene.frames[qi].camera.world_from_camera, &poses, 1, 30.0)
+fn train_frames(scene: &Scene) -> PosedGallery<'_> {
+    PosedGallery::new(
+        scene
+            .frames
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| Split::of_index(*i) == Split::Train)
+            .map(|(_, f)| f)
+            .collect(),
+    )
+}
+
+/// The k-th pose-nearest train frame (viewing direction within 30°) of test frame `qi`.
+fn kth_nearest_train(scene: &Scene, qi: usize, k: usize) -> &Frame {
+    let train = train_frames(scene);
+    let g = retrieval::by_pose(&scene.frames[qi].camera.world_from_camera, train.poses(), k, 30.0)
         .expect("a train frame within 30°");
-    &scene.frames[train[g]]
+    train.frames()[g]
+}
+
+fn nearest_train(scene: &Scene, qi: usize) -> &Frame {
+    kth_nearest_train(scene, qi, 1)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -158,4 +173,31 @@ fn a_query_without_a_pose_gets_an_estimate_and_no_errors() {
     let estimate = res.estimate.expect("PnP still gives a pose");
     let e = localize::pose_errors(&estimate, &frame.camera.world_from_camera);
     assert!(e.translation < 0.05 && e.rotation_deg < 2.0, "{e:?}");
+}
+
+#[test]
+fn refinement_moves_from_a_distant_frame_to_the_one_nearest_the_estimate() {
+    let Some(scene) = scene() else { return };
+    let (cfg, cache, train) = (LocalizeConfig::default(), GalleryCache::new(), train_frames(&scene));
+    for qi in [210, 740] {
+        let query = (&scene.frames[qi]).into();
+        let truth = scene.frames[qi].camera.world_from_camera;
+        // Start from the 12th nearest train camera: a usable but distant view.
+        let distant = kth_nearest_train(&scene, qi, 12);
+        let first = localize_query(&query, distant, &cfg, &cache);
+        let estimate = first.estimate.unwrap_or_else(|| panic!("query {qi}: {:?}", first.failure));
+        let refined = refine_by_pose(&query, &first, &train, 30.0, &cfg, &cache);
+        println!("query {qi}: {first:?} -> {:?} via {:?}", refined.result, refined.path);
+        assert_eq!(refined.path.first(), Some(&distant.name), "the path starts at the first frame");
+        // The first round goes to the camera nearest the first estimate.
+        let step = train.nearest(&estimate, 30.0).unwrap();
+        assert_eq!(refined.path.get(1).unwrap_or(&refined.result.gallery), &step.name);
+        let kept = train.frames().iter().find(|f| f.name == refined.result.gallery).unwrap();
+        let distance = |f: &Frame| (f.camera.world_from_camera.centre() - truth.centre()).norm();
+        assert!(distance(kept) < distance(distant), "a nearer view: {} m", distance(kept));
+        let e = refined.result.errors.expect("errors against the truth");
+        assert!(e.translation < 0.05 && e.rotation_deg < 5.0, "{e:?}");
+        assert!(refined.result.timings.total() > first.timings.total(), "the rounds are paid for");
+        assert!(refined.path.len() <= localize::REFINE_ROUNDS);
+    }
 }

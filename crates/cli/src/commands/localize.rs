@@ -7,7 +7,8 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use boxes::{relative_scale, ScalePolicy};
 use localize::{
-    retrieval, ColourIntrinsics, DetectedQuery, GalleryCache, LocalizeConfig, Query, QueryResult,
+    retrieval, ColourIntrinsics, DetectedQuery, GalleryCache, LocalizeConfig, PosedGallery, Query,
+    QueryResult,
 };
 use rayon::prelude::*;
 use scenes::{Frame, Scene, Split};
@@ -200,14 +201,14 @@ struct Frames<'a> {
     scene: &'a Scene,
     /// Scene indices of the gallery frames.
     gallery: Vec<usize>,
-    /// Their poses, in the same order.
-    gallery_poses: Vec<geometry::Pose>,
+    /// The same frames with their poses, for searches by pose.
+    posed: PosedGallery<'a>,
     queries: Vec<QueryItem>,
 }
 
 impl Frames<'_> {
     fn gallery_frame(&self, g: usize) -> &Frame {
-        &self.scene.frames[self.gallery[g]]
+        self.posed.frames()[g]
     }
 
     fn posed(&self) -> bool {
@@ -225,7 +226,7 @@ impl Method {
             }
             Ranker::Pose { max_angle } => {
                 let query = frames.queries[q].truth.as_ref()?;
-                (retrieval::by_pose(query, &frames.gallery_poses, k, *max_angle)?, None, 0.0)
+                (retrieval::by_pose(query, frames.posed.poses(), k, *max_angle)?, None, 0.0)
             }
             Ranker::Random { seed } => (retrieval::random(ng, *seed ^ k as u64, q as u64)?, None, 0.0),
             Ranker::Overlaps { forward, backward, directional, seconds_per_query } => {
@@ -511,8 +512,8 @@ fn select_frames<'a>(scene: &'a Scene, args: &Args) -> Result<Frames<'a>> {
                 queries.into_iter().enumerate().filter(|(i, _)| keep.contains(i)).map(|(_, q)| q).collect();
         }
     }
-    let gallery_poses = gallery.iter().map(|&i| scene.frames[i].camera.world_from_camera).collect();
-    Ok(Frames { scene, gallery, gallery_poses, queries })
+    let posed = PosedGallery::new(gallery.iter().map(|&i| &scene.frames[i]).collect());
+    Ok(Frames { scene, gallery, posed, queries })
 }
 
 /// Images without poses (a folder of .jpg/.png or a list file), all with the camera of
@@ -728,16 +729,8 @@ fn localize_pick(
     Outcome { pick: Some(pick), query_scale, gallery_scale, result: Some(result), refined_from: None }
 }
 
-/// Rounds of [`refine`] at most: each re-localizes against the gallery camera nearest to the
-/// last estimate, so a first pose a few decimetres off gets closer.
-const REFINE_ROUNDS: usize = 3;
-
-/// Pose-guided re-retrieval of query `q` after its `first` localization: the gallery camera
-/// nearest to the estimated one (centre, viewing direction within `max_angle`) is localized
-/// against, and again from that estimate, until the nearest camera is the frame just used,
-/// one already tried, or PnP fails on it ([`REFINE_ROUNDS`] at most). The last pose PnP gave
-/// is kept; a first localization without an estimate stays as it is. The outcome pays for
-/// every round.
+/// [`localize::refine_by_pose`] of query `q`, starting from its `first` outcome; the
+/// refined outcome pays for the first localization and every round.
 fn refine(
     first: &Outcome,
     frames: &Frames<'_>,
@@ -749,42 +742,24 @@ fn refine(
     let Some(first_result) = first.result.as_ref() else {
         return Outcome { result: None, refined_from: None, ..*first };
     };
-    let query = frames.queries[q].query();
     let cfg = LocalizeConfig { colour, ..LocalizeConfig::default() };
-    let mut current = first_result.clone();
-    let mut tried = vec![first_result.gallery.clone()];
-    let (mut timings, mut search_s) = (first_result.timings, 0.0);
-    for _ in 0..REFINE_ROUNDS {
-        let Some(estimate) = current.estimate else { break };
-        let started = Instant::now();
-        let nearest = retrieval::by_pose(&estimate, &frames.gallery_poses, 1, max_angle);
-        search_s += started.elapsed().as_secs_f64();
-        let Some(frame) = nearest.map(|g| frames.gallery_frame(g)) else { break };
-        if tried.contains(&frame.name) {
-            break;
-        }
-        tried.push(frame.name.clone());
-        let next = localize::localize_query(&query, frame, &cfg, cache);
-        timings.features += next.timings.features;
-        timings.matching += next.timings.matching;
-        timings.pnp += next.timings.pnp;
-        if next.estimate.is_none() {
-            break;
-        }
-        current = next;
-    }
-    let moved = current.gallery != first_result.gallery;
-    // The frames localized against before the one whose pose is kept.
-    let path = tried.iter().take_while(|name| **name != current.gallery).cloned().collect::<Vec<_>>();
-    let pick = first.pick.map(|p| Pick { retrieval_s: p.retrieval_s + search_s, ..p });
+    let refined = localize::refine_by_pose(
+        &frames.queries[q].query(),
+        first_result,
+        &frames.posed,
+        max_angle,
+        &cfg,
+        cache,
+    );
+    let moved = !refined.path.is_empty();
     let (query_scale, gallery_scale) =
         if moved { (1.0, 1.0) } else { (first.query_scale, first.gallery_scale) };
     Outcome {
-        pick,
+        pick: first.pick.map(|p| Pick { retrieval_s: p.retrieval_s + refined.search_seconds, ..p }),
         query_scale,
         gallery_scale,
-        result: Some(QueryResult { timings, ..current }),
-        refined_from: moved.then(|| path.join(">")),
+        result: Some(refined.result),
+        refined_from: moved.then(|| refined.path.join(">")),
     }
 }
 
