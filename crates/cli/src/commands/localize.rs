@@ -37,10 +37,11 @@ use crate::{plot, ui};
     --candidates N verifies the frames ranked k … k + N − 1 and keeps the pose with the most RANSAC inliers; \
     --pool adds rows where their matches go into one PnP instead (the gallery column joins their names with +).\n\n\
     --refine adds, for every row but the pose oracle's, a row that starts from its estimate: the gallery camera \
-    nearest to the estimated one (centre distance; viewing directions within --max-angle) is localized against, and again from that pose, up to 3 rounds, until the \
-    nearest camera is one already tried; the last pose PnP gave is kept (refined_from in queries.csv lists the \
-    frames before it, joined by >). Retrieval finds the place; the map's poses then find the view \
-    nearest to the query, which a retrieval by appearance need not rank first.\n\n\
+    nearest to the estimated one (centre distance; viewing directions within --max-angle) is localized against, \
+    and again from that pose, up to 3 rounds, until the nearest camera is one already tried; the last pose PnP \
+    gave is kept (refined_from in queries.csv lists the frames before it, joined by >). Retrieval finds the \
+    place; the map's poses then find the view nearest to the query, which a retrieval by appearance need not \
+    rank first.\n\n\
     Outputs in --out:\n  \
     queries.csv        one line per method, k, candidates, pooling, pre-scaling, refinement and query: the gallery frame \
     (and refined_from), scales, matches, \
@@ -338,7 +339,6 @@ pub fn run(args: &Args) -> Result<()> {
     if args.queries == Some(0) {
         bail!("--queries must be at least 1");
     }
-
     let scene = crate::data::open_scene_or_default(args.scene.as_deref(), args.format)?;
     let frames = select_frames(&scene, args)?;
     let colour = match args.colour_focal {
