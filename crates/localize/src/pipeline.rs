@@ -52,6 +52,15 @@ impl Timings {
     }
 }
 
+impl std::ops::AddAssign for Timings {
+    /// Stage by stage, for work that runs several localizations.
+    fn add_assign(&mut self, other: Timings) {
+        self.features += other.features;
+        self.matching += other.matching;
+        self.pnp += other.pnp;
+    }
+}
+
 /// The outcome of one query; failures are recorded, not raised.
 #[derive(Debug, Clone)]
 pub struct QueryResult {

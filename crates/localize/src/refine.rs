@@ -77,9 +77,7 @@ pub fn refine_by_pose(
         let Some(frame) = nearest.filter(|f| !tried.contains(&f.name)) else { break };
         tried.push(frame.name.clone());
         let next = localize_query(query, frame, cfg, cache);
-        timings.features += next.timings.features;
-        timings.matching += next.timings.matching;
-        timings.pnp += next.timings.pnp;
+        timings += next.timings;
         if next.estimate.is_none() {
             break;
         }

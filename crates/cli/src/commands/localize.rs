@@ -650,9 +650,7 @@ fn localize_one(
     for &pick in &picks {
         let outcome = localize_pick(frames, q, pick, spec.prescaled, colour, cache, &mut detected);
         let result = outcome.result.as_ref().expect("a pick is localized");
-        spent.features += result.timings.features;
-        spent.matching += result.timings.matching;
-        spent.pnp += result.timings.pnp;
+        spent += result.timings;
         let inliers = |o: &Outcome| o.result.as_ref().filter(|r| r.estimate.is_some()).map(|r| r.inliers);
         if best.as_ref().is_none_or(|b| inliers(&outcome) > inliers(b)) {
             best = Some(outcome);
