@@ -33,6 +33,8 @@ enum Command {
     Synth(commands::synth::Args),
     /// Compute ground-truth overlaps (NSO both ways, frustum overlap) for a scene.
     Overlap(commands::overlap::Args),
+    /// Join the shards of one `overlap --shard I/N` job into the outputs of a single run.
+    OverlapMerge(commands::overlap::MergeArgs),
     /// Train a box (or vector) embedding on ground-truth overlaps.
     Train(commands::train::Args),
     /// Table 1: L1, RMSE, Acc<0.1 of trained models on ground-truth pairs, with floors.
@@ -56,6 +58,7 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Synth(args) => commands::synth::run(&args),
         Command::Overlap(args) => commands::overlap::run(&args).map(|_| ()),
+        Command::OverlapMerge(args) => commands::overlap::merge(&args).map(|_| ()),
         Command::Train(args) => commands::train::run(&args),
         Command::Eval(args) => commands::eval::run(&args),
         Command::Embed(args) => commands::embed::embed(&args),

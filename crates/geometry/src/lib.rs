@@ -13,21 +13,25 @@ mod camera;
 mod cloud;
 mod depth;
 mod error;
+mod footprint;
 mod frustum;
 mod neighbours;
 mod nso;
 mod pose;
 mod scale;
+mod surface;
 
 pub use camera::{Camera, Intrinsics};
 pub use cloud::{CloudOptions, PointSampling, SurfaceCloud};
 pub use depth::DepthMap;
 pub use error::{GeometryError, Result};
+pub use footprint::Footprint;
 pub use frustum::{frustum_overlap, frustum_overlap_monte_carlo, ConvexPolyhedron, Frustum};
 pub use neighbours::{BruteForce, CloudIndex, KdTree, Neighbour, NeighbourIndex, PixelIndex, VoxelGrid};
 pub use nso::{directed_overlap, pair_overlap, DirectedOverlap, NormalWeighting, NsoParams, PairOverlap};
 pub use pose::{Pose, RIGIDITY_TOLERANCE};
 pub use scale::{surface_scale, SurfaceScale};
+pub use surface::IndexedSurface;
 
 /// A 3D point or direction in single precision (clouds are large; poses stay f64).
 pub type Point3 = [f32; 3];

@@ -173,6 +173,13 @@ impl KdTree {
         self.points.is_empty()
     }
 
+    /// Bytes the tree holds on the heap.
+    pub fn heap_bytes(&self) -> usize {
+        self.points.capacity() * std::mem::size_of::<Point3>()
+            + (self.original.capacity() + self.leaf_of.capacity()) * 4
+            + self.nodes.capacity() * std::mem::size_of::<Node>()
+    }
+
     /// Top-down search of the subtree at `node`.
     fn search(&self, node: usize, q: &Point3, best: &mut (f32, u32)) {
         let n = &self.nodes[node];
@@ -404,6 +411,10 @@ impl PixelIndex {
         if let Some(root) = index.build_node(&cloud.points, &by_pixel, (0, 0), top) {
             index.push(root, top);
         }
+        // The capacities were generous guesses; a job holds many indexes at once.
+        index.tiles.shrink_to_fit();
+        index.original.shrink_to_fit();
+        index.nodes.shrink_to_fit();
         Some(index)
     }
 
@@ -460,6 +471,14 @@ impl PixelIndex {
             (first, self.nodes.len() as u32)
         };
         Some(SquareNode { bounds, square: square.map(|x| x as u16), first, last })
+    }
+
+    /// Bytes the index holds on the heap.
+    pub fn heap_bytes(&self) -> usize {
+        self.tiles.capacity() * std::mem::size_of::<[[f32; TILE_PIXELS]; 3]>()
+            + self.original.capacity() * 4
+            + self.nodes.capacity() * std::mem::size_of::<SquareNode>()
+            + self.levels.iter().map(|l| l.nodes.capacity() * 4).sum::<usize>()
     }
 
     /// Appends `node`, a square of `side` pixels, and enters it in its level's grid.
@@ -658,6 +677,16 @@ impl CloudIndex {
         match every_pixel.then(|| PixelIndex::build(cloud, camera)).flatten() {
             Some(pixels) => Self::Pixels(pixels),
             None => Self::KdTree(KdTree::build(&cloud.points)),
+        }
+    }
+}
+
+impl CloudIndex {
+    /// Bytes the index holds on the heap.
+    pub fn heap_bytes(&self) -> usize {
+        match self {
+            Self::KdTree(tree) => tree.heap_bytes(),
+            Self::Pixels(pixels) => pixels.heap_bytes(),
         }
     }
 }

@@ -183,8 +183,20 @@ pub fn directed_overlap(
     y_index: &impl NeighbourIndex,
     params: &NsoParams,
 ) -> Result<DirectedOverlap> {
+    overlap_onto(x, &y.normals, y.len(), y_index, params)
+}
+
+/// [`directed_overlap`] onto an indexed cloud of `y_len` points given by its normals alone
+/// (empty without normals).
+pub(crate) fn overlap_onto(
+    x: &SurfaceCloud,
+    y_normals: &[Point3],
+    y_len: usize,
+    y_index: &impl NeighbourIndex,
+    params: &NsoParams,
+) -> Result<DirectedOverlap> {
     params.validate()?;
-    if params.weighting.needs_normals() && (!x.has_normals() || !y.has_normals()) {
+    if params.weighting.needs_normals() && (x.normals.len() != x.len() || y_normals.len() != y_len) {
         return Err(GeometryError::InvalidParameter(format!(
             "{:?} weighting needs clouds built with normals",
             params.weighting
@@ -198,7 +210,7 @@ pub fn directed_overlap(
         |(w, h), i, j| {
             let weight = match params.weighting {
                 NormalWeighting::None => 1.0,
-                kind => kind.weight(&x.normals[i], &y.normals[j as usize]),
+                kind => kind.weight(&x.normals[i], &y_normals[j as usize]),
             };
             (w + weight, h + 1)
         },

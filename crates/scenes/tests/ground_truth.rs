@@ -1,85 +1,224 @@
-//! The overlap job: pair selection, checkpoints and resume, and the relative scale, on small
-//! synthetic scenes.
+//! The overlap job: exactness against brute force, resume, changed inputs, pruning, memory
+//! budgets, row blocks, shards and their merge, pair selection and the relative scale, on
+//! small synthetic scenes.
 
+use std::collections::HashMap;
+use std::path::Path;
+
+use geometry::{BruteForce, CloudOptions, NeighbourIndex, PointSampling, SurfaceCloud};
 use scenes::ground_truth::{
-    build_surfaces, compute_pairs, select_pairs, Checkpoint, FrameSurface, OverlapConfig, PairSelection,
+    read_shards, Directed, FrameSurface, GroundTruth, JobOptions, JobStats, MemoryBudget, OverlapConfig,
+    OverlapJob, PairSelection, ResultLog, Shard, SHARD_FILE,
 };
 use scenes::readers::read_frame_folder;
 use scenes::synth::{write_scene, FrameKind, SynthConfig, SynthMetadata, SyntheticScene, METADATA_FILE};
-use scenes::Scene;
+use scenes::{Frame, Scene};
 
-fn small_scene(dir: &std::path::Path, frames: usize) -> Scene {
+fn small_scene(dir: &Path, frames: usize) -> Scene {
     let config = SynthConfig { frames, supersampling: 1, ..SynthConfig::default().with_size(80, 60) };
     write_scene(&SyntheticScene::generate(&config), dir, &|_| {}).unwrap();
     read_frame_folder(dir, None).unwrap()
 }
 
+/// The scene's frames, then the same frames in a copy of the room 50 m away along x: every
+/// pair across the two rooms is disjoint.
+fn two_rooms(scene: &Scene) -> Vec<Frame> {
+    let mut frames = scene.frames.clone();
+    for f in &scene.frames {
+        let mut far = f.clone();
+        far.name = format!("far-{}", f.name);
+        far.camera.world_from_camera.translation.x += 50.0;
+        frames.push(far);
+    }
+    frames
+}
+
+fn generous() -> JobOptions {
+    JobOptions { memory: MemoryBudget(16 << 30), prune: true }
+}
+
+fn run(frames: &[Frame], config: &OverlapConfig, options: JobOptions, log: &Path) -> (GroundTruth, JobStats) {
+    let job = OverlapJob::prepare(frames.iter().collect(), config.clone(), options, &|| {}).unwrap();
+    let (mut ck, done) = ResultLog::open(log, job.key(), Shard::WHOLE).unwrap();
+    let (results, stats) = job.run(Shard::WHOLE, &mut ck, done, &|_| {}).unwrap();
+    ck.finish().unwrap();
+    (GroundTruth { names: job.names(), pairs: job.pairs().to_vec(), results }, stats)
+}
+
+/// Results without the pruned flag, which says how a value was found, not what it is.
+fn values(truth: &GroundTruth) -> HashMap<(u32, u32), Directed> {
+    truth.results.iter().map(|(k, d)| (*k, Directed { pruned: false, ..*d })).collect()
+}
+
 #[test]
-fn interrupted_run_resumes_to_the_same_result() {
+fn every_pixel_against_every_pixel_equals_brute_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir.path().join("scene"), 12);
+    let config = OverlapConfig { sampling: PointSampling::All, ..OverlapConfig::default() };
+    let (truth, _) = run(&scene.frames, &config, generous(), &dir.path().join("log"));
+    let cloud = |f: &Frame| {
+        let options = CloudOptions { sampling: PointSampling::All, normals: true };
+        SurfaceCloud::from_depth(&f.load_depth().unwrap(), &f.camera, &options).unwrap()
+    };
+    let r2 = config.nso.radius * config.nso.radius;
+    let mut partial = 0;
+    for (i, j) in [(0, 1), (2, 0), (1, 3), (10, 3), (0, 9), (5, 7)] {
+        let (x, y) = (cloud(&scene.frames[i]), cloud(&scene.frames[j]));
+        let brute = BruteForce { points: &y.points };
+        let weighted: f64 = x
+            .points
+            .iter()
+            .zip(&x.normals)
+            .filter_map(|(p, n)| {
+                let hit = brute.nearest_within(p, r2)?;
+                let m = y.normals[hit.index as usize];
+                let cos = (n[0] * m[0] + n[1] * m[1] + n[2] * m[2]) as f64;
+                Some(if cos.is_finite() { 0.5 * (cos.clamp(-1.0, 1.0) + 1.0) } else { 0.0 })
+            })
+            .sum();
+        let want = weighted / x.len() as f64;
+        let got = truth.results[&(i as u32, j as u32)].nso();
+        assert!((got - want).abs() < 1e-9, "{i}→{j}: job {got}, brute force {want}");
+        partial += usize::from(want > 0.05 && want < 0.95);
+    }
+    assert!(partial >= 4, "the pairs should include partial overlaps");
+}
+
+#[test]
+fn interrupted_run_resumes_to_the_same_result_and_changed_inputs_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     let scene = small_scene(&dir.path().join("scene"), 16);
-    let frames: Vec<_> = scene.frames.iter().collect();
-    let names: Vec<&str> = frames.iter().map(|f| f.name.as_str()).collect();
     let config = OverlapConfig::default();
-    let surfaces = build_surfaces(&frames, &config, &|| {}).unwrap();
-    let pairs = select_pairs(&surfaces, &config).unwrap();
-    assert_eq!(pairs.len(), 16 * 15 / 2);
+    let (reference, stats) = run(&scene.frames, &config, generous(), &dir.path().join("reference.jsonl"));
+    assert_eq!(reference.pairs.len(), 16 * 15 / 2);
+    assert_eq!(stats.directed_pairs, 16 * 15);
+    assert!(stats.target_builds <= 16, "each target is built at most once: {}", stats.target_builds);
 
-    // Reference: one uninterrupted run.
-    let path = dir.path().join("reference.jsonl");
-    let (mut ck, done) = Checkpoint::open(&path, &config).unwrap();
-    assert!(done.is_empty());
-    let reference = compute_pairs(&names, &surfaces, &pairs, &config.nso, &mut ck, done, 7, &|_| {}).unwrap();
-    ck.finish().unwrap();
-    assert!(!path.exists());
-
-    // A run killed after 50 pairs, with a torn last line.
+    // A log that a kill cut after some columns, mid-line.
     let path = dir.path().join("partial.jsonl");
-    let (mut ck, done) = Checkpoint::open(&path, &config).unwrap();
-    compute_pairs(&names, &surfaces, &pairs[..50], &config.nso, &mut ck, done, 7, &|_| {}).unwrap();
+    let job = OverlapJob::prepare(scene.frames.iter().collect(), config.clone(), generous(), &|| {}).unwrap();
+    let (mut ck, done) = ResultLog::open(&path, job.key(), Shard::WHOLE).unwrap();
+    job.run(Shard::WHOLE, &mut ck, done, &|_| {}).unwrap();
     drop(ck);
-    let mut text = std::fs::read_to_string(&path).unwrap();
-    text.push_str("{\"name_a\":\"frame-0000");
-    std::fs::write(&path, text).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let kept = lines.len() / 2;
+    let torn = format!("{}\n{}", lines[..kept].join("\n"), &lines[kept][..lines[kept].len() / 2]);
+    std::fs::write(&path, torn).unwrap();
 
-    let (mut ck, done) = Checkpoint::open(&path, &config).unwrap();
-    assert_eq!(done.len(), 50, "finished pairs are kept, the torn line dropped");
-    let ticks = std::sync::atomic::AtomicUsize::new(0);
-    let computed = std::sync::atomic::AtomicUsize::new(0);
-    let resumed = compute_pairs(&names, &surfaces, &pairs, &config.nso, &mut ck, done, 7, &|n| {
-        ticks.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
-        if n == 1 {
-            computed.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        }
-    })
-    .unwrap();
-    assert_eq!(resumed, reference);
-    assert_eq!(ticks.into_inner(), pairs.len());
-    assert_eq!(computed.into_inner(), pairs.len() - 50, "finished pairs are not recomputed");
+    let (mut ck, done) = ResultLog::open(&path, job.key(), Shard::WHOLE).unwrap();
+    let resumed_count = done.len();
+    assert!(resumed_count > 0 && resumed_count < 240, "{resumed_count} pairs kept, the torn line dropped");
+    let ticks = std::sync::atomic::AtomicU64::new(0);
+    let (results, stats) = job
+        .run(Shard::WHOLE, &mut ck, done, &|n| {
+            ticks.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
+        })
+        .unwrap();
+    assert_eq!(values(&GroundTruth { results, ..reference.clone() }), values(&reference));
+    assert_eq!(ticks.into_inner(), 240);
+    assert_eq!(stats.resumed_pairs as usize, resumed_count, "finished pairs are not recomputed");
+    assert_eq!((stats.searched_pairs + stats.pruned_pairs) as usize, 240 - resumed_count);
+    drop(ck);
 
-    // Another configuration must not silently reuse the log.
-    let other = OverlapConfig { frustum_far: 9.0, ..config };
-    let err = Checkpoint::open(&path, &other).unwrap_err().to_string();
+    // Other settings, or one frame's pose edited: the log is refused, naming why.
+    let other = OverlapConfig { frustum_far: 9.0, ..config.clone() };
+    let job = OverlapJob::prepare(scene.frames.iter().collect(), other, generous(), &|| {}).unwrap();
+    let err = ResultLog::open(&path, job.key(), Shard::WHOLE).unwrap_err().to_string();
     assert!(err.contains("partial.jsonl") && err.contains("other settings"), "{err}");
+    let mut edited = scene.frames.clone();
+    edited[3].camera.world_from_camera.translation.y += 0.01;
+    let job = OverlapJob::prepare(edited.iter().collect(), config, generous(), &|| {}).unwrap();
+    let err = ResultLog::open(&path, job.key(), Shard::WHOLE).unwrap_err().to_string();
+    assert!(err.contains("inputs of 1 frame") && err.contains(&scene.frames[3].name), "{err}");
+}
+
+#[test]
+fn pruning_is_exact_and_skips_the_pairs_of_rooms_apart() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir.path().join("scene"), 20);
+    let frames = two_rooms(&scene);
+    let config = OverlapConfig::default();
+    let (pruned, stats) = run(&frames, &config, generous(), &dir.path().join("a"));
+    let (searched, all) =
+        run(&frames, &config, JobOptions { prune: false, ..generous() }, &dir.path().join("b"));
+    assert_eq!(all.pruned_pairs, 0);
+    assert_eq!(values(&pruned), values(&searched), "pruned values equal searched values");
+    // Half of all directed pairs cross the rooms: all of them must be pruned, and only
+    // pairs that are truly 0.
+    let across = 2 * 20 * 20;
+    assert!(stats.pruned_pairs >= across, "{} pruned of {} across", stats.pruned_pairs, across);
+    for (k, d) in &pruned.results {
+        if d.pruned {
+            assert_eq!((d.hits, d.weighted), (0, 0.0), "{k:?}");
+        }
+    }
+}
+
+#[test]
+fn shards_merge_into_the_whole_and_bad_sets_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir.path().join("scene"), 18);
+    let frames = two_rooms(&scene);
+    let config = OverlapConfig::default();
+    let (whole, _) = run(&frames, &config, generous(), &dir.path().join("whole"));
+    let job = OverlapJob::prepare(frames.iter().collect(), config.clone(), generous(), &|| {}).unwrap();
+    let shard_dir = |i: usize| dir.path().join(format!("shard-{i}"));
+    let mut sizes = Vec::new();
+    for i in 0..3 {
+        let shard = Shard::new(i, 3).unwrap();
+        std::fs::create_dir_all(shard_dir(i)).unwrap();
+        let (mut ck, done) = ResultLog::open(&shard_dir(i).join("log"), job.key(), shard).unwrap();
+        let (results, stats) = job.run(shard, &mut ck, done, &|_| {}).unwrap();
+        sizes.push(results.len());
+        let meta = serde_json::json!({ "shard": i });
+        ck.finish_shard(&shard_dir(i), job.key(), shard, job.pairs(), meta, &stats).unwrap();
+    }
+    assert_eq!(sizes.iter().sum::<usize>(), 2 * whole.pairs.len(), "each directed pair in one shard");
+    assert!(sizes.iter().all(|&s| s > 0), "{sizes:?}");
+    let merged = read_shards(&[shard_dir(2), shard_dir(0), shard_dir(1)]).unwrap();
+    assert_eq!(merged.truth.pairs, whole.pairs);
+    assert_eq!(values(&merged.truth), values(&whole));
+    assert_eq!(merged.meta, serde_json::json!({ "shard": 2 }), "the first folder's description");
+
+    let err = read_shards(&[shard_dir(0), shard_dir(2)]).unwrap_err().to_string();
+    assert!(err.contains("1/3") && err.contains("missing"), "{err}");
+    let err = read_shards(&[shard_dir(0), shard_dir(0), shard_dir(1)]).unwrap_err().to_string();
+    assert!(err.contains("also"), "{err}");
+    std::fs::create_dir_all(dir.path().join("empty")).unwrap();
+    let err = read_shards(&[dir.path().join("empty")]).unwrap_err().to_string();
+    assert!(err.contains("no shard.json"), "{err}");
+    // A shard of another job (other frames).
+    let other = OverlapJob::prepare(frames[..30].iter().collect(), config, generous(), &|| {}).unwrap();
+    let odd = dir.path().join("odd");
+    std::fs::create_dir_all(&odd).unwrap();
+    let shard = Shard::new(1, 3).unwrap();
+    let (mut ck, done) = ResultLog::open(&odd.join("log"), other.key(), shard).unwrap();
+    let (_, stats) = other.run(shard, &mut ck, done, &|_| {}).unwrap();
+    ck.finish_shard(&odd, other.key(), shard, other.pairs(), serde_json::json!({}), &stats).unwrap();
+    let err = read_shards(&[shard_dir(0), odd.clone(), shard_dir(2)]).unwrap_err().to_string();
+    assert!(err.contains("another job") && err.contains("other frames"), "{err}");
+    // An unfinished shard says so.
+    std::fs::remove_file(shard_dir(1).join(SHARD_FILE)).unwrap();
+    std::fs::write(shard_dir(1).join("overlap.partial.jsonl"), "").unwrap();
+    let err = read_shards(&[shard_dir(0), shard_dir(1), shard_dir(2)]).unwrap_err().to_string();
+    assert!(err.contains("unfinished"), "{err}");
 }
 
 #[test]
 fn sampled_pairs_spread_over_overlap_ranges() {
     let dir = tempfile::tempdir().unwrap();
     let scene = small_scene(&dir.path().join("scene"), 100);
-    let frames: Vec<_> = scene.frames.iter().collect();
-    let names: Vec<&str> = frames.iter().map(|f| f.name.as_str()).collect();
     let config = OverlapConfig {
         selection: PairSelection::Sampled { per_image: 12, seed: 3 },
         ..OverlapConfig::default()
     };
-    let surfaces = build_surfaces(&frames, &config, &|| {}).unwrap();
-    let pairs = select_pairs(&surfaces, &config).unwrap();
-    assert_eq!(pairs, select_pairs(&surfaces, &config).unwrap(), "deterministic");
-    assert!(pairs.len() >= 100 * 12 / 2 && pairs.len() <= 100 * 12, "{} pairs", pairs.len());
-    let (mut ck, done) = Checkpoint::open(&dir.path().join("ck.jsonl"), &config).unwrap();
-    let records = compute_pairs(&names, &surfaces, &pairs, &config.nso, &mut ck, done, 500, &|_| {}).unwrap();
-    let sym: Vec<f64> = records.iter().map(|r| 0.5 * (r.nso_ab + r.nso_ba)).collect();
+    let (truth, _) = run(&scene.frames, &config, generous(), &dir.path().join("a"));
+    let (again, _) = run(&scene.frames, &config, generous(), &dir.path().join("b"));
+    assert_eq!(truth.pairs, again.pairs, "deterministic");
+    let pairs = truth.pairs.len();
+    assert!((100 * 12 / 2..=100 * 12).contains(&pairs), "{pairs} pairs");
+    let sym: Vec<f64> = truth.records().unwrap().iter().map(|r| 0.5 * (r.nso_ab + r.nso_ba)).collect();
     let share =
         |lo: f64, hi: f64| sym.iter().filter(|v| **v >= lo && **v < hi).count() as f64 / sym.len() as f64;
     // All pairs of this scene are ~75% zeros; the sample must not be.
@@ -96,17 +235,15 @@ fn sampled_pairs_spread_over_overlap_ranges() {
 fn between_pairs_join_the_two_groups_only() {
     let dir = tempfile::tempdir().unwrap();
     let scene = small_scene(&dir.path().join("scene"), 7);
-    let frames: Vec<_> = scene.frames.iter().collect();
     let config = OverlapConfig { selection: PairSelection::Between { first: 3 }, ..OverlapConfig::default() };
-    let surfaces = build_surfaces(&frames, &config, &|| {}).unwrap();
-    let pairs = select_pairs(&surfaces, &config).unwrap();
-    assert_eq!(pairs.len(), 3 * 4);
-    assert!(pairs.iter().all(|&(i, j)| i < 3 && (3..7).contains(&j)));
-    let distinct: std::collections::HashSet<_> = pairs.iter().collect();
-    assert_eq!(distinct.len(), pairs.len());
+    let (truth, _) = run(&scene.frames, &config, generous(), &dir.path().join("a"));
+    assert_eq!(truth.pairs.len(), 3 * 4);
+    assert!(truth.pairs.iter().all(|&(i, j)| i < 3 && (3..7).contains(&j)));
     for first in [0, 7] {
-        let config = OverlapConfig { selection: PairSelection::Between { first }, ..config };
-        let err = select_pairs(&surfaces, &config).unwrap_err().to_string();
+        let config = OverlapConfig { selection: PairSelection::Between { first }, ..config.clone() };
+        let err = OverlapJob::prepare(scene.frames.iter().collect(), config, generous(), &|| {})
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("both groups"), "{err}");
     }
 }
@@ -117,7 +254,9 @@ fn zooms_have_the_geometric_scale_they_were_made_with() {
     let scene = small_scene(dir.path(), 150);
     let metadata: SynthMetadata =
         serde_json::from_slice(&std::fs::read(dir.path().join(METADATA_FILE)).unwrap()).unwrap();
-    let config = OverlapConfig::default();
+    // As `eval` measures scales: 5,000 searched points per frame.
+    let defaults = OverlapConfig::default();
+    let config = OverlapConfig { target_sampling: defaults.sampling, ..defaults };
     let surface = |index: usize| {
         let frame = scene.frame(&metadata.frames[index].name).unwrap();
         FrameSurface::build(frame, &config).unwrap()

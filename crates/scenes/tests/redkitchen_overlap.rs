@@ -107,8 +107,9 @@ fn poses_are_camera_to_world() {
 fn dense_targets_remove_the_bias_of_sampling_both_clouds() {
     use scenes::ground_truth::{compute_pair, FrameSurface, OverlapConfig};
     let Some(scene) = redkitchen() else { return };
-    let dense_config =
-        OverlapConfig { target_sampling: Some(PointSampling::All), ..OverlapConfig::default() };
+    // The default searches every pixel; the paper sampled the target like the source.
+    let dense_config = OverlapConfig::default();
+    let paper_config = OverlapConfig { target_sampling: dense_config.sampling, ..dense_config.clone() };
     let (mut paper_err, mut dense_err, mut paper_signed) = (0.0, 0.0, 0.0);
     for (i, j) in [(300, 301), (100, 105), (700, 712), (20, 40)] {
         let (a, b) = (&scene.frames[i], &scene.frames[j]);
@@ -118,8 +119,7 @@ fn dense_targets_remove_the_bias_of_sampling_both_clouds() {
             [r.nso_ab, r.nso_ba]
         };
         let (full_ab, full_ba) = nso(a, b, PointSampling::All);
-        for ((p, d), f) in
-            directed(&OverlapConfig::default()).iter().zip(directed(&dense_config)).zip([full_ab, full_ba])
+        for ((p, d), f) in directed(&paper_config).iter().zip(directed(&dense_config)).zip([full_ab, full_ba])
         {
             paper_err += (p - f).abs();
             paper_signed += p - f;

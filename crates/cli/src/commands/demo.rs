@@ -57,13 +57,15 @@ pub fn run(args: &Args) -> Result<()> {
         pairs: Count::All,
         points: 5000,
         all_points: false,
-        target_points: None,
+        target_points: Count::All,
         radius: 0.05,
         weighting: Weighting::Cos01,
         seed: args.seed,
         frustum_far: 4.0,
         out: args.out.join("overlap"),
-        checkpoint_every: 4000,
+        memory: None,
+        shard: None,
+        no_prune: false,
     };
     overlap::run(&overlap_args)?;
     relation_table(&synth_args, &overlap_args.out)?;

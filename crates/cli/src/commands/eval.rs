@@ -289,7 +289,11 @@ pub fn geometric_scales(
                 .with_context(|| format!("frame {} is not in the scene", names[i]))
         })
         .collect::<Result<Vec<_>>>()?;
-    let config = scenes::ground_truth::OverlapConfig::default();
+    // A median magnification needs no exact hit share: 5,000 searched points per frame keep
+    // every surface of the test split in memory at once (the full-resolution targets would
+    // take ~10 MB each).
+    let defaults = scenes::ground_truth::OverlapConfig::default();
+    let config = scenes::ground_truth::OverlapConfig { target_sampling: defaults.sampling, ..defaults };
     let bar = ui::progress(frames.len() as u64, "surfaces");
     let surfaces = scenes::ground_truth::build_surfaces(&frames, &config, &|| bar.inc(1))?;
     bar.finish_and_clear();

@@ -5,10 +5,13 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use geometry::{NormalWeighting, NsoParams, PointSampling};
-use scenes::ground_truth::{self, Checkpoint, OverlapConfig, PairSelection};
-use scenes::pairs::{write_pair_csv, write_pair_list, OverlapMatrix, PairRecord};
+use scenes::ground_truth::{
+    human_bytes, peak_rss, GroundTruth, JobOptions, JobStats, MemoryBudget, OverlapConfig, OverlapJob,
+    PairSelection, ResultLog, Shard, ShardFiles, RESUME_LOG,
+};
+use scenes::pairs::{write_pair_csv, write_pair_list};
 use scenes::{Frame, Split};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::data::{open_scene, SceneFormat};
 use crate::{plot, ui};
@@ -19,14 +22,25 @@ use crate::{plot, ui};
     pairs.csv      both directions per pair: nso_ab, nso_ba, hits, point counts, frustum_ab, frustum_ba\n  \
     nso.npy        float32 matrix, row i = source frame i (NumPy .npy; NaN = not computed)\n  \
     nso.names.txt  the frame names of the matrix rows, one per line\n  \
-    overlap.json   the parameters, counts, timing and histogram\n  \
+    overlap.json   the parameters, counts, sampling error, histogram; under \"run\" timing, memory, pruning\n  \
     nso.png        the matrix as an image; nso_hist.svg the histogram\n\n\
-    An interrupted run leaves overlap.partial.jsonl; running the same command again resumes from it.\n\n\
+    Exact by default: each frame's 5,000 sampled points (--points) are searched among every valid \
+    pixel of the other frame (--target-points all), so NSO is an unbiased estimate of the \
+    full-resolution value (its binomial standard error is in overlap.json).\n\n\
+    Memory: frames' searched surfaces are built on demand, a wave at a time, within --memory; \
+    each is built once per job. Pairs whose footprints (bounding boxes, then a grid of 4-radius \
+    cells) prove them disjoint get exactly 0 without a search.\n\n\
+    An interrupted run leaves overlap.partial.jsonl; running the same command again resumes from it \
+    (a log of other settings, frames or changed inputs is refused).\n\n\
+    Shards: `--shard I/N` computes part I of N (target frames balanced by expected cost) into --out; \
+    `boxoverlap overlap-merge DIR… --out OUT` joins the N folders into the outputs of one run \
+    (scripts/ray_overlap.py runs the shards on a Ray cluster).\n\n\
     Examples:\n  \
     boxoverlap overlap --split train --out runs/gt-train      # all 359,400 directed pairs\n  \
     boxoverlap overlap --split val --pairs 100 --out runs/gt-val\n  \
     boxoverlap overlap --split test --against train --out runs/gt-test-train   # 200 × 600 pairs\n  \
-    boxoverlap overlap runs/synth --out runs/synth-gt")]
+    boxoverlap overlap runs/synth --out runs/synth-gt\n  \
+    boxoverlap overlap --split train --shard 0/2 --out runs/gt-train-0   # and 1/2, then overlap-merge")]
 pub struct Args {
     /// Scene folder [default: ../shared/data/7scenes-redkitchen].
     pub scene: Option<PathBuf>,
@@ -51,21 +65,21 @@ pub struct Args {
     /// `all` unordered pairs, or N partners per image sampled evenly across overlap ranges.
     #[arg(long, default_value = "all")]
     pub pairs: Count,
-    /// Points sampled per image (the paper used 5,000).
+    /// Points sampled per image whose overlap is measured (the paper used 5,000). Sampling
+    /// the measured points is unbiased; overlap.json reports the binomial standard error.
     #[arg(long, default_value_t = 5000, conflicts_with = "all_points")]
     pub points: usize,
-    /// Use every valid pixel instead of a sample (slow, memory-hungry for big scenes).
+    /// Measure every valid pixel instead of a sample (no sampling error; ~60× the searches).
     #[arg(long)]
     pub all_points: bool,
-    /// Points of each frame searched for neighbours, `all` or N [default: the same points
-    /// as --points, as the paper did]. A sampled target misses some true neighbours (NSO
-    /// reads ~0.02 low on redkitchen at 5,000 points); `all` makes NSO of the sampled
-    /// points an unbiased estimate of the full-resolution value.
-    #[arg(long)]
-    pub target_points: Option<Count>,
+    /// Points of each frame searched for neighbours: `all` valid pixels (exact), or N sampled
+    /// as the paper did. A sampled target is BIASED LOW: it misses true neighbours, so NSO reads
+    /// 0.02–0.03 low on redkitchen at 5,000 points and 0.06–0.15 low on a deeper room.
+    #[arg(long, default_value = "all")]
+    pub target_points: Count,
     /// Neighbour radius in the scene's units (0.05 m suits Kinect depth; the paper's 0.1 was
     /// in MegaDepth's SfM units).
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = 0.05, allow_negative_numbers = true)]
     pub radius: f32,
     /// Normal weighting of overlapping points: none, cos01 = 0.5·(cos+1) (the released
     /// data), cos = max(0, cos) (the paper's text).
@@ -75,14 +89,27 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Depth at which frustums are truncated for the frustum-overlap baseline.
-    #[arg(long, default_value_t = 4.0)]
+    #[arg(long, default_value_t = 4.0, allow_negative_numbers = true)]
     pub frustum_far: f64,
     /// Output folder.
     #[arg(long, short)]
     pub out: PathBuf,
-    /// Pairs per checkpoint batch.
-    #[arg(long, default_value_t = 4000, hide_short_help = true)]
-    pub checkpoint_every: usize,
+    /// Bound on the job's memory (peak RSS), e.g. 2G or 512M [default: half of the memory
+    /// available, at most 3/4 of the total]. Fewer searched surfaces are held at once under a
+    /// smaller budget; the numbers do not change.
+    #[arg(long, value_parser = parse_memory)]
+    pub memory: Option<MemoryBudget>,
+    /// Compute only part I of N (0-based) into --out; join the parts with `overlap-merge`.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<Shard>,
+    /// Search every pair, also those the footprints prove disjoint (the same numbers, slower;
+    /// for checking the pruning).
+    #[arg(long, hide_short_help = true)]
+    pub no_prune: bool,
+}
+
+fn parse_memory(s: &str) -> Result<MemoryBudget, String> {
+    MemoryBudget::parse(s)
 }
 
 /// `all`, or a positive count.
@@ -132,26 +159,62 @@ impl From<Weighting> for NormalWeighting {
     }
 }
 
-/// What a finished run reports (also written as overlap.json).
-#[derive(Debug, Serialize)]
-pub struct Summary {
+/// What the caller knows about a run that the job does not: recorded in every shard, so a
+/// merge writes the same overlap.json as one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunMeta {
     pub scene: PathBuf,
     pub split: Option<Split>,
     /// The second group of `--against` runs.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub against: Option<Split>,
+    /// Frames without a valid depth pixel (their overlaps are all 0).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub empty_frames: Vec<String>,
+}
+
+/// The sampling error of the measured points: NSO(x→y) is the mean weight of n points drawn
+/// from x's pixels, so its standard error is at most √(p(1−p)/n) (weights in [0, 1]; equal
+/// for unweighted NSO, less the finite-population factor); 0 when every pixel is measured.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SamplingError {
+    /// Mean over directed pairs of their binomial standard error.
+    pub mean: f64,
+    /// The largest (p = 0.5: 0.0071 at 5,000 points).
+    pub max: f64,
+}
+
+/// How a run went: timing, memory, pruning; the only part of overlap.json that differs
+/// between runs of the same job (one or merged shards).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct RunReport {
+    pub seconds_surveys: f64,
+    pub seconds_pairs: f64,
+    pub threads: usize,
+    pub memory_budget_bytes: u64,
+    pub peak_rss_bytes: Option<u64>,
+    /// Directed pairs proven 0 by the footprints, as a share of those computed in this run.
+    pub pruned_share: f64,
+    /// One per shard that made these outputs.
+    pub shards: Vec<JobStats>,
+}
+
+/// What a finished run reports (also written as overlap.json).
+#[derive(Debug, Serialize)]
+pub struct Summary {
+    #[serde(flatten)]
+    pub meta: RunMeta,
     pub config: OverlapConfig,
     pub frames: usize,
     pub pairs: usize,
     pub directed: usize,
-    pub resumed_pairs: usize,
-    pub seconds_surfaces: f64,
-    pub seconds_pairs: f64,
     pub mean_nso: f64,
     pub share_zero: f64,
     pub mean_asymmetry: f64,
     /// Directed NSO counts in ten bins [0, 0.1), …, [0.9, 1].
     pub histogram: [usize; 10],
+    pub sampling_error: SamplingError,
+    pub run: RunReport,
 }
 
 impl Args {
@@ -159,7 +222,7 @@ impl Args {
         OverlapConfig {
             nso: NsoParams { radius: self.radius, weighting: self.weighting.into() },
             sampling: if self.all_points { Count::All } else { Count::N(self.points) }.sampling(self.seed),
-            target_sampling: self.target_points.map(|t| t.sampling(self.seed)),
+            target_sampling: self.target_points.sampling(self.seed),
             frustum_far: self.frustum_far,
             selection: match self.pairs {
                 Count::All => PairSelection::All,
@@ -169,13 +232,17 @@ impl Args {
     }
 }
 
-pub fn run(args: &Args) -> Result<Summary> {
+/// `boxoverlap overlap`: the whole job into --out, or one shard of it.
+pub fn run(args: &Args) -> Result<Option<Summary>> {
     let scene_path = match &args.scene {
         Some(p) => p.clone(),
         None => crate::data::redkitchen()?,
     };
     let mut config = args.config();
-    config.nso.validate()?;
+    config.nso.validate().context("--radius")?;
+    if !(args.frustum_far.is_finite() && args.frustum_far > 0.0) {
+        bail!("--frustum-far must be a positive depth, got {}", args.frustum_far);
+    }
     if args.points == 0 {
         bail!("--points must be positive");
     }
@@ -203,102 +270,156 @@ pub fn run(args: &Args) -> Result<Summary> {
         bail!("{}: need at least 2 frames, the selection has {}", scene_path.display(), frames.len());
     }
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let options = JobOptions {
+        memory: args.memory.unwrap_or_else(MemoryBudget::for_this_machine),
+        prune: !args.no_prune,
+    };
 
     let started = Instant::now();
     let bar = ui::progress(frames.len() as u64, "frames");
-    let surfaces = ground_truth::build_surfaces(&frames, &config, &|| bar.inc(1))?;
+    let job = OverlapJob::prepare(frames, config, options, &|| bar.inc(1))?;
     bar.finish_and_clear();
-    let seconds_surfaces = started.elapsed().as_secs_f64();
+    let seconds_surveys = started.elapsed().as_secs_f64();
+    let empty_frames: Vec<String> = job.empty_frames().into_iter().map(str::to_owned).collect();
+    for name in &empty_frames {
+        eprintln!("warning: frame {name} has no valid depth pixel; its overlaps are 0");
+    }
+    let meta = RunMeta { scene: scene_path.clone(), split: args.split, against: args.against, empty_frames };
 
-    let pairs = ground_truth::select_pairs(&surfaces, &config)?;
-    let names: Vec<&str> = frames.iter().map(|f| f.name.as_str()).collect();
-    // Resuming is only safe for the same settings on the same frames.
-    let scene_id = std::fs::canonicalize(&scene_path).unwrap_or_else(|_| scene_path.clone());
-    let job = serde_json::json!({ "config": &config, "scene": scene_id, "frames": &names });
-    let (mut checkpoint, done) = Checkpoint::open(&args.out.join("overlap.partial.jsonl"), &job)?;
-    let resumed_pairs = done.len();
+    let shard = args.shard.unwrap_or(Shard::WHOLE);
+    if args.shard.is_some() && args.out.join(scenes::ground_truth::SHARD_FILE).exists() {
+        let done = ShardFiles::read(&args.out)?;
+        if done.key != *job.key() || done.shard != shard {
+            bail!(
+                "{}: holds shard {} of another job ({}); use another --out or delete it",
+                args.out.display(),
+                done.shard,
+                done.key.difference(job.key())
+            );
+        }
+        println!("shard {shard} is already complete in {}", args.out.display());
+        return Ok(None);
+    }
+    let (mut log, done) = ResultLog::open(&args.out.join(RESUME_LOG), job.key(), shard)?;
     let started_pairs = Instant::now();
-    let bar = ui::progress(pairs.len() as u64, "pairs");
-    let records = ground_truth::compute_pairs(
-        &names,
-        &surfaces,
-        &pairs,
-        &config.nso,
-        &mut checkpoint,
-        done,
-        args.checkpoint_every,
-        &|n| bar.inc(n as u64),
-    )?;
+    let bar = ui::progress(job.shard_pairs(shard), "directed pairs");
+    let (results, stats) = job.run(shard, &mut log, done, &|n| bar.inc(n))?;
     bar.finish_and_clear();
     let seconds_pairs = started_pairs.elapsed().as_secs_f64();
-
-    let summary = summarise(
-        &scene_path,
-        args,
-        config,
-        frames.len(),
-        &records,
-        resumed_pairs,
-        seconds_surfaces,
+    let report = |stats: Vec<JobStats>| RunReport {
+        seconds_surveys,
         seconds_pairs,
-    );
-    write_outputs(&args.out, &names, &records, &summary)?;
-    checkpoint.finish()?;
+        threads: rayon::current_num_threads(),
+        memory_budget_bytes: options.memory.0,
+        peak_rss_bytes: peak_rss(),
+        pruned_share: pruned_share(&stats),
+        shards: stats,
+    };
+    if args.shard.is_some() {
+        let meta_json = serde_json::to_value(&meta)?;
+        let report = report(vec![stats.clone()]);
+        log.finish_shard(&args.out, job.key(), shard, job.pairs(), meta_json, &stats)?;
+        print_run(&report, &args.out);
+        println!(
+            "shard {shard}: {} directed pairs in {}; merge all {} with `boxoverlap overlap-merge`",
+            stats.directed_pairs,
+            args.out.display(),
+            shard.count
+        );
+        return Ok(None);
+    }
+    let truth = GroundTruth { names: job.names(), pairs: job.pairs().to_vec(), results };
+    let summary = summarise(meta, job.config().clone(), &truth, report(vec![stats]))?;
+    write_outputs(&args.out, &truth, &summary)?;
+    log.finish()?;
+    print_summary(&summary, &args.out);
+    Ok(Some(summary))
+}
+
+fn pruned_share(stats: &[JobStats]) -> f64 {
+    let computed: u64 = stats.iter().map(|s| s.pruned_pairs + s.searched_pairs).sum();
+    stats.iter().map(|s| s.pruned_pairs).sum::<u64>() as f64 / computed.max(1) as f64
+}
+
+/// `boxoverlap overlap-merge`: the shards of one job, joined into its outputs.
+#[derive(Debug, Clone, clap::Args)]
+#[command(after_long_help = "Reads the folders that `overlap … --shard I/N --out DIR` wrote \
+    (each holds shard.json and shard.pairs.jsonl) and writes to --out what one unsharded run \
+    writes: the data files are byte-identical to a single run's, and overlap.json differs only in \
+    its \"run\" part (timing, memory, pruning, one entry per shard).\n\n\
+    Refused, naming the folder: a missing or duplicate shard, an unfinished shard (rerun its \
+    command: it resumes), or shards of other settings, frames or inputs.\n\n\
+    Example:\n  \
+    boxoverlap overlap --split train --shard 0/2 --out runs/gt-0\n  \
+    boxoverlap overlap --split train --shard 1/2 --out runs/gt-1\n  \
+    boxoverlap overlap-merge runs/gt-0 runs/gt-1 --out runs/gt-train")]
+pub struct MergeArgs {
+    /// The shard folders (all N of one job, any order).
+    #[arg(required = true)]
+    pub shards: Vec<PathBuf>,
+    /// Output folder.
+    #[arg(long, short)]
+    pub out: PathBuf,
+}
+
+pub fn merge(args: &MergeArgs) -> Result<Summary> {
+    let started = Instant::now();
+    let merged = scenes::ground_truth::read_shards(&args.shards)?;
+    let meta: RunMeta = serde_json::from_value(merged.meta.clone()).context("the shards' run description")?;
+    let report = RunReport {
+        seconds_pairs: started.elapsed().as_secs_f64(),
+        threads: rayon::current_num_threads(),
+        peak_rss_bytes: peak_rss(),
+        pruned_share: pruned_share(&merged.stats),
+        shards: merged.stats,
+        ..RunReport::default()
+    };
+    let summary = summarise(meta, merged.key.config.clone(), &merged.truth, report)?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    write_outputs(&args.out, &merged.truth, &summary)?;
     print_summary(&summary, &args.out);
     Ok(summary)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn summarise(
-    scene: &Path,
-    args: &Args,
-    config: OverlapConfig,
-    frames: usize,
-    records: &[PairRecord],
-    resumed_pairs: usize,
-    seconds_surfaces: f64,
-    seconds_pairs: f64,
-) -> Summary {
+fn summarise(meta: RunMeta, config: OverlapConfig, truth: &GroundTruth, run: RunReport) -> Result<Summary> {
+    let records = truth.records()?;
     let directed: Vec<f64> = records.iter().flat_map(|r| [r.nso_ab, r.nso_ba]).collect();
     let mut histogram = [0usize; 10];
     for v in &directed {
         histogram[((v * 10.0) as usize).min(9)] += 1;
     }
     let n = directed.len().max(1) as f64;
-    Summary {
-        scene: scene.to_owned(),
-        split: args.split,
-        against: args.against,
+    let sampled = config.sampling != PointSampling::All;
+    let errors: Vec<f64> = records
+        .iter()
+        .flat_map(|r| [(r.nso_ab, r.points_a), (r.nso_ba, r.points_b)])
+        .map(|(p, points)| if sampled && points > 0 { (p * (1.0 - p) / points as f64).sqrt() } else { 0.0 })
+        .collect();
+    Ok(Summary {
+        meta,
         config,
-        frames,
+        frames: truth.names.len(),
         pairs: records.len(),
         directed: directed.len(),
-        resumed_pairs,
-        seconds_surfaces,
-        seconds_pairs,
         mean_nso: directed.iter().sum::<f64>() / n,
         share_zero: directed.iter().filter(|v| **v == 0.0).count() as f64 / n,
         mean_asymmetry: records.iter().map(|r| (r.nso_ab - r.nso_ba).abs()).sum::<f64>()
             / records.len().max(1) as f64,
         histogram,
-    }
+        sampling_error: SamplingError {
+            mean: errors.iter().sum::<f64>() / errors.len().max(1) as f64,
+            max: errors.iter().copied().fold(0.0, f64::max),
+        },
+        run,
+    })
 }
 
-fn write_outputs(out: &Path, names: &[&str], records: &[PairRecord], summary: &Summary) -> Result<()> {
-    let directed: Vec<_> = records.iter().flat_map(PairRecord::directed).collect();
+fn write_outputs(out: &Path, truth: &GroundTruth, summary: &Summary) -> Result<()> {
+    let records = truth.records()?;
+    let directed: Vec<_> = records.iter().flat_map(|r| r.directed()).collect();
     write_pair_list(&out.join("pairs.txt"), &directed)?;
-    write_pair_csv(&out.join("pairs.csv"), records)?;
-    let mut matrix = OverlapMatrix::new(names.iter().map(|s| s.to_string()).collect());
-    let index: std::collections::HashMap<&str, usize> =
-        names.iter().enumerate().map(|(i, n)| (*n, i)).collect();
-    for r in records {
-        let (i, j) = (index[r.name_a.as_str()], index[r.name_b.as_str()]);
-        matrix.set(i, j, r.nso_ab as f32);
-        matrix.set(j, i, r.nso_ba as f32);
-    }
-    for i in 0..names.len() {
-        matrix.set(i, i, 1.0);
-    }
+    write_pair_csv(&out.join("pairs.csv"), &records)?;
+    let matrix = truth.matrix();
     matrix.write(&out.join("nso.npy"))?;
     let json = serde_json::to_vec_pretty(summary)?;
     scenes::atomic::write_bytes_atomic(&out.join("overlap.json"), &json)?;
@@ -319,15 +440,38 @@ fn print_summary(s: &Summary, out: &Path) {
     }
     println!("{table}");
     println!(
-        "{} frames, {} pairs ({} directed, {} resumed); mean NSO {:.3}, {:.1}% zero, mean |NSO(a→b) − NSO(b→a)| {:.3}",
-        s.frames, s.pairs, s.directed, s.resumed_pairs, s.mean_nso, 100.0 * s.share_zero, s.mean_asymmetry
+        "{} frames, {} pairs ({} directed); mean NSO {:.3} (sampling error ≤ {:.4} mean, {:.4} max), {:.1}% zero, \
+         mean |NSO(a→b) − NSO(b→a)| {:.3}",
+        s.frames,
+        s.pairs,
+        s.directed,
+        s.mean_nso,
+        s.sampling_error.mean,
+        s.sampling_error.max,
+        100.0 * s.share_zero,
+        s.mean_asymmetry
     );
+    print_run(&s.run, out);
+}
+
+fn print_run(r: &RunReport, out: &Path) {
+    let sum = |f: fn(&JobStats) -> u64| r.shards.iter().map(f).sum::<u64>();
+    let searched = sum(|s| s.searched_pairs);
     println!(
-        "surfaces {:.1} s, pairs {:.1} s ({:.2} ms per pair on {} threads); outputs in {}",
-        s.seconds_surfaces,
-        s.seconds_pairs,
-        1e3 * s.seconds_pairs / (s.pairs - s.resumed_pairs).max(1) as f64,
-        rayon::current_num_threads(),
+        "surveys {:.1} s, pairs {:.1} s ({:.2} ms per searched directed pair on {} threads); {} resumed, {} pruned \
+         ({:.1}%), {} searched; {} target builds, {} at once; peak RSS {} of a {} budget; outputs in {}",
+        r.seconds_surveys,
+        r.seconds_pairs,
+        1e3 * r.seconds_pairs / searched.max(1) as f64,
+        r.threads,
+        sum(|s| s.resumed_pairs),
+        sum(|s| s.pruned_pairs),
+        100.0 * r.pruned_share,
+        searched,
+        sum(|s| s.target_builds),
+        r.shards.iter().map(|s| s.concurrent_targets).max().unwrap_or(0),
+        r.peak_rss_bytes.map_or("?".into(), human_bytes),
+        human_bytes(r.memory_budget_bytes),
         out.display()
     );
 }

@@ -1,0 +1,149 @@
+//! What the job needs of each frame: a cheap survey of every frame, kept for the whole job
+//! (the measured points, the frustum, footprints for pruning, a fingerprint of the inputs),
+//! and the expensive searched surface, built on demand and dropped after use.
+
+use geometry::{CloudOptions, Footprint, Frustum, IndexedSurface, PointSampling, SurfaceCloud};
+
+use super::OverlapConfig;
+use crate::error::{Result, ScenesError};
+use crate::frame::Frame;
+
+/// Salt of the target sample's seed, so that a sampled target differs from the source.
+const TARGET_SALT: u64 = 0x007a_67e7;
+/// Every `COARSE_STRIDE`-th source point estimates a pair's overlap for stratified sampling.
+pub(crate) const COARSE_STRIDE: usize = 10;
+
+/// One frame's survey: everything about it that stays in memory for the whole job.
+#[derive(Debug)]
+pub struct FrameSurvey {
+    /// The measured points (the source of NSO(x→y)), when the job keeps them resident.
+    pub source: Option<SurfaceCloud>,
+    /// Every `COARSE_STRIDE`-th source point, when pairs are sampled by a coarse estimate.
+    pub coarse: Option<SurfaceCloud>,
+    /// How many points the source has.
+    pub source_points: u32,
+    /// Valid depth pixels.
+    pub valid_pixels: u32,
+    /// Pixels of the depth image (valid or not).
+    pub image_pixels: u32,
+    pub frustum: Frustum,
+    /// Where the source points lie.
+    pub source_footprint: Footprint,
+    /// Where the searched points lie, dilated ([`Footprint::may_reach`]).
+    pub target_footprint: Footprint,
+    /// FNV-1a of the frame's name, depth values, intrinsics, size and pose: what decides its
+    /// overlaps. Part of every resume and merge key.
+    pub fingerprint: u64,
+}
+
+/// FNV-1a over bytes, continuing from `hash`.
+pub(crate) fn fnv1a(hash: u64, bytes: &[u8]) -> u64 {
+    bytes.iter().fold(hash, |h, &b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+}
+
+pub(crate) const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// FNV-1a of a name, so a frame's sample does not depend on which other frames are in the job.
+pub(crate) fn name_hash(name: &str) -> u64 {
+    fnv1a(FNV_OFFSET, name.as_bytes())
+}
+
+fn fingerprint(frame: &Frame, depth: &geometry::DepthMap) -> u64 {
+    let camera = &frame.camera;
+    let k = &camera.intrinsics;
+    let pose = &camera.world_from_camera;
+    let mut h = name_hash(&frame.name);
+    h = fnv1a(h, &camera.width.to_le_bytes());
+    h = fnv1a(h, &camera.height.to_le_bytes());
+    for v in [k.fx, k.fy, k.cx, k.cy].iter().chain(pose.rotation.iter()).chain(pose.translation.iter()) {
+        h = fnv1a(h, &v.to_bits().to_le_bytes());
+    }
+    // The depth values as the job sees them (after unit conversion and invalid marks).
+    depth.values().iter().fold(h, |h, d| fnv1a(h, &d.to_bits().to_le_bytes()))
+}
+
+/// The frame's cloud for `sampling`, seeded per frame name (and `salt`).
+fn cloud(
+    frame: &Frame,
+    depth: &geometry::DepthMap,
+    sampling: PointSampling,
+    normals: bool,
+    salt: u64,
+) -> Result<SurfaceCloud> {
+    let sampling = match sampling {
+        PointSampling::Random { count, seed } => {
+            PointSampling::Random { count, seed: seed ^ name_hash(&frame.name) ^ salt }
+        }
+        all => all,
+    };
+    let mut cloud = SurfaceCloud::from_depth(depth, &frame.camera, &CloudOptions { sampling, normals })
+        .map_err(|e| ScenesError::geometry(frame.depth.path(), e))?;
+    cloud.points.shrink_to_fit();
+    cloud.normals.shrink_to_fit();
+    cloud.pixels.shrink_to_fit();
+    Ok(cloud)
+}
+
+/// The measured points of `frame`.
+pub(crate) fn source_cloud(
+    frame: &Frame,
+    depth: &geometry::DepthMap,
+    config: &OverlapConfig,
+) -> Result<SurfaceCloud> {
+    cloud(frame, depth, config.sampling, config.nso.weighting.needs_normals(), 0)
+}
+
+/// The frame's surface, searched for other frames' points.
+pub fn build_target(frame: &Frame, config: &OverlapConfig) -> Result<IndexedSurface> {
+    let depth = frame.load_depth()?;
+    let salt = if config.target_sampling == config.sampling { 0 } else { TARGET_SALT };
+    let cloud = cloud(frame, &depth, config.target_sampling, config.nso.weighting.needs_normals(), salt)?;
+    Ok(IndexedSurface::new(cloud, &frame.camera))
+}
+
+/// Loads `frame` once and surveys it; keeps the source points when `keep_source`.
+pub fn survey(frame: &Frame, config: &OverlapConfig, keep_source: bool, coarse: bool) -> Result<FrameSurvey> {
+    let depth = frame.load_depth()?;
+    let path = frame.depth.path();
+    let frustum =
+        Frustum::new(frame.camera, 0.0, config.frustum_far).map_err(|e| ScenesError::geometry(path, e))?;
+    let cell = config.footprint_cell();
+    // Every valid pixel bounds the searched points, whatever the target sample.
+    let all = cloud(frame, &depth, PointSampling::All, false, 0)?;
+    let target_footprint = Footprint::of(&all.points, cell).dilated();
+    let source = if config.sampling == PointSampling::All && !config.nso.weighting.needs_normals() {
+        all
+    } else {
+        drop(all);
+        source_cloud(frame, &depth, config)?
+    };
+    let coarse = coarse.then(|| SurfaceCloud {
+        points: source.points.iter().step_by(COARSE_STRIDE).copied().collect(),
+        normals: source.normals.iter().step_by(COARSE_STRIDE).copied().collect(),
+        valid_pixels: source.valid_pixels,
+        pixels: source.pixels.iter().step_by(COARSE_STRIDE).copied().collect(),
+    });
+    Ok(FrameSurvey {
+        source_points: source.len() as u32,
+        valid_pixels: source.valid_pixels as u32,
+        image_pixels: frame.camera.width * frame.camera.height,
+        source_footprint: Footprint::of(&source.points, cell),
+        source: keep_source.then_some(source),
+        coarse,
+        frustum,
+        target_footprint,
+        fingerprint: fingerprint(frame, &depth),
+    })
+}
+
+/// Bytes a source cloud of `points` points holds (points, normals, pixel indices).
+pub(crate) fn source_bytes(points: u64) -> u64 {
+    points * 28
+}
+
+/// Bytes a searched surface of an image of `image_pixels` pixels needs at most while it is
+/// built (depth map, the full cloud with normals and pixel indices, the pixel lookup, the
+/// index): measured ~60 per pixel, with room for allocator slack.
+pub(crate) fn target_peak_bytes(image_pixels: u64) -> u64 {
+    image_pixels * 96
+}

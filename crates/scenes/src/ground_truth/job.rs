@@ -1,0 +1,594 @@
+//! The job itself: survey, pair selection, pruning, and the walk over target columns.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use geometry::{frustum_overlap, IndexedSurface, PointSampling, SurfaceCloud};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::frames::{self, fnv1a, FrameSurvey, FNV_OFFSET};
+use super::log::{Column, ResultLog};
+use super::plan::{assign_shards, current_rss, human_bytes, MemoryBudget, Shard};
+use super::{OverlapConfig, PairSelection};
+use crate::error::{Result, ScenesError};
+use crate::frame::Frame;
+use crate::pairs::{OverlapMatrix, PairRecord};
+
+/// How to run a job; none of it changes a number.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct JobOptions {
+    pub memory: MemoryBudget,
+    /// Skip the pairs that footprints prove disjoint (exactly 0 either way).
+    pub prune: bool,
+}
+
+impl Default for JobOptions {
+    fn default() -> Self {
+        Self { memory: MemoryBudget::for_this_machine(), prune: true }
+    }
+}
+
+/// What identifies a job's numbers: settings, frames and a fingerprint of every frame's
+/// inputs (depth values, intrinsics, size, pose), and the pairs. Resume logs and shards of
+/// another key are refused.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobKey {
+    pub config: OverlapConfig,
+    pub frames: Vec<String>,
+    pub fingerprints: Vec<String>,
+    pub pairs: usize,
+    pub pairs_hash: String,
+}
+
+/// One directed overlap x→y.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Directed {
+    /// Σ weights of x's points with a neighbour in y.
+    pub weighted: f64,
+    pub hits: u32,
+    /// x's measured points.
+    pub points: u32,
+    pub frustum: f64,
+    /// Proven 0 by the footprints, without a search.
+    pub pruned: bool,
+}
+
+impl Directed {
+    pub fn nso(&self) -> f64 {
+        if self.points == 0 {
+            0.0
+        } else {
+            self.weighted / self.points as f64
+        }
+    }
+}
+
+/// What a job (or a merge of its shards) computed: every directed overlap of its pairs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GroundTruth {
+    pub names: Vec<String>,
+    /// Unordered pairs (i < j), in output order.
+    pub pairs: Vec<(u32, u32)>,
+    pub results: HashMap<(u32, u32), Directed>,
+}
+
+impl GroundTruth {
+    fn directed(&self, i: u32, j: u32) -> Result<&Directed> {
+        self.results.get(&(i, j)).ok_or_else(|| {
+            ScenesError::invalid(
+                "<ground truth>",
+                format!("{} → {} was not computed", self.names[i as usize], self.names[j as usize]),
+            )
+        })
+    }
+
+    /// Both directions of pair `k`, as a CSV row.
+    pub fn record(&self, k: usize) -> Result<PairRecord> {
+        let (i, j) = self.pairs[k];
+        let (ab, ba) = (self.directed(i, j)?, self.directed(j, i)?);
+        Ok(PairRecord {
+            name_a: self.names[i as usize].clone(),
+            name_b: self.names[j as usize].clone(),
+            nso_ab: ab.nso(),
+            nso_ba: ba.nso(),
+            hits_ab: ab.hits,
+            hits_ba: ba.hits,
+            points_a: ab.points,
+            points_b: ba.points,
+            frustum_ab: ab.frustum,
+            frustum_ba: ba.frustum,
+        })
+    }
+
+    /// Every pair's record, in order.
+    pub fn records(&self) -> Result<Vec<PairRecord>> {
+        (0..self.pairs.len()).map(|k| self.record(k)).collect()
+    }
+
+    /// The dense matrix: NSO(i→j), NaN where not computed, 1 on the diagonal.
+    pub fn matrix(&self) -> OverlapMatrix {
+        let mut matrix = OverlapMatrix::new(self.names.clone());
+        for (&(i, j), d) in &self.results {
+            matrix.set(i as usize, j as usize, d.nso() as f32);
+        }
+        for i in 0..self.names.len() {
+            matrix.set(i, i, 1.0);
+        }
+        matrix
+    }
+}
+
+/// What a run did, beyond its numbers.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct JobStats {
+    /// Directed pairs of this run's shard.
+    pub directed_pairs: u64,
+    /// Found in the resume log.
+    pub resumed_pairs: u64,
+    /// Proven 0 by the footprints (of those computed now).
+    pub pruned_pairs: u64,
+    /// Searched (of those computed now).
+    pub searched_pairs: u64,
+    /// Targets built (each frame at most once per row block and walk).
+    pub target_builds: u64,
+    /// Source clouds built beyond the survey (row blocks, when sources are not resident).
+    pub source_builds: u64,
+    pub row_blocks: usize,
+    /// Targets held at once.
+    pub concurrent_targets: usize,
+}
+
+/// A surveyed job, ready to run (whole or by shard).
+#[derive(Debug)]
+pub struct OverlapJob<'a> {
+    frames: Vec<&'a Frame>,
+    config: OverlapConfig,
+    options: JobOptions,
+    surveys: Vec<FrameSurvey>,
+    pairs: Vec<(u32, u32)>,
+    key: JobKey,
+}
+
+/// The pairs a selection defines without looking at the frames (`None` for sampled pairs).
+pub(crate) fn fixed_pairs(n: usize, selection: &PairSelection) -> Result<Option<Vec<(u32, u32)>>> {
+    let n32 = n as u32;
+    Ok(match *selection {
+        PairSelection::All => Some((0..n32).flat_map(|i| (i + 1..n32).map(move |j| (i, j))).collect()),
+        PairSelection::Between { first } => {
+            if first == 0 || first >= n {
+                return Err(ScenesError::invalid(
+                    "<pair selection>",
+                    format!(
+                        "pairs between the first {first} frames and the rest need both groups ({n} frames)"
+                    ),
+                ));
+            }
+            let first = first as u32;
+            Some((0..first).flat_map(|i| (first..n32).map(move |j| (i, j))).collect())
+        }
+        PairSelection::Sampled { .. } => None,
+    })
+}
+
+pub(crate) fn pairs_hash(pairs: &[(u32, u32)]) -> String {
+    let h = pairs.iter().fold(FNV_OFFSET, |h, (i, j)| fnv1a(fnv1a(h, &i.to_le_bytes()), &j.to_le_bytes()));
+    format!("{h:016x}")
+}
+
+/// Upper edges of the coarse-overlap strata used by [`PairSelection::Sampled`].
+const STRATA: [f64; 6] = [0.02, 0.2, 0.4, 0.6, 0.8, f64::INFINITY];
+
+impl<'a> OverlapJob<'a> {
+    /// Surveys every frame (in parallel; `tick` once per frame) and selects the pairs.
+    pub fn prepare(
+        frames: Vec<&'a Frame>,
+        config: OverlapConfig,
+        options: JobOptions,
+        tick: &(dyn Fn() + Sync),
+    ) -> Result<Self> {
+        config.nso.validate().map_err(|e| ScenesError::invalid("<overlap settings>", e.to_string()))?;
+        if !(config.frustum_far.is_finite() && config.frustum_far > 0.0) {
+            return Err(ScenesError::invalid(
+                "<overlap settings>",
+                format!("the frustum truncation depth must be positive, got {}", config.frustum_far),
+            ));
+        }
+        if frames.len() < 2 {
+            return Err(ScenesError::invalid(
+                "<overlap job>",
+                format!("need at least 2 frames, got {}", frames.len()),
+            ));
+        }
+        let n = frames.len() as u64;
+        let largest =
+            frames.iter().map(|f| f.camera.width as u64 * f.camera.height as u64).max().unwrap_or(0);
+        let per_source = match config.sampling {
+            PointSampling::All => largest,
+            PointSampling::Random { count, .. } => (count as u64).min(largest),
+        };
+        // Sources stay resident when they take at most a quarter of the budget's room.
+        let room = options.memory.0.saturating_sub(current_rss().unwrap_or(0));
+        let keep_sources = n * frames::source_bytes(per_source) <= room / 4;
+        let coarse = matches!(config.selection, PairSelection::Sampled { .. });
+        let surveys: Vec<FrameSurvey> = frames
+            .par_iter()
+            .map(|f| {
+                let s = frames::survey(f, &config, keep_sources, coarse);
+                tick();
+                s
+            })
+            .collect::<Result<_>>()?;
+        let mut job = Self {
+            frames,
+            config,
+            options,
+            surveys,
+            pairs: Vec::new(),
+            key: JobKey {
+                config: OverlapConfig::default(),
+                frames: vec![],
+                fingerprints: vec![],
+                pairs: 0,
+                pairs_hash: String::new(),
+            },
+        };
+        job.pairs = match fixed_pairs(job.frames.len(), &job.config.selection)? {
+            Some(pairs) => pairs,
+            None => job.sample_pairs()?,
+        };
+        job.key = JobKey {
+            config: job.config.clone(),
+            frames: job.names(),
+            fingerprints: job.surveys.iter().map(|s| format!("{:016x}", s.fingerprint)).collect(),
+            pairs: job.pairs.len(),
+            pairs_hash: pairs_hash(&job.pairs),
+        };
+        Ok(job)
+    }
+
+    pub fn key(&self) -> &JobKey {
+        &self.key
+    }
+
+    pub fn config(&self) -> &OverlapConfig {
+        &self.config
+    }
+
+    pub fn names(&self) -> Vec<String> {
+        self.frames.iter().map(|f| f.name.clone()).collect()
+    }
+
+    /// The unordered pairs (i < j), in output order.
+    pub fn pairs(&self) -> &[(u32, u32)] {
+        &self.pairs
+    }
+
+    pub fn surveys(&self) -> &[FrameSurvey] {
+        &self.surveys
+    }
+
+    /// Frames without a single valid depth pixel (all their overlaps are 0).
+    pub fn empty_frames(&self) -> Vec<&str> {
+        self.surveys
+            .iter()
+            .zip(&self.frames)
+            .filter(|(s, _)| s.valid_pixels == 0)
+            .map(|(_, f)| f.name.as_str())
+            .collect()
+    }
+
+    /// Whether the footprints leave x→y possible.
+    fn may_reach(&self, x: u32, y: u32) -> bool {
+        let (sx, sy) = (&self.surveys[x as usize], &self.surveys[y as usize]);
+        sx.source_footprint.may_reach(&sy.target_footprint, self.config.nso.radius)
+    }
+
+    /// The directed pairs into each target: `columns[y]` lists the x of every x→y.
+    fn columns(&self) -> Vec<Vec<u32>> {
+        let mut columns = vec![Vec::new(); self.frames.len()];
+        for &(i, j) in &self.pairs {
+            columns[j as usize].push(i);
+            columns[i as usize].push(j);
+        }
+        columns.iter_mut().for_each(|c| c.sort_unstable());
+        columns
+    }
+
+    /// The shard of every target column, balanced by expected cost: a search per source point
+    /// of every pair the footprints leave, a build per pixel of a target that has one.
+    fn shard_of_columns(&self, columns: &[Vec<u32>], count: usize) -> Vec<usize> {
+        let costs: Vec<u64> = columns
+            .par_iter()
+            .enumerate()
+            .map(|(y, xs)| {
+                let searched: u64 = xs
+                    .iter()
+                    .filter(|&&x| self.may_reach(x, y as u32))
+                    .map(|&x| self.surveys[x as usize].source_points as u64)
+                    .sum();
+                if searched == 0 {
+                    xs.len() as u64
+                } else {
+                    searched + self.surveys[y].valid_pixels as u64
+                }
+            })
+            .collect();
+        assign_shards(&costs, count)
+    }
+
+    /// Directed pairs in `shard`.
+    pub fn shard_pairs(&self, shard: Shard) -> u64 {
+        let columns = self.columns();
+        let shard_of = self.shard_of_columns(&columns, shard.count);
+        columns.iter().zip(&shard_of).filter(|(_, &s)| s == shard.index).map(|(c, _)| c.len() as u64).sum()
+    }
+
+    /// How many targets fit in memory at once, and how many source frames per row block
+    /// (`None`: all sources are resident).
+    fn plan_memory(&self, directed: u64) -> Result<(usize, Option<usize>)> {
+        let budget = self.options.memory.0;
+        let used = current_rss().unwrap_or(0) + directed * 64;
+        let largest = self.surveys.iter().map(|s| s.image_pixels as u64).max().unwrap_or(0);
+        let target = frames::target_peak_bytes(largest);
+        let resident = self.surveys.iter().all(|s| s.source.is_some());
+        let room = budget.saturating_sub(used);
+        let (for_targets, block) = if resident {
+            (room, None)
+        } else {
+            let per_source = frames::source_bytes(largest);
+            let block = ((room / 2) / per_source.max(1)) as usize;
+            (room / 2, Some(block.max(1)))
+        };
+        let fits = (for_targets / target.max(1)) as usize;
+        if fits == 0 || block == Some(0) {
+            return Err(ScenesError::invalid(
+                "<overlap job>",
+                format!(
+                    "the memory budget {} is too small: the job holds {} already and one frame's searched \
+                     surface needs up to {}; raise --memory",
+                    self.options.memory,
+                    human_bytes(used),
+                    human_bytes(target + if resident { 0 } else { frames::source_bytes(largest) })
+                ),
+            ));
+        }
+        Ok((fits.min(2 * rayon::current_num_threads()), block))
+    }
+
+    /// Computes `shard` (or the whole job with [`Shard::WHOLE`]): every directed pair not in
+    /// `done`, appended to `log` column by column; `tick(n)` reports n more directed pairs.
+    /// Returns all of the shard's results, `done` included.
+    pub fn run(
+        &self,
+        shard: Shard,
+        log: &mut ResultLog,
+        mut done: HashMap<(u32, u32), Directed>,
+        tick: &(dyn Fn(u64) + Sync),
+    ) -> Result<(HashMap<(u32, u32), Directed>, JobStats)> {
+        let columns = self.columns();
+        let shard_of = self.shard_of_columns(&columns, shard.count);
+        let mut stats = JobStats::default();
+        // This shard's remaining work, split into proven zeros and searches.
+        let mut pruned: Vec<Column> = Vec::new();
+        let mut todo: Vec<(u32, Vec<u32>)> = Vec::new();
+        for (y, xs) in columns.iter().enumerate() {
+            if shard_of[y] != shard.index {
+                continue;
+            }
+            stats.directed_pairs += xs.len() as u64;
+            let y = y as u32;
+            let open: Vec<u32> = xs.iter().copied().filter(|&x| !done.contains_key(&(x, y))).collect();
+            stats.resumed_pairs += (xs.len() - open.len()) as u64;
+            let (search, zero): (Vec<u32>, Vec<u32>) =
+                open.into_iter().partition(|&x| !self.options.prune || self.may_reach(x, y));
+            if !zero.is_empty() {
+                pruned.push(Column {
+                    target: y,
+                    results: zero.into_iter().map(|x| (x, self.zero(x, y))).collect(),
+                });
+            }
+            if !search.is_empty() {
+                todo.push((y, search));
+            }
+        }
+        tick(stats.resumed_pairs);
+        stats.pruned_pairs = pruned.iter().map(|c| c.results.len() as u64).sum();
+        log.append(&pruned)?;
+        tick(stats.pruned_pairs);
+        for column in pruned {
+            done.extend(column.results.into_iter().map(|(x, d)| ((x, column.target), d)));
+        }
+        let (wave, block) = self.plan_memory(stats.directed_pairs)?;
+        stats.concurrent_targets = wave;
+        let n = self.frames.len();
+        let blocks: Vec<std::ops::Range<usize>> = match block {
+            None => vec![0..n],
+            Some(b) => (0..n).step_by(b).map(|s| s..(s + b).min(n)).collect(),
+        };
+        stats.row_blocks = blocks.len();
+        let builds = AtomicU64::new(0);
+        for rows in blocks {
+            let block_todo: Vec<(u32, Vec<u32>)> = todo
+                .iter()
+                .map(|(y, xs)| {
+                    (*y, xs.iter().copied().filter(|x| rows.contains(&(*x as usize))).collect::<Vec<_>>())
+                })
+                .filter(|(_, xs)| !xs.is_empty())
+                .collect();
+            if block_todo.is_empty() {
+                continue;
+            }
+            // Resident sources, or this block's, built now.
+            let built: Vec<Option<SurfaceCloud>> = if block.is_some() {
+                let needed: std::collections::HashSet<u32> =
+                    block_todo.iter().flat_map(|(_, xs)| xs.iter().copied()).collect();
+                stats.source_builds += needed.len() as u64;
+                (0..n)
+                    .into_par_iter()
+                    .map(|x| {
+                        if !needed.contains(&(x as u32)) {
+                            return Ok(None);
+                        }
+                        let depth = self.frames[x].load_depth()?;
+                        frames::source_cloud(self.frames[x], &depth, &self.config).map(Some)
+                    })
+                    .collect::<Result<_>>()?
+            } else {
+                Vec::new()
+            };
+            let source = |x: u32| -> &SurfaceCloud {
+                match self.surveys[x as usize].source.as_ref() {
+                    Some(s) => s,
+                    None => built[x as usize].as_ref().expect("the block's sources were built"),
+                }
+            };
+            self.walk(
+                &block_todo,
+                wave,
+                &builds,
+                |x, y, target| {
+                    let d = target
+                        .overlap_of(source(x), &self.config.nso)
+                        .map_err(|e| ScenesError::geometry(self.frames[y as usize].depth.path(), e))?;
+                    tick(1);
+                    Ok(Directed {
+                        weighted: d.weighted,
+                        hits: d.hits,
+                        points: d.points,
+                        frustum: self.frustum(x, y),
+                        pruned: false,
+                    })
+                },
+                |columns| {
+                    log.append(&columns)?;
+                    stats.searched_pairs += columns.iter().map(|c| c.results.len() as u64).sum::<u64>();
+                    for column in columns {
+                        done.extend(column.results.into_iter().map(|(x, d)| ((x, column.target), d)));
+                    }
+                    Ok(())
+                },
+            )?;
+        }
+        stats.target_builds = builds.into_inner();
+        Ok((done, stats))
+    }
+
+    fn frustum(&self, x: u32, y: u32) -> f64 {
+        frustum_overlap(&self.surveys[x as usize].frustum, &self.surveys[y as usize].frustum)
+    }
+
+    fn zero(&self, x: u32, y: u32) -> Directed {
+        Directed {
+            weighted: 0.0,
+            hits: 0,
+            points: self.surveys[x as usize].source_points,
+            frustum: self.frustum(x, y),
+            pruned: true,
+        }
+    }
+
+    /// Walks `columns` (a target and the sources searched in it) in waves of `wave` targets:
+    /// builds the wave's targets in parallel, visits every (source, target) of the wave in
+    /// parallel, hands the wave's columns to `after_wave` (in column order), drops the targets.
+    fn walk<T: Send>(
+        &self,
+        columns: &[(u32, Vec<u32>)],
+        wave: usize,
+        builds: &AtomicU64,
+        visit: impl Fn(u32, u32, &IndexedSurface) -> Result<T> + Sync,
+        mut after_wave: impl FnMut(Vec<super::log::ColumnOf<T>>) -> Result<()>,
+    ) -> Result<()> {
+        for chunk in columns.chunks(wave.max(1)) {
+            let targets: Vec<IndexedSurface> = chunk
+                .par_iter()
+                .map(|(y, _)| {
+                    builds.fetch_add(1, Ordering::Relaxed);
+                    frames::build_target(self.frames[*y as usize], &self.config)
+                })
+                .collect::<Result<_>>()?;
+            let tasks: Vec<(usize, u32)> =
+                chunk.iter().enumerate().flat_map(|(w, (_, xs))| xs.iter().map(move |&x| (w, x))).collect();
+            let values: Vec<T> =
+                tasks.par_iter().map(|&(w, x)| visit(x, chunk[w].0, &targets[w])).collect::<Result<_>>()?;
+            drop(targets);
+            let mut values = values.into_iter();
+            let out = chunk
+                .iter()
+                .map(|(y, xs)| super::log::ColumnOf {
+                    target: *y,
+                    results: xs.iter().map(|&x| (x, values.next().expect("one value per task"))).collect(),
+                })
+                .collect();
+            after_wave(out)?;
+        }
+        Ok(())
+    }
+
+    /// About `per_image` partners per frame, stratified by a coarse estimate of NSO_sym
+    /// (every 10th source point searched in every other frame: one walk over all targets).
+    fn sample_pairs(&self) -> Result<Vec<(u32, u32)>> {
+        let PairSelection::Sampled { per_image, seed } = self.config.selection else {
+            return Ok(Vec::new());
+        };
+        let n = self.frames.len();
+        let all: Vec<(u32, Vec<u32>)> =
+            (0..n as u32).map(|y| (y, (0..n as u32).filter(|&x| x != y).collect())).collect();
+        let mut coarse = vec![0f64; n * n];
+        let (wave, _) = self.plan_memory((n * n) as u64 / 8)?;
+        self.walk(
+            &all,
+            wave,
+            &AtomicU64::new(0),
+            |x, _y, target| {
+                let cloud = self.surveys[x as usize]
+                    .coarse
+                    .as_ref()
+                    .expect("coarse clouds are surveyed for sampling");
+                target
+                    .overlap_of(cloud, &self.config.nso)
+                    .map(|d| d.nso())
+                    .map_err(|e| ScenesError::invalid("<pair sampling>", e.to_string()))
+            },
+            |columns| {
+                for c in columns {
+                    for (x, v) in c.results {
+                        coarse[x as usize * n + c.target as usize] = v;
+                    }
+                }
+                Ok(())
+            },
+        )?;
+        let chosen: Vec<Vec<(u32, u32)>> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let mut strata: Vec<Vec<usize>> = vec![Vec::new(); STRATA.len()];
+                for j in (0..n).filter(|&j| j != i) {
+                    let sym = 0.5 * (coarse[i * n + j] + coarse[j * n + i]);
+                    strata[STRATA.iter().position(|&edge| sym < edge).unwrap_or(STRATA.len() - 1)].push(j);
+                }
+                let mut rng =
+                    rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ (i as u64).wrapping_mul(0x9e37_79b9));
+                strata.iter_mut().for_each(|s| s.shuffle(&mut rng));
+                // Round-robin over strata: equal shares, and a short stratum's share goes to the rest.
+                let mut picked = Vec::with_capacity(per_image);
+                let mut cursor = vec![0usize; strata.len()];
+                while picked.len() < per_image && strata.iter().zip(&cursor).any(|(s, &c)| c < s.len()) {
+                    for (s, c) in strata.iter().zip(cursor.iter_mut()) {
+                        if picked.len() < per_image && *c < s.len() {
+                            picked.push((i.min(s[*c]) as u32, i.max(s[*c]) as u32));
+                            *c += 1;
+                        }
+                    }
+                }
+                picked
+            })
+            .collect();
+        let mut pairs: Vec<(u32, u32)> = chosen.into_iter().flatten().collect();
+        pairs.sort_unstable();
+        pairs.dedup();
+        Ok(pairs)
+    }
+}

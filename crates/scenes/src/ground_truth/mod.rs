@@ -1,0 +1,167 @@
+//! The ground-truth job: NSO in both directions and frustum overlap for many pairs of a
+//! scene's frames, exact by default, in bounded memory, prunable, shardable and resumable.
+//!
+//! How it runs. NSO(x→y) needs x's measured points (the *source*: 5,000 sampled by default)
+//! and y's searched surface (the *target*: every valid pixel by default, indexed). Sources are
+//! small, targets are large (~10 MB at 640×480), so the job
+//! 1. surveys every frame once ([`FrameSurvey`]): the source points, kept resident; the
+//!    frustum; the footprints that prove pairs disjoint; a fingerprint of the inputs;
+//! 2. walks the pair matrix *by target column*: a wave of targets is built (as many at once
+//!    as the memory budget allows), every directed pair x→y into them is searched, the wave's
+//!    columns are appended to the resume log, and the targets are dropped. Each target is
+//!    built once per job (twice with stratified pair sampling, whose coarse estimate is a
+//!    first walk); when the sources themselves are too large to keep (every pixel as source),
+//!    the rows come in blocks and each target is built once per block.
+//!
+//! Pairs whose footprints prove that no point of x has a point of y within the radius
+//! ([`geometry::Footprint`]) get exactly 0 without a search. Shards split the target columns
+//! by expected cost; shards merge into the same outputs as one run ([`read_shards`]).
+
+mod frames;
+mod job;
+mod log;
+mod plan;
+
+use geometry::{
+    frustum_overlap, surface_scale, Frustum, IndexedSurface, NsoParams, PointSampling, SurfaceCloud,
+    SurfaceScale,
+};
+use serde::{Deserialize, Serialize};
+
+pub use frames::{build_target, survey, FrameSurvey};
+pub use job::{Directed, GroundTruth, JobKey, JobOptions, JobStats, OverlapJob};
+pub use log::{read_shards, ColumnOf, MergedShards, ResultLog, ShardFiles, SHARD_FILE, SHARD_PAIRS_FILE};
+pub use plan::{current_rss, human_bytes, machine_memory, peak_rss, MemoryBudget, Shard};
+
+use crate::error::{Result, ScenesError};
+use crate::frame::Frame;
+use crate::pairs::PairRecord;
+
+/// The resume log of an unfinished run or shard, in its output folder.
+pub const RESUME_LOG: &str = "overlap.partial.jsonl";
+
+/// Everything that determines the numbers; stored with the outputs and the checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OverlapConfig {
+    pub nso: NsoParams,
+    /// The points of each frame whose overlap is measured (the source of NSO(x→y)). Sampling
+    /// them gives an unbiased estimate of the full-resolution NSO (binomial error ≤
+    /// √(p(1−p)/n), ≤ 0.0071 at 5,000 points).
+    pub sampling: PointSampling,
+    /// The points of each frame searched for neighbours (the target). `All` (the default) is
+    /// exact. A sampled target, as the paper and the released generator used, misses true
+    /// neighbours, so NSO reads low: 0.02–0.03 on redkitchen at 5,000 points, 0.06–0.15 on
+    /// a deeper room.
+    pub target_sampling: PointSampling,
+    /// Frustums are truncated at this depth for the frustum-overlap baseline.
+    pub frustum_far: f64,
+    pub selection: PairSelection,
+}
+
+impl Default for OverlapConfig {
+    fn default() -> Self {
+        Self {
+            nso: NsoParams::default(),
+            sampling: PointSampling::Random { count: 5000, seed: 0 },
+            target_sampling: PointSampling::All,
+            frustum_far: 4.0,
+            selection: PairSelection::All,
+        }
+    }
+}
+
+impl OverlapConfig {
+    /// Side of the pruning grid: a few radii, so that a frame's footprint holds a few hundred
+    /// cells and a pair's test takes microseconds.
+    pub fn footprint_cell(&self) -> f32 {
+        4.0 * self.nso.radius
+    }
+}
+
+/// Which pairs to compute.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PairSelection {
+    /// Every unordered pair (both directions each).
+    All,
+    /// About `per_image` partners per frame, stratified by a coarse overlap estimate so
+    /// that every overlap range is represented instead of mostly zeros.
+    Sampled { per_image: usize, seed: u64 },
+    /// Every pair of one of the first `first` frames with one of the others (e.g. queries
+    /// against a gallery), both directions each; no pair within either group.
+    Between { first: usize },
+}
+
+/// One frame ready for both roles, for small jobs that hold all frames at once (the
+/// geometric relative scale of a few hundred pairs): its source points, searched surface and
+/// frustum.
+#[derive(Debug)]
+pub struct FrameSurface {
+    pub source: SurfaceCloud,
+    pub target: IndexedSurface,
+    pub frustum: Frustum,
+}
+
+impl FrameSurface {
+    /// Loads the frame's depth and builds its clouds (seeded per frame name), index and
+    /// frustum.
+    pub fn build(frame: &Frame, config: &OverlapConfig) -> Result<Self> {
+        let depth = frame.load_depth()?;
+        let path = frame.depth.path();
+        let frustum = Frustum::new(frame.camera, 0.0, config.frustum_far)
+            .map_err(|e| ScenesError::geometry(path, e))?;
+        Ok(Self {
+            source: frames::source_cloud(frame, &depth, config)?,
+            target: build_target(frame, config)?,
+            frustum,
+        })
+    }
+
+    /// The geometric relative scale of this frame to `y` ([`geometry::surface_scale`]): the
+    /// median magnification from this frame's image to y's over this frame's source points
+    /// that have a neighbour among y's target points within `radius` (usually the NSO
+    /// radius) and lie inside y's image; > 1 when the shared surface appears larger in y.
+    pub fn surface_scale(&self, y: &FrameSurface, radius: f32) -> Option<SurfaceScale> {
+        surface_scale(&self.source, &self.frustum.camera, y.target.index(), &y.frustum.camera, radius)
+    }
+}
+
+/// Builds all surfaces in parallel; `tick` is called once per finished frame.
+pub fn build_surfaces(
+    frames: &[&Frame],
+    config: &OverlapConfig,
+    tick: &(dyn Fn() + Sync),
+) -> Result<Vec<FrameSurface>> {
+    use rayon::prelude::*;
+    frames
+        .par_iter()
+        .map(|f| {
+            let s = FrameSurface::build(f, config);
+            tick();
+            s
+        })
+        .collect()
+}
+
+/// One pair's record from two surfaces.
+pub fn compute_pair(
+    names: (&str, &str),
+    a: &FrameSurface,
+    b: &FrameSurface,
+    params: &NsoParams,
+) -> geometry::Result<PairRecord> {
+    let (forward, backward) =
+        (b.target.overlap_of(&a.source, params)?, a.target.overlap_of(&b.source, params)?);
+    Ok(PairRecord {
+        name_a: names.0.to_owned(),
+        name_b: names.1.to_owned(),
+        nso_ab: forward.nso(),
+        nso_ba: backward.nso(),
+        hits_ab: forward.hits,
+        hits_ba: backward.hits,
+        points_a: forward.points,
+        points_b: backward.points,
+        frustum_ab: frustum_overlap(&a.frustum, &b.frustum),
+        frustum_ba: frustum_overlap(&b.frustum, &a.frustum),
+    })
+}
