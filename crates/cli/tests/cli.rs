@@ -117,3 +117,111 @@ fn a_checkpoint_of_another_job_is_refused_not_reused() {
     assert!(stderr(&out).contains("overlap.partial.jsonl") && stderr(&out).contains("other settings"));
     assert_eq!(std::fs::read_to_string(&log).unwrap(), "{\"config\":\"something else\"}\n", "left as it was");
 }
+
+/// The data files of an `overlap` output folder, and its overlap.json without the "run" part.
+fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<(String, Vec<u8>)> =
+        ["pairs.txt", "pairs.csv", "nso.npy", "nso.names.txt", "nso.png", "nso_hist.svg"]
+            .iter()
+            .map(|f| (f.to_string(), std::fs::read(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"))))
+            .collect();
+    let mut summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("overlap.json")).unwrap()).unwrap();
+    summary.as_object_mut().unwrap().remove("run");
+    files.push(("overlap.json".into(), serde_json::to_vec(&summary).unwrap()));
+    files
+}
+
+#[test]
+fn shards_merge_byte_for_byte_into_a_single_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    synth(&scene, 24);
+    let dir = |name: &str| tmp.path().join(name);
+    let run = |extra: &[&str], out: &Path| {
+        let mut args = vec!["overlap", common::s(&scene), "--split-block", "5", "--out", common::s(out)];
+        args.extend(extra);
+        common::ok(&boxoverlap(&args))
+    };
+    run(&[], &dir("single"));
+    for i in 0..3 {
+        let text = run(&["--shard", &format!("{i}/3")], &dir(&format!("shard-{i}")));
+        assert!(text.contains(&format!("shard {i}/3")), "{text}");
+        assert!(!dir(&format!("shard-{i}")).join("pairs.csv").exists(), "a shard writes no final outputs");
+    }
+    // A finished shard's command again does nothing.
+    let again = run(&["--shard", "1/3"], &dir("shard-1"));
+    assert!(again.contains("already complete"), "{again}");
+    let merge = |dirs: &[&str], out: &Path| {
+        let mut args = vec!["overlap-merge"];
+        let paths: Vec<String> = dirs.iter().map(|d| dir(d).to_string_lossy().into_owned()).collect();
+        args.extend(paths.iter().map(String::as_str));
+        args.extend(["--out", common::s(out)]);
+        boxoverlap(&args)
+    };
+    common::ok(&merge(&["shard-2", "shard-0", "shard-1"], &dir("merged")));
+    assert_eq!(outputs(&dir("merged")), outputs(&dir("single")), "merged outputs equal the single run's");
+    // Pruning changes nothing either.
+    run(&["--no-prune"], &dir("unpruned"));
+    assert_eq!(outputs(&dir("unpruned")), outputs(&dir("single")));
+
+    let err = common::fails(&merge(&["shard-0", "shard-2"], &dir("partial")));
+    assert!(err.contains("1/3") && err.contains("missing"), "{err}");
+    assert!(!dir("partial").join("pairs.csv").exists(), "nothing written");
+    // A shard of other settings is refused, by the merge and by a shard run into its folder.
+    run(&["--shard", "1/3", "--radius", "0.08"], &dir("other-1"));
+    let err = common::fails(&merge(&["shard-0", "other-1", "shard-2"], &dir("mixed")));
+    assert!(err.contains("other-1") && err.contains("other settings"), "{err}");
+    let err = common::fails(&boxoverlap(&[
+        "overlap",
+        common::s(&scene),
+        "--split-block",
+        "5",
+        "--shard",
+        "1/3",
+        "--out",
+        common::s(&dir("other-1")),
+    ]));
+    assert!(err.contains("another job"), "{err}");
+}
+
+#[test]
+fn bad_numbers_are_refused_by_name_and_an_empty_frame_is_skipped() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    synth(&scene, 6);
+    let out = tmp.path().join("gt");
+    let overlap = |extra: &[&str]| {
+        let mut args = vec!["overlap", common::s(&scene), "--out", common::s(&out)];
+        args.extend(extra);
+        boxoverlap(&args)
+    };
+    let err = common::fails(&overlap(&["--radius", "-1"]));
+    assert!(err.contains("--radius") && err.contains("positive") && !err.contains("-- -1"), "{err}");
+    let err = common::fails(&overlap(&["--frustum-far", "0"]));
+    assert!(err.contains("--frustum-far") && !err.contains("depth.png"), "{err}");
+    assert_eq!(err.matches("positive").count(), 1, "said once: {err}");
+    let err = common::fails(&overlap(&["--memory", "lots"]));
+    assert!(err.contains("--memory") && err.contains("2G"), "{err}");
+    let err = common::fails(&overlap(&["--shard", "3/3"]));
+    assert!(err.contains("--shard"), "{err}");
+    // A frame whose depth is all invalid: a warning, and its overlaps are 0.
+    let depth = scene.join("data/frame-000004.depth.png");
+    let invalid = geometry::DepthMap::new(64, 48, vec![0.0; 64 * 48]).unwrap();
+    scenes::write_png16(&depth, &invalid, 0.001).unwrap();
+    let run = overlap(&[]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    assert!(
+        stderr(&run).contains("frame-000004") && stderr(&run).contains("no valid depth"),
+        "{}",
+        stderr(&run)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("overlap.json")).unwrap()).unwrap();
+    assert_eq!(summary["empty_frames"][0], "frame-000004");
+    for r in scenes::pairs::read_pair_csv(&out.join("pairs.csv")).unwrap() {
+        if r.name_a == "frame-000004" || r.name_b == "frame-000004" {
+            assert_eq!((r.nso_ab, r.nso_ba), (0.0, 0.0), "{r:?}");
+        }
+    }
+}

@@ -43,6 +43,7 @@ pub fn run(args: &Args) -> Result<()> {
         width: args.width,
         height: args.width * 3 / 4,
         supersampling: 2,
+        rooms: 1,
     };
     synth::run(&synth_args)?;
 

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Result};
-use scenes::synth::{write_scene, SynthConfig, SyntheticScene};
+use scenes::synth::{write_rooms, SynthConfig, SyntheticScene};
 
 use crate::ui;
 
@@ -34,6 +34,11 @@ pub struct Args {
     /// Colour rays per pixel along each axis (anti-aliasing).
     #[arg(long, default_value_t = 2)]
     pub supersampling: u32,
+    /// Rooms side by side along x (seeds seed, seed+1, …; 1 m apart), the frames split evenly
+    /// between them: one long trajectory whose rooms share no surface, as in a building-sized
+    /// data set.
+    #[arg(long, default_value_t = 1)]
+    pub rooms: usize,
 }
 
 impl Args {
@@ -51,22 +56,33 @@ pub fn run(args: &Args) -> Result<()> {
     if args.frames == 0 || args.width < 8 || args.height < 8 || args.supersampling == 0 {
         bail!("need at least 1 frame, an image of at least 8×8 pixels and supersampling ≥ 1");
     }
+    if args.rooms == 0 || args.rooms > args.frames {
+        bail!("--rooms must be between 1 and --frames ({}), got {}", args.frames, args.rooms);
+    }
     let started = Instant::now();
-    let scene = SyntheticScene::generate(&args.config());
-    let bar = ui::progress(scene.cameras().len() as u64, "rendering");
-    write_scene(&scene, &args.out, &|_| bar.inc(1))?;
+    let config = args.config();
+    let rooms: Vec<SyntheticScene> = (0..args.rooms)
+        .map(|r| {
+            let frames = args.frames / args.rooms + usize::from(r < args.frames % args.rooms);
+            SyntheticScene::generate(&SynthConfig { seed: args.seed + r as u64, frames, ..config })
+        })
+        .collect();
+    let cameras: Vec<_> = rooms.iter().flat_map(|r| r.cameras()).collect();
+    let bar = ui::progress(cameras.len() as u64, "rendering");
+    write_rooms(&rooms, 1.0, &args.out, &|_| bar.inc(1))?;
     bar.finish_and_clear();
     let mut table = ui::table(["kind", "frames"]);
     for label in scenes::synth::FrameKind::LABELS {
-        let n = scene.cameras().iter().filter(|c| c.kind.label() == label).count();
+        let n = cameras.iter().filter(|c| c.kind.label() == label).count();
         table.add_row([label.to_owned(), n.to_string()]);
     }
     println!("{table}");
     println!(
-        "{} frames of {}×{} in {:.1} s → {}",
-        scene.cameras().len(),
+        "{} frames of {}×{} in {} room(s), {:.1} s → {}",
+        cameras.len(),
         args.width,
         args.height,
+        args.rooms,
         started.elapsed().as_secs_f64(),
         args.out.join("data").display()
     );

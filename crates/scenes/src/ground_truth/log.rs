@@ -126,7 +126,7 @@ impl ResultLog {
                     Ok(old) if old.key != *key => old.key.difference(key),
                     Ok(old) if old.shard != shard => format!("it is shard {} (this run: {shard})", old.shard),
                     Ok(_) => "its header differs".into(),
-                    Err(e) => e.to_string(),
+                    Err(_) => "it was written by another version or with other settings".into(),
                 };
                 return Err(ScenesError::invalid(
                     path,

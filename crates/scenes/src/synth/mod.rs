@@ -31,7 +31,7 @@ use geometry::{Camera, Intrinsics};
 pub use cameras::{BLOCK_LEN, TRAJECTORY_PER_BLOCK};
 pub use shapes::{Object, Room, Shape};
 pub use texture::{Rgb, Texture};
-pub use write::{write_scene, FrameMeta, SynthMetadata, METADATA_FILE};
+pub use write::{write_rooms, write_scene, FrameMeta, RoomMeta, SynthMetadata, METADATA_FILE};
 
 /// What to generate.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -106,6 +106,26 @@ impl FrameKind {
     /// Every kind's label, in JSON spelling.
     pub const LABELS: [&'static str; 7] =
         ["trajectory", "zoom_in", "zoom_out", "near_duplicate", "crop_out", "oblique", "unrelated"];
+
+    /// The same kind with its parent renumbered by `offset` (rooms written one after another).
+    #[must_use]
+    pub fn shifted(self, offset: usize) -> Self {
+        match self {
+            Self::Trajectory => Self::Trajectory,
+            Self::ZoomIn { parent, zoom, forward_m } => {
+                Self::ZoomIn { parent: parent + offset, zoom, forward_m }
+            }
+            Self::ZoomOut { parent, zoom, forward_m } => {
+                Self::ZoomOut { parent: parent + offset, zoom, forward_m }
+            }
+            Self::NearDuplicate { parent, translation_m, rotation_deg } => {
+                Self::NearDuplicate { parent: parent + offset, translation_m, rotation_deg }
+            }
+            Self::CropOut { parent, rotation_deg } => Self::CropOut { parent: parent + offset, rotation_deg },
+            Self::Oblique { parent, angle_deg } => Self::Oblique { parent: parent + offset, angle_deg },
+            Self::Unrelated { parent } => Self::Unrelated { parent: parent + offset },
+        }
+    }
 
     /// The frame this one was derived from.
     pub fn parent(&self) -> Option<usize> {

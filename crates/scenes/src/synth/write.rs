@@ -27,6 +27,22 @@ pub struct SynthMetadata {
     pub room_size: [f64; 3],
     /// One entry per frame, in order.
     pub frames: Vec<FrameMeta>,
+    /// Scenes of several rooms ([`write_rooms`]): where each room lies and which frames are
+    /// its; empty for one room.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rooms: Vec<RoomMeta>,
+}
+
+/// One room of a several-room scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RoomMeta {
+    pub seed: u64,
+    /// The room's shift in the scene's world (metres); its own world spans `[0, room_size]`.
+    pub offset: [f64; 3],
+    pub room_size: [f64; 3],
+    /// Its frames are `first_frame..first_frame + frames`.
+    pub first_frame: usize,
+    pub frames: usize,
 }
 
 /// One frame's entry in `synth.json`: `{"index": 40, "name": "frame-000040", "kind":
@@ -55,6 +71,7 @@ impl SynthMetadata {
             config: *scene.config(),
             room_size: scene.room().size().into(),
             frames,
+            rooms: Vec::new(),
         }
     }
 }
@@ -67,12 +84,30 @@ impl SynthMetadata {
 /// its files are written, with its index (in no particular order). Every file is written
 /// atomically. All cameras must share the configured intrinsics and size.
 pub fn write_scene(scene: &SyntheticScene, out: &Path, progress: &(dyn Fn(usize) + Sync)) -> Result<()> {
+    write_rooms(std::slice::from_ref(scene), 0.0, out, progress)
+}
+
+/// Writes several rooms as one scene in the same layout: room r's frames follow room r−1's
+/// (names and parents renumbered) and its world is shifted along x past the rooms before it,
+/// with `gap` metres between them, so that a walk through the rooms is one long trajectory
+/// whose rooms share no surface (what large data sets look like to the overlap job). All rooms
+/// must have the same image size and intrinsics; `synth.json` lists every frame and, for
+/// several rooms, where each room lies.
+pub fn write_rooms(
+    rooms: &[SyntheticScene],
+    gap: f64,
+    out: &Path,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<()> {
     let data = out.join("data");
-    let config = scene.config();
+    let Some(first) = rooms.first() else {
+        return Err(ScenesError::invalid(out, "no rooms to write"));
+    };
+    let config = first.config();
     let k = config.intrinsics();
     let k_path = data.join("camera-intrinsics.txt");
     Intrinsics::new(k.fx, k.fy, k.cx, k.cy).map_err(|e| ScenesError::geometry(&k_path, e))?;
-    if let Some(odd) = scene.cameras().iter().find(|c| {
+    if let Some(odd) = rooms.iter().flat_map(|r| r.cameras()).find(|c| {
         c.camera.intrinsics != k || (c.camera.width, c.camera.height) != (config.width, config.height)
     }) {
         return Err(ScenesError::invalid(
@@ -84,20 +119,56 @@ pub fn write_scene(scene: &SyntheticScene, out: &Path, progress: &(dyn Fn(usize)
         ));
     }
     write_bytes_atomic(&k_path, intrinsics_text(&k).as_bytes())?;
-    scene.cameras().par_iter().try_for_each(|camera| {
-        write_frame(scene, camera, &data)?;
-        progress(camera.index);
-        Ok::<_, ScenesError>(())
-    })?;
+    let mut metadata = SynthMetadata::of(first);
+    metadata.frames.clear();
+    let (mut first_frame, mut x) = (0, 0.0);
+    for room in rooms {
+        let offset = nalgebra::Vector3::new(x, 0.0, 0.0);
+        room.cameras().par_iter().try_for_each(|camera| {
+            write_frame(room, camera, first_frame, &offset, &data)?;
+            progress(first_frame + camera.index);
+            Ok::<_, ScenesError>(())
+        })?;
+        metadata.frames.extend(room.cameras().iter().map(|c| FrameMeta {
+            index: first_frame + c.index,
+            name: frame_name(first_frame + c.index),
+            kind: c.kind.shifted(first_frame),
+        }));
+        let size: [f64; 3] = room.room().size().into();
+        metadata.rooms.push(RoomMeta {
+            seed: room.config().seed,
+            offset: offset.into(),
+            room_size: size,
+            first_frame,
+            frames: room.cameras().len(),
+        });
+        first_frame += room.cameras().len();
+        x += size[0] + gap;
+    }
+    if rooms.len() == 1 {
+        metadata.rooms.clear();
+    }
     let json_path = out.join(METADATA_FILE);
-    let mut json = serde_json::to_vec_pretty(&SynthMetadata::of(scene))
-        .map_err(|e| ScenesError::invalid(&json_path, e.to_string()))?;
+    let mut json =
+        serde_json::to_vec_pretty(&metadata).map_err(|e| ScenesError::invalid(&json_path, e.to_string()))?;
     json.push(b'\n');
     write_bytes_atomic(&json_path, &json)
 }
 
-fn write_frame(scene: &SyntheticScene, camera: &SynthCamera, data: &Path) -> Result<()> {
-    let name = camera.name();
+fn frame_name(index: usize) -> String {
+    format!("frame-{index:06}")
+}
+
+/// Renders `camera` of `scene` and writes its files as frame `first + camera.index`, posed
+/// in the scene's world shifted by `offset`.
+fn write_frame(
+    scene: &SyntheticScene,
+    camera: &SynthCamera,
+    first: usize,
+    offset: &nalgebra::Vector3<f64>,
+    data: &Path,
+) -> Result<()> {
+    let name = frame_name(first + camera.index);
     let (rgb, depth) = scene.render(&camera.camera);
     let colour_path = data.join(format!("{name}.color.png"));
     let mut png = std::io::Cursor::new(Vec::new());
@@ -105,7 +176,8 @@ fn write_frame(scene: &SyntheticScene, camera: &SynthCamera, data: &Path) -> Res
         .map_err(|source| ScenesError::Image { path: colour_path.clone(), source })?;
     write_bytes_atomic(&colour_path, png.get_ref())?;
     write_png16(&data.join(format!("{name}.depth.png")), &depth, 0.001)?;
-    let pose = camera.camera.world_from_camera.to_matrix4();
+    let mut pose = camera.camera.world_from_camera.to_matrix4();
+    (0..3).for_each(|r| pose[(r, 3)] += offset[r]);
     let rows: Vec<Vec<f64>> = (0..4).map(|r| (0..4).map(|c| pose[(r, c)]).collect()).collect();
     write_bytes_atomic(&data.join(format!("{name}.pose.txt")), matrix_text(&rows).as_bytes())
 }
