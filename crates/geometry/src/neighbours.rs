@@ -31,6 +31,14 @@ pub trait NeighbourIndex: Sync {
         let _ = hint;
         self.nearest_within(query, radius_sq)
     }
+
+    /// A sort key under which queries close in the key are close in the index, so that
+    /// searching many queries in key order lets each start from the last one's answer. Any
+    /// order gives the same answers; the default (0) keeps the queries' own order.
+    fn locality_key(&self, query: &Point3) -> u64 {
+        let _ = query;
+        0
+    }
 }
 
 #[inline]
@@ -633,6 +641,19 @@ impl NeighbourIndex for PixelIndex {
         self.nearest_within_hinted(query, radius_sq, &mut hint)
     }
 
+    /// The tile the query projects to (row-major; behind the camera last), then its depth in
+    /// millimetre-like steps of 1/1024 of the scene unit.
+    fn locality_key(&self, query: &Point3) -> u64 {
+        let Some(p) = self.project(&self.to_camera(query)) else {
+            return u64::MAX;
+        };
+        let tiles = &self.levels[0];
+        let column = (floor(p.x).clamp(0, self.camera.width as i32 - 1) as u32 / TILE_SIDE) as u64;
+        let row = (floor(p.y).clamp(0, self.camera.height as i32 - 1) as u32 / TILE_SIDE) as u64;
+        let depth = ((p.z * 1024.0) as u64).min((1 << 32) - 1);
+        ((row * tiles.columns as u64 + column) << 32) | depth
+    }
+
     /// `hint` is the tile lane of the previous answer.
     fn nearest_within_hinted(&self, query: &Point3, radius_sq: f32, hint: &mut u32) -> Option<Neighbour> {
         let root = self.nodes.last()?;
@@ -703,6 +724,13 @@ impl NeighbourIndex for CloudIndex {
         match self {
             Self::KdTree(tree) => tree.nearest_within_hinted(query, radius_sq, hint),
             Self::Pixels(pixels) => pixels.nearest_within_hinted(query, radius_sq, hint),
+        }
+    }
+
+    fn locality_key(&self, query: &Point3) -> u64 {
+        match self {
+            Self::KdTree(tree) => tree.locality_key(query),
+            Self::Pixels(pixels) => pixels.locality_key(query),
         }
     }
 }

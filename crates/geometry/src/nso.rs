@@ -138,41 +138,169 @@ pub(crate) fn fold_neighbours<A: Send>(
     init: impl Fn() -> A + Sync,
     visit: impl Fn(A, usize, u32) -> A + Sync,
 ) -> Vec<A> {
-    const CHUNK: usize = 2048;
-    const CLEARANCE: f32 = 3.0;
-    let radius = radius_sq.sqrt();
-    // Covers the single-precision rounding of the distances (~1e-7 relative) with room.
-    let margin = 1e-4 * radius;
     points
         .par_chunks(CHUNK)
         .enumerate()
         .map(|(c, chunk)| {
-            let mut hint = u32::MAX;
-            // A ball around `clear.0` of squared radius `clear.1` from which every point
-            // is a proven miss.
-            let mut clear = ([f32::NAN; 3], 0.0f32);
-            let mut previous = [f32::NAN; 3];
-            chunk.iter().enumerate().fold(init(), |acc, (k, p)| {
-                let dense = squared_distance(p, &previous) < radius_sq;
-                previous = *p;
-                if squared_distance(p, &clear.0) < clear.1 {
-                    return acc;
-                }
-                match index.nearest_within_hinted(p, radius_sq, &mut hint) {
-                    Some(found) => visit(acc, c * CHUNK + k, found.index),
-                    None if !dense => acc,
-                    None => {
-                        let clearance = index
-                            .nearest_within_hinted(p, CLEARANCE * CLEARANCE * radius_sq, &mut hint)
-                            .map_or(CLEARANCE * radius, |far| far.squared_distance.sqrt());
-                        let reach = clearance - radius - margin;
-                        clear = if reach > 0.0 { (*p, reach * reach) } else { ([f32::NAN; 3], 0.0) };
-                        acc
-                    }
-                }
+            let mut run = SearchRun::new(radius_sq);
+            chunk.iter().enumerate().fold(init(), |acc, (k, p)| match run.nearest(index, p) {
+                Some(j) => visit(acc, c * CHUNK + k, j),
+                None => acc,
             })
         })
         .collect()
+}
+
+/// Points per chunk of [`fold_neighbours`]: each chunk is searched (and summed) on its own.
+const CHUNK: usize = 2048;
+
+/// The state of one thread's sequence of searches: the index's hint, and the ball of a
+/// miss's clearance (see [`fold_neighbours`]).
+struct SearchRun {
+    radius_sq: f32,
+    radius: f32,
+    margin: f32,
+    hint: u32,
+    /// A ball around `clear.0` of squared radius `clear.1` from which every point is a
+    /// proven miss.
+    clear: (Point3, f32),
+    previous: Point3,
+}
+
+impl SearchRun {
+    const CLEARANCE: f32 = 3.0;
+
+    fn new(radius_sq: f32) -> Self {
+        let radius = radius_sq.sqrt();
+        // Covers the single-precision rounding of the distances (~1e-7 relative) with room.
+        Self {
+            radius_sq,
+            radius,
+            margin: 1e-4 * radius,
+            hint: u32::MAX,
+            clear: ([f32::NAN; 3], 0.0),
+            previous: [f32::NAN; 3],
+        }
+    }
+
+    /// The nearest indexed point within the radius of `p`, if any.
+    #[inline]
+    fn nearest(&mut self, index: &impl NeighbourIndex, p: &Point3) -> Option<u32> {
+        let dense = squared_distance(p, &self.previous) < self.radius_sq;
+        self.previous = *p;
+        if squared_distance(p, &self.clear.0) < self.clear.1 {
+            return None;
+        }
+        match index.nearest_within_hinted(p, self.radius_sq, &mut self.hint) {
+            Some(found) => Some(found.index),
+            None if !dense => None,
+            None => {
+                let far_sq = Self::CLEARANCE * Self::CLEARANCE * self.radius_sq;
+                let clearance = index
+                    .nearest_within_hinted(p, far_sq, &mut self.hint)
+                    .map_or(Self::CLEARANCE * self.radius, |far| far.squared_distance.sqrt());
+                let reach = clearance - self.radius - self.margin;
+                self.clear = if reach > 0.0 { (*p, reach * reach) } else { ([f32::NAN; 3], 0.0) };
+                None
+            }
+        }
+    }
+}
+
+/// Queries searched together per batch of [`overlaps_onto_many`].
+const BATCH_QUERIES: usize = 1 << 20;
+/// What one batch's buffers take at most (sort keys, weights, per-chunk results).
+pub const BATCH_QUERY_BYTES: u64 = BATCH_QUERIES as u64 * 40;
+
+/// NSO of every cloud of `xs` onto one indexed cloud, bit for bit what [`directed_overlap`]
+/// gives for each, found faster: the points of many clouds are searched together in the
+/// order the index prefers ([`NeighbourIndex::locality_key`]: for the pixel index, where
+/// they land in its image, then by depth), so that consecutive searches start next to each
+/// other's answers and runs of misses are proven together. Each point's weight is then summed
+/// per cloud in [`fold_neighbours`]' order, so the sums do not depend on the search order.
+pub(crate) fn overlaps_onto_many(
+    xs: &[&SurfaceCloud],
+    y_normals: &[Point3],
+    y_len: usize,
+    y_index: &impl NeighbourIndex,
+    params: &NsoParams,
+) -> Result<Vec<DirectedOverlap>> {
+    params.validate()?;
+    let weighting = params.weighting;
+    if weighting.needs_normals()
+        && (y_normals.len() != y_len || xs.iter().any(|x| x.normals.len() != x.len()))
+    {
+        return Err(GeometryError::InvalidParameter(format!(
+            "{weighting:?} weighting needs clouds built with normals"
+        )));
+    }
+    let radius_sq = params.radius * params.radius;
+    let mut out = Vec::with_capacity(xs.len());
+    let mut first = 0;
+    while first < xs.len() {
+        // A batch of whole clouds of at most BATCH_QUERIES points (at least one cloud).
+        let mut last = first + 1;
+        let mut size = xs[first].len();
+        while last < xs.len() && size + xs[last].len() <= BATCH_QUERIES {
+            size += xs[last].len();
+            last += 1;
+        }
+        let batch = &xs[first..last];
+        let offsets: Vec<usize> = batch
+            .iter()
+            .scan(0, |o, x| {
+                let start = *o;
+                *o += x.len();
+                Some(start)
+            })
+            .collect();
+        let mut order: Vec<(u64, u32)> = batch
+            .par_iter()
+            .zip(&offsets)
+            .flat_map_iter(|(x, &o)| {
+                x.points.iter().enumerate().map(move |(i, p)| (y_index.locality_key(p), (o + i) as u32))
+            })
+            .collect();
+        order.par_sort_unstable();
+        let point = |flat: u32| -> (usize, usize) {
+            let k = offsets.partition_point(|&o| o <= flat as usize) - 1;
+            (k, flat as usize - offsets[k])
+        };
+        // Each query's weight (NaN: no neighbour), found in locality order.
+        let found: Vec<Vec<(u32, f64)>> = order
+            .par_chunks(CHUNK)
+            .map(|chunk| {
+                let mut run = SearchRun::new(radius_sq);
+                chunk
+                    .iter()
+                    .filter_map(|&(_, flat)| {
+                        let (k, i) = point(flat);
+                        let x = batch[k];
+                        let j = run.nearest(y_index, &x.points[i])?;
+                        let w = match weighting {
+                            NormalWeighting::None => 1.0,
+                            kind => kind.weight(&x.normals[i], &y_normals[j as usize]),
+                        };
+                        Some((flat, w))
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut weights = vec![f64::NAN; size];
+        for (flat, w) in found.into_iter().flatten() {
+            weights[flat as usize] = w;
+        }
+        for (x, &o) in batch.iter().zip(&offsets) {
+            let mine = &weights[o..o + x.len()];
+            let (weighted, hits) = mine
+                .chunks(CHUNK)
+                .map(|c| c.iter().filter(|w| !w.is_nan()).fold((0.0f64, 0u32), |(s, h), &w| (s + w, h + 1)))
+                .fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+            out.push(DirectedOverlap { weighted, hits, points: x.len() as u32 });
+        }
+        first = last;
+    }
+    Ok(out)
 }
 
 /// Overlap of `x` onto `y`, where `y_index` indexes `y.points`. Parallel over x's points.
@@ -364,6 +492,56 @@ mod tests {
             "misses should mostly be proven: {searches} searches for {} points",
             x.len()
         );
+    }
+
+    #[test]
+    fn many_clouds_searched_together_give_each_cloud_its_own_overlap_bit_for_bit() {
+        // Two depth maps of a tilted wall seen by cameras a little apart: the second one
+        // indexed by pixels, the first and some random clouds searched in it together.
+        use crate::{Camera, CloudOptions, DepthMap, Intrinsics, PixelIndex, PointSampling, Pose};
+        let camera = |x: f64| Camera {
+            intrinsics: Intrinsics::new(60.0, 60.0, 40.0, 30.0).unwrap(),
+            width: 80,
+            height: 60,
+            world_from_camera: Pose::new(nalgebra::Matrix3::identity(), nalgebra::Vector3::new(x, 0.0, 0.0))
+                .unwrap(),
+        };
+        let wall = |cam: &Camera| {
+            let values = (0..60)
+                .flat_map(|v| (0..80).map(move |u| (u, v)))
+                .map(|(u, v)| {
+                    1.0 + 0.004 * u as f32 + 0.002 * v as f32 + if (u * v) % 7 == 0 { 0.01 } else { 0.0 }
+                })
+                .collect();
+            let depth = DepthMap::new(80, 60, values).unwrap();
+            SurfaceCloud::from_depth(
+                &depth,
+                cam,
+                &CloudOptions { sampling: PointSampling::All, normals: true },
+            )
+            .unwrap()
+        };
+        let (a, b) = (wall(&camera(0.0)), wall(&camera(0.15)));
+        let index = PixelIndex::build(&b, &camera(0.15)).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let mut clouds = vec![a];
+        for k in 0..5 {
+            let mut c = random_cloud(&mut rng, 700 + 300 * k, -0.5);
+            c.points.iter_mut().for_each(|p| p[2] += 1.0);
+            clouds.push(c);
+        }
+        let refs: Vec<&SurfaceCloud> = clouds.iter().collect();
+        for weighting in [NormalWeighting::None, NormalWeighting::Cos01, NormalWeighting::Cos] {
+            let params = NsoParams { radius: 0.05, weighting };
+            let together = overlaps_onto_many(&refs, &b.normals, b.len(), &index, &params).unwrap();
+            for (x, got) in clouds.iter().zip(&together) {
+                let alone = directed_overlap(x, &b, &index, &params).unwrap();
+                assert_eq!(*got, alone, "{weighting:?}");
+                let brute = directed_overlap(x, &b, &BruteForce { points: &b.points }, &params).unwrap();
+                assert_eq!(got.hits, brute.hits);
+            }
+            assert!(together[0].nso() > 0.3 && together[0].nso() < 0.99, "{}", together[0].nso());
+        }
     }
 
     #[test]

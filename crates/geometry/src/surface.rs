@@ -5,7 +5,7 @@ use crate::camera::Camera;
 use crate::cloud::SurfaceCloud;
 use crate::error::Result;
 use crate::neighbours::CloudIndex;
-use crate::nso::{overlap_onto, DirectedOverlap, NsoParams};
+use crate::nso::{overlap_onto, overlaps_onto_many, DirectedOverlap, NsoParams};
 use crate::Point3;
 
 /// A cloud ready to be searched for neighbours: y in NSO(x→y).
@@ -46,5 +46,12 @@ impl IndexedSurface {
     /// NSO(x→self): the overlap of `x`'s points onto this surface.
     pub fn overlap_of(&self, x: &SurfaceCloud, params: &NsoParams) -> Result<DirectedOverlap> {
         overlap_onto(x, &self.normals, self.len, &self.index, params)
+    }
+
+    /// NSO(x→self) for every x of `xs`: bit for bit [`IndexedSurface::overlap_of`] of each,
+    /// faster for many clouds, whose points are searched together in the order the index
+    /// prefers (where they land in this surface's image). Parallel.
+    pub fn overlaps_of(&self, xs: &[&SurfaceCloud], params: &NsoParams) -> Result<Vec<DirectedOverlap>> {
+        overlaps_onto_many(xs, &self.normals, self.len, &self.index, params)
     }
 }

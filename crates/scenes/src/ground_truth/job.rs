@@ -332,7 +332,8 @@ impl<'a> OverlapJob<'a> {
         let budget = self.options.memory.0;
         let used = current_rss().unwrap_or(0) + directed * 64;
         let largest = self.surveys.iter().map(|s| s.image_pixels as u64).max().unwrap_or(0);
-        let target = frames::target_peak_bytes(largest);
+        // A searched surface while it is built, and the buffers of one batch of its queries.
+        let target = frames::target_peak_bytes(largest) + geometry::BATCH_QUERY_BYTES;
         let resident = self.surveys.iter().all(|s| s.source.is_some());
         let room = budget.saturating_sub(used);
         let (for_targets, block) = if resident {
@@ -449,18 +450,23 @@ impl<'a> OverlapJob<'a> {
                 &block_todo,
                 wave,
                 &builds,
-                |x, y, target| {
-                    let d = target
-                        .overlap_of(source(x), &self.config.nso)
+                |y, xs, target| {
+                    let sources: Vec<&SurfaceCloud> = xs.iter().map(|&x| source(x)).collect();
+                    let found = target
+                        .overlaps_of(&sources, &self.config.nso)
                         .map_err(|e| ScenesError::geometry(self.frames[y as usize].depth.path(), e))?;
-                    tick(1);
-                    Ok(Directed {
-                        weighted: d.weighted,
-                        hits: d.hits,
-                        points: d.points,
-                        frustum: self.frustum(x, y),
-                        pruned: false,
-                    })
+                    tick(xs.len() as u64);
+                    Ok(xs
+                        .iter()
+                        .zip(found)
+                        .map(|(&x, d)| Directed {
+                            weighted: d.weighted,
+                            hits: d.hits,
+                            points: d.points,
+                            frustum: self.frustum(x, y),
+                            pruned: false,
+                        })
+                        .collect())
                 },
                 |columns| {
                     log.append(&columns)?;
@@ -491,14 +497,15 @@ impl<'a> OverlapJob<'a> {
     }
 
     /// Walks `columns` (a target and the sources searched in it) in waves of `wave` targets:
-    /// builds the wave's targets in parallel, visits every (source, target) of the wave in
-    /// parallel, hands the wave's columns to `after_wave` (in column order), drops the targets.
+    /// builds the wave's targets in parallel, visits each target with all its sources
+    /// (`visit` returns one value per source, in order; targets in parallel), hands the
+    /// wave's columns to `after_wave` (in column order), and drops the targets.
     fn walk<T: Send>(
         &self,
         columns: &[(u32, Vec<u32>)],
         wave: usize,
         builds: &AtomicU64,
-        visit: impl Fn(u32, u32, &IndexedSurface) -> Result<T> + Sync,
+        visit: impl Fn(u32, &[u32], &IndexedSurface) -> Result<Vec<T>> + Sync,
         mut after_wave: impl FnMut(Vec<super::log::ColumnOf<T>>) -> Result<()>,
     ) -> Result<()> {
         for chunk in columns.chunks(wave.max(1)) {
@@ -509,17 +516,18 @@ impl<'a> OverlapJob<'a> {
                     frames::build_target(self.frames[*y as usize], &self.config)
                 })
                 .collect::<Result<_>>()?;
-            let tasks: Vec<(usize, u32)> =
-                chunk.iter().enumerate().flat_map(|(w, (_, xs))| xs.iter().map(move |&x| (w, x))).collect();
-            let values: Vec<T> =
-                tasks.par_iter().map(|&(w, x)| visit(x, chunk[w].0, &targets[w])).collect::<Result<_>>()?;
+            let values: Vec<Vec<T>> = chunk
+                .par_iter()
+                .zip(&targets)
+                .map(|((y, xs), target)| visit(*y, xs, target))
+                .collect::<Result<_>>()?;
             drop(targets);
-            let mut values = values.into_iter();
             let out = chunk
                 .iter()
-                .map(|(y, xs)| super::log::ColumnOf {
+                .zip(values)
+                .map(|((y, xs), values)| super::log::ColumnOf {
                     target: *y,
-                    results: xs.iter().map(|&x| (x, values.next().expect("one value per task"))).collect(),
+                    results: xs.iter().copied().zip(values).collect(),
                 })
                 .collect();
             after_wave(out)?;
@@ -542,15 +550,22 @@ impl<'a> OverlapJob<'a> {
             &all,
             wave,
             &AtomicU64::new(0),
-            |x, _y, target| {
-                let cloud = self.surveys[x as usize]
-                    .coarse
-                    .as_ref()
-                    .expect("coarse clouds are surveyed for sampling");
-                target
-                    .overlap_of(cloud, &self.config.nso)
+            |_y, xs, target| {
+                let clouds: Vec<&SurfaceCloud> = xs
+                    .iter()
+                    .map(|&x| {
+                        self.surveys[x as usize]
+                            .coarse
+                            .as_ref()
+                            .expect("coarse clouds are surveyed for sampling")
+                    })
+                    .collect();
+                Ok(target
+                    .overlaps_of(&clouds, &self.config.nso)
+                    .map_err(|e| ScenesError::invalid("<pair sampling>", e.to_string()))?
+                    .iter()
                     .map(|d| d.nso())
-                    .map_err(|e| ScenesError::invalid("<pair sampling>", e.to_string()))
+                    .collect())
             },
             |columns| {
                 for c in columns {
