@@ -32,7 +32,8 @@ fn synth_then_overlap_writes_consistent_outputs() {
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(gt.join("overlap.json")).unwrap()).unwrap();
     assert_eq!(summary["pairs"], csv.len());
-    assert_eq!(summary["config"]["nso"]["radius"], 0.05);
+    assert_eq!(summary["config"]["nso"]["radius"]["metric"], 0.05);
+    assert_eq!(summary["units"], "metric");
     for picture in ["nso.png", "nso_hist.svg"] {
         assert!(gt.join(picture).metadata().unwrap().len() > 100, "{picture}");
     }

@@ -36,6 +36,9 @@ pub struct SurfaceCloud {
     /// The row-major pixel index (v·width + u) each point was back-projected from; empty
     /// for clouds that do not come from a depth map.
     pub pixels: Vec<u32>,
+    /// Each point's depth in the camera it was seen by (what a relative radius scales with);
+    /// empty for clouds that do not come from a depth map.
+    pub depths: Vec<f32>,
 }
 
 impl SurfaceCloud {
@@ -92,7 +95,14 @@ impl SurfaceCloud {
                 (point, normal)
             })
             .unzip();
-        Ok(Self { points, normals: if options.normals { normals } else { Vec::new() }, valid_pixels, pixels })
+        let depths = pixels.iter().map(|&i| depth.values()[i as usize]).collect();
+        Ok(Self {
+            points,
+            normals: if options.normals { normals } else { Vec::new() },
+            valid_pixels,
+            pixels,
+            depths,
+        })
     }
 
     pub fn len(&self) -> usize {

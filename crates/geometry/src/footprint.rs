@@ -106,13 +106,14 @@ impl Footprint {
     /// within `radius`. `false` is a proof that none has: the bounding boxes grown by the
     /// radius are disjoint, or no occupied cell of this cloud is (next to) one of `target`'s.
     ///
+    /// `radius` is the largest search radius of this cloud's points. The cell test needs
+    /// r ≤ cell; above it only the bounding boxes can prove a pair apart.
+    ///
     /// # Panics
-    /// If `target` is not [`dilated`](Footprint::dilated), the grids differ, or the radius
-    /// exceeds the cell (the proof needs r ≤ cell).
+    /// If `target` is not [`dilated`](Footprint::dilated) or the grids differ.
     pub fn may_reach(&self, target: &Footprint, radius: f32) -> bool {
         assert!(target.dilated, "the searched footprint must be dilated");
         assert!(self.cell == target.cell, "footprints on different grids");
-        assert!(radius <= self.cell, "radius {radius} exceeds the footprint cell {}", self.cell);
         if self.is_empty() || target.is_empty() {
             return false;
         }
@@ -121,7 +122,7 @@ impl Footprint {
         if (0..3).any(|k| self.min[k] - reach > target.max[k] || target.min[k] - reach > self.max[k]) {
             return false;
         }
-        self.cells.iter().any(|c| target.cells.binary_search(c).is_ok())
+        radius > self.cell || self.cells.iter().any(|c| target.cells.binary_search(c).is_ok())
     }
 }
 

@@ -29,8 +29,8 @@ pub use footprint::Footprint;
 pub use frustum::{frustum_overlap, frustum_overlap_monte_carlo, ConvexPolyhedron, Frustum};
 pub use neighbours::{BruteForce, CloudIndex, KdTree, Neighbour, NeighbourIndex, PixelIndex, VoxelGrid};
 pub use nso::{
-    directed_overlap, pair_overlap, DirectedOverlap, NormalWeighting, NsoParams, PairOverlap,
-    BATCH_QUERY_BYTES,
+    directed_overlap, pair_overlap, DirectedOverlap, NormalWeighting, NsoParams, PairOverlap, Radius,
+    BATCH_QUERIES, QUERY_BYTES,
 };
 pub use pose::{Pose, RIGIDITY_TOLERANCE};
 pub use scale::{surface_scale, SurfaceScale};

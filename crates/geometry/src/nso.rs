@@ -54,30 +54,171 @@ impl NormalWeighting {
     }
 }
 
+/// The neighbour radius of NSO: within it, a point of x "has a neighbour" in y.
+///
+/// Recorded with every output as `{"metric": 0.05}` or `{"relative": 0.025}` (a plain
+/// number reads as metric).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase", from = "RadiusRecord")]
+pub enum Radius {
+    /// A length in the scene's units: 0.05 m suits Kinect-class metric depth.
+    Metric(f32),
+    /// A share ρ of each measured point's depth in its own camera, r_i = ρ·z_i: the same in
+    /// any units (SfM reconstructions have none), and it follows how depth noise grows with
+    /// distance. [`Radius::RELATIVE_DEFAULT`] = 2.5% is 0.05 m at 2 m.
+    Relative(f32),
+}
+
+/// What an output may hold: the tagged form, or a bare number (metric, older outputs).
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum RadiusRecord {
+    Bare(f32),
+    Tagged(TaggedRadius),
+}
+
+#[derive(Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum TaggedRadius {
+    Metric(f32),
+    Relative(f32),
+}
+
+impl From<RadiusRecord> for Radius {
+    fn from(r: RadiusRecord) -> Self {
+        match r {
+            RadiusRecord::Bare(m) | RadiusRecord::Tagged(TaggedRadius::Metric(m)) => Self::Metric(m),
+            RadiusRecord::Tagged(TaggedRadius::Relative(s)) => Self::Relative(s),
+        }
+    }
+}
+
+impl Radius {
+    /// 0.05 m for metric scenes.
+    pub const METRIC_DEFAULT: f32 = 0.05;
+    /// 2.5% of the depth: 0.05 m at 2 m, a typical indoor viewing distance (redkitchen's
+    /// median depth is 1.9 m).
+    pub const RELATIVE_DEFAULT: f32 = 0.025;
+    /// The depth at which the default relative radius equals the default metric one.
+    pub const REFERENCE_DEPTH: f32 = 2.0;
+
+    pub fn validate(&self) -> Result<()> {
+        let (Self::Metric(v) | Self::Relative(v)) = *self;
+        if !(v.is_finite() && v > 0.0) {
+            return Err(GeometryError::InvalidParameter(format!("NSO radius must be positive, got {self}")));
+        }
+        if matches!(self, Self::Relative(s) if *s >= 1.0) {
+            return Err(GeometryError::InvalidParameter(format!(
+                "a relative NSO radius must be below 100% of the depth, got {self}"
+            )));
+        }
+        Ok(())
+    }
+
+    /// The radius of a point at camera depth `depth`.
+    #[inline]
+    pub fn at_depth(self, depth: f32) -> f32 {
+        match self {
+            Self::Metric(r) => r,
+            Self::Relative(share) => share * depth,
+        }
+    }
+
+    /// The largest radius over `cloud`'s points (0 for an empty cloud).
+    pub fn max_over(self, cloud: &SurfaceCloud) -> f32 {
+        match self {
+            Self::Metric(r) if !cloud.is_empty() => r,
+            Self::Metric(_) => 0.0,
+            Self::Relative(share) => share * cloud.depths.iter().copied().fold(0.0, f32::max),
+        }
+    }
+
+    /// The metric value, if this is one.
+    pub fn as_metric(self) -> Option<f32> {
+        match self {
+            Self::Metric(r) => Some(r),
+            Self::Relative(_) => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Radius {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Metric(r) => write!(f, "{r}"),
+            Self::Relative(share) => write!(f, "{}%", share * 100.0),
+        }
+    }
+}
+
+impl std::str::FromStr for Radius {
+    type Err = String;
+
+    /// `0.05` (metric) or `2.5%` (relative to depth).
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let t = s.trim();
+        let radius = match t.strip_suffix('%') {
+            Some(share) => Self::Relative(
+                share
+                    .trim()
+                    .parse::<f32>()
+                    .map_err(|_| format!("{s:?} is not a radius such as 0.05 or 2.5%"))?
+                    / 100.0,
+            ),
+            None => {
+                Self::Metric(t.parse().map_err(|_| format!("{s:?} is not a radius such as 0.05 or 2.5%"))?)
+            }
+        };
+        radius.validate().map_err(|e| e.to_string())?;
+        Ok(radius)
+    }
+}
+
 /// The NSO parameters, recorded with every output.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct NsoParams {
-    /// Neighbour radius in the data's units. 0.05 m suits Kinect-class metric depth; the
-    /// paper's 0.1 was in MegaDepth's SfM units.
-    pub radius: f32,
+    pub radius: Radius,
     pub weighting: NormalWeighting,
 }
 
 impl Default for NsoParams {
     fn default() -> Self {
-        Self { radius: 0.05, weighting: NormalWeighting::Cos01 }
+        Self { radius: Radius::Metric(Radius::METRIC_DEFAULT), weighting: NormalWeighting::Cos01 }
     }
 }
 
 impl NsoParams {
     pub fn validate(&self) -> Result<()> {
-        if !(self.radius.is_finite() && self.radius > 0.0) {
-            return Err(GeometryError::InvalidParameter(format!(
-                "NSO radius must be positive, got {}",
-                self.radius
-            )));
+        self.radius.validate()
+    }
+}
+
+/// Each point's squared search radius: one for all, or its share of the point's depth.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Radii<'a> {
+    Constant(f32),
+    Relative { share: f32, depths: &'a [f32] },
+}
+
+impl<'a> Radii<'a> {
+    pub(crate) fn of(radius: Radius, cloud: &'a SurfaceCloud) -> Result<Self> {
+        match radius {
+            Radius::Metric(r) => Ok(Self::Constant(r)),
+            Radius::Relative(share) if cloud.depths.len() == cloud.len() => {
+                Ok(Self::Relative { share, depths: &cloud.depths })
+            }
+            Radius::Relative(_) => Err(GeometryError::InvalidParameter(
+                "a relative NSO radius needs clouds built from depth maps (each point's depth)".into(),
+            )),
         }
-        Ok(())
+    }
+
+    #[inline]
+    fn at(&self, i: usize) -> f32 {
+        match self {
+            Self::Constant(r) => *r,
+            Self::Relative { share, depths } => share * depths[i],
+        }
     }
 }
 
@@ -134,7 +275,7 @@ impl PairOverlap {
 pub(crate) fn fold_neighbours<A: Send>(
     points: &[Point3],
     index: &impl NeighbourIndex,
-    radius_sq: f32,
+    radii: Radii<'_>,
     init: impl Fn() -> A + Sync,
     visit: impl Fn(A, usize, u32) -> A + Sync,
 ) -> Vec<A> {
@@ -142,10 +283,13 @@ pub(crate) fn fold_neighbours<A: Send>(
         .par_chunks(CHUNK)
         .enumerate()
         .map(|(c, chunk)| {
-            let mut run = SearchRun::new(radius_sq);
-            chunk.iter().enumerate().fold(init(), |acc, (k, p)| match run.nearest(index, p) {
-                Some(j) => visit(acc, c * CHUNK + k, j),
-                None => acc,
+            let mut run = SearchRun::new();
+            chunk.iter().enumerate().fold(init(), |acc, (k, p)| {
+                let i = c * CHUNK + k;
+                match run.nearest(index, p, radii.at(i)) {
+                    Some(j) => visit(acc, i, j),
+                    None => acc,
+                }
             })
         })
         .collect()
@@ -154,15 +298,12 @@ pub(crate) fn fold_neighbours<A: Send>(
 /// Points per chunk of [`fold_neighbours`]: each chunk is searched (and summed) on its own.
 const CHUNK: usize = 2048;
 
-/// The state of one thread's sequence of searches: the index's hint, and the ball of a
-/// miss's clearance (see [`fold_neighbours`]).
+/// The state of one thread's sequence of searches: the index's hint, and the clearance of
+/// the last dense miss (see [`fold_neighbours`]).
 struct SearchRun {
-    radius_sq: f32,
-    radius: f32,
-    margin: f32,
     hint: u32,
-    /// A ball around `clear.0` of squared radius `clear.1` from which every point is a
-    /// proven miss.
+    /// A point and its clearance D (no indexed point is closer): a later point q with
+    /// |q − p| + r_q < D has no indexed point within its radius r_q.
     clear: (Point3, f32),
     previous: Point3,
 }
@@ -170,47 +311,41 @@ struct SearchRun {
 impl SearchRun {
     const CLEARANCE: f32 = 3.0;
 
-    fn new(radius_sq: f32) -> Self {
-        let radius = radius_sq.sqrt();
-        // Covers the single-precision rounding of the distances (~1e-7 relative) with room.
-        Self {
-            radius_sq,
-            radius,
-            margin: 1e-4 * radius,
-            hint: u32::MAX,
-            clear: ([f32::NAN; 3], 0.0),
-            previous: [f32::NAN; 3],
-        }
+    fn new() -> Self {
+        Self { hint: u32::MAX, clear: ([f32::NAN; 3], 0.0), previous: [f32::NAN; 3] }
     }
 
-    /// The nearest indexed point within the radius of `p`, if any.
+    /// The nearest indexed point within `radius` of `p`, if any.
     #[inline]
-    fn nearest(&mut self, index: &impl NeighbourIndex, p: &Point3) -> Option<u32> {
-        let dense = squared_distance(p, &self.previous) < self.radius_sq;
+    fn nearest(&mut self, index: &impl NeighbourIndex, p: &Point3, radius: f32) -> Option<u32> {
+        let radius_sq = radius * radius;
+        let dense = squared_distance(p, &self.previous) < radius_sq;
         self.previous = *p;
-        if squared_distance(p, &self.clear.0) < self.clear.1 {
+        // Covers the single-precision rounding of the distances (~1e-7 relative) with room.
+        let margin = 1e-4 * radius;
+        let reach = self.clear.1 - radius - margin;
+        if reach > 0.0 && squared_distance(p, &self.clear.0) < reach * reach {
             return None;
         }
-        match index.nearest_within_hinted(p, self.radius_sq, &mut self.hint) {
+        match index.nearest_within_hinted(p, radius_sq, &mut self.hint) {
             Some(found) => Some(found.index),
             None if !dense => None,
             None => {
-                let far_sq = Self::CLEARANCE * Self::CLEARANCE * self.radius_sq;
+                let far_sq = Self::CLEARANCE * Self::CLEARANCE * radius_sq;
                 let clearance = index
                     .nearest_within_hinted(p, far_sq, &mut self.hint)
-                    .map_or(Self::CLEARANCE * self.radius, |far| far.squared_distance.sqrt());
-                let reach = clearance - self.radius - self.margin;
-                self.clear = if reach > 0.0 { (*p, reach * reach) } else { ([f32::NAN; 3], 0.0) };
+                    .map_or(Self::CLEARANCE * radius, |far| far.squared_distance.sqrt());
+                self.clear = (*p, clearance);
                 None
             }
         }
     }
 }
 
-/// Queries searched together per batch of [`overlaps_onto_many`].
-const BATCH_QUERIES: usize = 1 << 20;
-/// What one batch's buffers take at most (sort keys, weights, per-chunk results).
-pub const BATCH_QUERY_BYTES: u64 = BATCH_QUERIES as u64 * 40;
+/// Queries searched together per batch of [`overlaps_onto_many`] (at least one cloud).
+pub const BATCH_QUERIES: usize = 1 << 20;
+/// What a batch's buffers take per query at most (sort key, weight, per-chunk result).
+pub const QUERY_BYTES: u64 = 40;
 
 /// NSO of every cloud of `xs` onto one indexed cloud, bit for bit what [`directed_overlap`]
 /// gives for each, found faster: the points of many clouds are searched together in the
@@ -234,7 +369,7 @@ pub(crate) fn overlaps_onto_many(
             "{weighting:?} weighting needs clouds built with normals"
         )));
     }
-    let radius_sq = params.radius * params.radius;
+    let radii: Vec<Radii<'_>> = xs.iter().map(|x| Radii::of(params.radius, x)).collect::<Result<_>>()?;
     let mut out = Vec::with_capacity(xs.len());
     let mut first = 0;
     while first < xs.len() {
@@ -245,7 +380,7 @@ pub(crate) fn overlaps_onto_many(
             size += xs[last].len();
             last += 1;
         }
-        let batch = &xs[first..last];
+        let (batch, batch_radii) = (&xs[first..last], &radii[first..last]);
         let offsets: Vec<usize> = batch
             .iter()
             .scan(0, |o, x| {
@@ -270,13 +405,13 @@ pub(crate) fn overlaps_onto_many(
         let found: Vec<Vec<(u32, f64)>> = order
             .par_chunks(CHUNK)
             .map(|chunk| {
-                let mut run = SearchRun::new(radius_sq);
+                let mut run = SearchRun::new();
                 chunk
                     .iter()
                     .filter_map(|&(_, flat)| {
                         let (k, i) = point(flat);
                         let x = batch[k];
-                        let j = run.nearest(y_index, &x.points[i])?;
+                        let j = run.nearest(y_index, &x.points[i], batch_radii[k].at(i))?;
                         let w = match weighting {
                             NormalWeighting::None => 1.0,
                             kind => kind.weight(&x.normals[i], &y_normals[j as usize]),
@@ -333,7 +468,7 @@ pub(crate) fn overlap_onto(
     let partial = fold_neighbours(
         &x.points,
         y_index,
-        params.radius * params.radius,
+        Radii::of(params.radius, x)?,
         || (0.0f64, 0u32),
         |(w, h), i, j| {
             let weight = match params.weighting {
@@ -371,7 +506,8 @@ mod tests {
     /// The paper's definition computed the way the released generator did: a full distance
     /// matrix, nearest neighbour per row, weights from the normals.
     fn distance_matrix_nso(x: &SurfaceCloud, y: &SurfaceCloud, params: &NsoParams) -> f64 {
-        let r2 = params.radius * params.radius;
+        let r = params.radius.as_metric().unwrap();
+        let r2 = r * r;
         let mut sum = 0.0;
         for (i, p) in x.points.iter().enumerate() {
             let dists: Vec<f32> = y
@@ -416,7 +552,7 @@ mod tests {
                 [v[0] / norm, v[1] / norm, v[2] / norm]
             })
             .collect();
-        SurfaceCloud { points, normals, valid_pixels: n, pixels: Vec::new() }
+        SurfaceCloud { points, normals, valid_pixels: n, pixels: Vec::new(), depths: Vec::new() }
     }
 
     #[test]
@@ -425,12 +561,11 @@ mod tests {
         let x = random_cloud(&mut rng, 1500, 0.0);
         let y = random_cloud(&mut rng, 1200, 0.4);
         for weighting in [NormalWeighting::None, NormalWeighting::Cos01, NormalWeighting::Cos] {
-            let params = NsoParams { radius: 0.04, weighting };
+            let params = NsoParams { radius: Radius::Metric(0.04), weighting };
             let want = distance_matrix_nso(&x, &y, &params);
             let brute = directed_overlap(&x, &y, &BruteForce { points: &y.points }, &params).unwrap();
             let tree = directed_overlap(&x, &y, &KdTree::build(&y.points), &params).unwrap();
-            let grid =
-                directed_overlap(&x, &y, &VoxelGrid::build(&y.points, params.radius), &params).unwrap();
+            let grid = directed_overlap(&x, &y, &VoxelGrid::build(&y.points, 0.04), &params).unwrap();
             assert_eq!(tree, brute, "{weighting:?}");
             assert_eq!(grid.hits, brute.hits);
             assert!((grid.weighted - brute.weighted).abs() < 1e-9);
@@ -467,10 +602,16 @@ mod tests {
         y_points.extend(grid(100, 104, 0.03));
         let cloud = |points: Vec<Point3>| {
             let normals = vec![[0.0, 0.0, 1.0]; points.len()];
-            SurfaceCloud { valid_pixels: points.len(), points, normals, pixels: Vec::new() }
+            SurfaceCloud {
+                valid_pixels: points.len(),
+                points,
+                normals,
+                pixels: Vec::new(),
+                depths: Vec::new(),
+            }
         };
         let (x, y) = (cloud(grid(0, 150, 0.0)), cloud(y_points));
-        let params = NsoParams { radius: 0.05, weighting: NormalWeighting::Cos01 };
+        let params = NsoParams { radius: Radius::Metric(0.05), weighting: NormalWeighting::Cos01 };
         let index = Counting { inner: BruteForce { points: &y.points }, searches: Default::default() };
         let got = directed_overlap(&x, &y, &index, &params).unwrap();
         // Every point on its own, without the fold: the reference.
@@ -480,7 +621,7 @@ mod tests {
         assert!(want_hits > 1000 && want_hits < 4000, "{want_hits}");
         for other in [
             directed_overlap(&x, &y, &KdTree::build(&y.points), &params).unwrap(),
-            directed_overlap(&x, &y, &VoxelGrid::build(&y.points, params.radius), &params).unwrap(),
+            directed_overlap(&x, &y, &VoxelGrid::build(&y.points, 0.05), &params).unwrap(),
         ] {
             assert_eq!(other.hits, got.hits);
             assert!((other.weighted - got.weighted).abs() < 1e-9);
@@ -532,7 +673,7 @@ mod tests {
         }
         let refs: Vec<&SurfaceCloud> = clouds.iter().collect();
         for weighting in [NormalWeighting::None, NormalWeighting::Cos01, NormalWeighting::Cos] {
-            let params = NsoParams { radius: 0.05, weighting };
+            let params = NsoParams { radius: Radius::Metric(0.05), weighting };
             let together = overlaps_onto_many(&refs, &b.normals, b.len(), &index, &params).unwrap();
             for (x, got) in clouds.iter().zip(&together) {
                 let alone = directed_overlap(x, &b, &index, &params).unwrap();
@@ -542,6 +683,104 @@ mod tests {
             }
             assert!(together[0].nso() > 0.3 && together[0].nso() < 0.99, "{}", together[0].nso());
         }
+    }
+
+    #[test]
+    fn a_relative_radius_scales_with_each_points_depth_as_brute_force_says() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let mut x = random_cloud(&mut rng, 1500, 0.0);
+        let y = random_cloud(&mut rng, 1200, 0.4);
+        x.depths = (0..x.len()).map(|_| rng.random_range(0.5..4.0f32)).collect();
+        for weighting in [NormalWeighting::None, NormalWeighting::Cos01] {
+            let params = NsoParams { radius: Radius::Relative(0.015), weighting };
+            let brute = BruteForce { points: &y.points };
+            let (mut hits, mut weighted) = (0u32, 0.0f64);
+            for (i, p) in x.points.iter().enumerate() {
+                let r = 0.015 * x.depths[i];
+                if let Some(n) = brute.nearest_within(p, r * r) {
+                    hits += 1;
+                    weighted += match weighting {
+                        NormalWeighting::None => 1.0,
+                        kind => kind.weight(&x.normals[i], &y.normals[n.index as usize]),
+                    };
+                }
+            }
+            let tree = directed_overlap(&x, &y, &KdTree::build(&y.points), &params).unwrap();
+            assert_eq!(tree.hits, hits, "{weighting:?}");
+            assert!((tree.weighted - weighted).abs() < 1e-9);
+            let many = overlaps_onto_many(&[&x, &x], &y.normals, y.len(), &KdTree::build(&y.points), &params)
+                .unwrap();
+            assert_eq!(many, vec![tree, tree]);
+            let metric = directed_overlap(
+                &x,
+                &y,
+                &KdTree::build(&y.points),
+                &NsoParams { radius: Radius::Metric(0.015), weighting },
+            )
+            .unwrap();
+            assert!(
+                tree.hits > metric.hits + 50,
+                "deeper points reach farther: {} vs {}",
+                tree.hits,
+                metric.hits
+            );
+        }
+        // Without depths a relative radius is refused.
+        let bare = SurfaceCloud { depths: Vec::new(), ..x };
+        let params = NsoParams { radius: Radius::Relative(0.015), weighting: NormalWeighting::None };
+        assert!(directed_overlap(&bare, &y, &KdTree::build(&y.points), &params).is_err());
+    }
+
+    #[test]
+    fn a_relative_radius_equals_the_metric_one_on_a_wall_at_the_reference_depth() {
+        use crate::{Camera, CloudOptions, DepthMap, Intrinsics, PixelIndex, PointSampling, Pose};
+        let camera = |x: f64| Camera {
+            intrinsics: Intrinsics::new(60.0, 60.0, 40.0, 30.0).unwrap(),
+            width: 80,
+            height: 60,
+            world_from_camera: Pose::new(nalgebra::Matrix3::identity(), nalgebra::Vector3::new(x, 0.0, 0.0))
+                .unwrap(),
+        };
+        let wall = |cam: &Camera, dz: f32| {
+            let depth = DepthMap::new(80, 60, vec![Radius::REFERENCE_DEPTH + dz; 80 * 60]).unwrap();
+            SurfaceCloud::from_depth(
+                &depth,
+                cam,
+                &CloudOptions { sampling: PointSampling::All, normals: true },
+            )
+            .unwrap()
+        };
+        // The second wall 4 cm behind: within 5 cm, so hits depend on the radius near 5 cm.
+        let (a, b) = (wall(&camera(0.0), 0.0), wall(&camera(0.7), 0.04));
+        let index = PixelIndex::build(&b, &camera(0.7)).unwrap();
+        let at = |radius| {
+            directed_overlap(&a, &b, &index, &NsoParams { radius, weighting: NormalWeighting::Cos01 })
+                .unwrap()
+        };
+        let relative = at(Radius::Relative(Radius::RELATIVE_DEFAULT));
+        assert_eq!(relative, at(Radius::Metric(Radius::METRIC_DEFAULT)));
+        assert!(relative.nso() > 0.2 && relative.nso() < 0.9, "{}", relative.nso());
+        assert_eq!(at(Radius::Relative(0.015)).hits, 0, "3 cm at 2 m does not reach a wall 4 cm behind");
+    }
+
+    #[test]
+    fn radii_parse_print_and_record_both_forms() {
+        assert_eq!("0.05".parse::<Radius>().unwrap(), Radius::Metric(0.05));
+        assert_eq!("2.5%".parse::<Radius>().unwrap(), Radius::Relative(0.025));
+        assert_eq!(Radius::Relative(0.025).to_string(), "2.5%");
+        assert!("-1".parse::<Radius>().unwrap_err().contains("positive"));
+        assert!("150%".parse::<Radius>().unwrap_err().contains("below 100%"));
+        assert!("five".parse::<Radius>().is_err());
+        for r in [Radius::Metric(0.05), Radius::Relative(0.025)] {
+            let json = serde_json::to_string(&r).unwrap();
+            assert_eq!(serde_json::from_str::<Radius>(&json).unwrap(), r, "{json}");
+        }
+        assert_eq!(serde_json::to_string(&Radius::Relative(0.025)).unwrap(), r#"{"relative":0.025}"#);
+        assert_eq!(
+            serde_json::from_str::<Radius>("0.1").unwrap(),
+            Radius::Metric(0.1),
+            "bare numbers are metric"
+        );
     }
 
     #[test]

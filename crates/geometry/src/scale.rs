@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 use crate::camera::Camera;
 use crate::cloud::SurfaceCloud;
 use crate::neighbours::NeighbourIndex;
-use crate::nso::fold_neighbours;
+use crate::nso::{fold_neighbours, Radii, Radius};
 
 /// The relative scale of x to y over their shared surface.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,13 +43,14 @@ pub fn surface_scale(
     x_camera: &Camera,
     y_index: &impl NeighbourIndex,
     y_camera: &Camera,
-    radius: f32,
+    radius: Radius,
 ) -> Option<SurfaceScale> {
-    assert!(radius.is_finite() && radius > 0.0, "surface scale radius must be positive, got {radius}");
+    assert!(radius.validate().is_ok(), "surface scale radius must be positive, got {radius}");
+    let radii = Radii::of(radius, x_points).expect("a relative radius needs the points' depths");
     let x_from_world = x_camera.world_from_camera.inverse();
     let y_from_world = y_camera.world_from_camera.inverse();
     let (focal_x, focal_y) = (x_camera.intrinsics.focal_length(), y_camera.intrinsics.focal_length());
-    let chunks = fold_neighbours(&x_points.points, y_index, radius * radius, Vec::new, |mut m, i, _| {
+    let chunks = fold_neighbours(&x_points.points, y_index, radii, Vec::new, |mut m, i, _| {
         let p = x_points.points[i];
         let world = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
         let (in_x, in_y) = (x_from_world.transform(&world), y_from_world.transform(&world));
@@ -89,7 +90,13 @@ mod tests {
     }
 
     fn cloud(points: Vec<[f32; 3]>) -> SurfaceCloud {
-        SurfaceCloud { valid_pixels: points.len(), points, normals: Vec::new(), pixels: Vec::new() }
+        SurfaceCloud {
+            valid_pixels: points.len(),
+            points,
+            normals: Vec::new(),
+            pixels: Vec::new(),
+            depths: Vec::new(),
+        }
     }
 
     #[test]
@@ -98,19 +105,21 @@ mod tests {
         // same focal length sees them at 2, 3, 5, 9: magnifications 1/2, 2/3, 4/5, 8/9.
         let x = cloud(vec![[0.0, 0.0, 1.0], [0.0, 0.0, 2.0], [0.0, 0.0, 4.0], [0.0, 0.0, 8.0]]);
         let (cx, cy) = (camera(100.0, 0.0), camera(100.0, -1.0));
-        let all = surface_scale(&x, &cx, &BruteForce { points: &x.points }, &cy, 0.01).unwrap();
+        let all =
+            surface_scale(&x, &cx, &BruteForce { points: &x.points }, &cy, Radius::Metric(0.01)).unwrap();
         assert_eq!(all.shared_points, 4);
         assert!((all.scale - 0.5 * (2.0 / 3.0 + 0.8)).abs() < 1e-9, "{all:?}");
         // y's cloud holds only the first three: the median of 1/2, 2/3, 4/5.
         let y = &x.points[..3];
-        let three = surface_scale(&x, &cx, &BruteForce { points: y }, &cy, 0.01).unwrap();
+        let three = surface_scale(&x, &cx, &BruteForce { points: y }, &cy, Radius::Metric(0.01)).unwrap();
         assert_eq!(three.shared_points, 3);
         assert!((three.scale - 2.0 / 3.0).abs() < 1e-9, "{three:?}");
         // A point y's cloud holds but y does not see (behind it) is not shared.
         let behind = camera(100.0, 3.0);
-        let seen = surface_scale(&x, &cx, &BruteForce { points: &x.points }, &behind, 0.01).unwrap();
+        let seen =
+            surface_scale(&x, &cx, &BruteForce { points: &x.points }, &behind, Radius::Metric(0.01)).unwrap();
         assert_eq!(seen.shared_points, 2);
         assert!((seen.scale - 0.5 * (4.0 + 8.0 / 5.0)).abs() < 1e-9, "{seen:?}");
-        assert_eq!(surface_scale(&x, &cx, &BruteForce { points: &[] }, &cy, 0.01), None);
+        assert_eq!(surface_scale(&x, &cx, &BruteForce { points: &[] }, &cy, Radius::Metric(0.01)), None);
     }
 }

@@ -32,7 +32,7 @@ const RADIUS: f32 = 0.015;
 
 fn overlap(a: &(Camera, DepthMap), b: &(Camera, DepthMap), weighting: NormalWeighting) -> PairOverlap {
     let (x, y) = (cloud(a), cloud(b));
-    let params = NsoParams { radius: RADIUS, weighting };
+    let params = NsoParams { radius: geometry::Radius::Metric(RADIUS), weighting };
     pair_overlap(&x, &KdTree::build(&x.points), &y, &KdTree::build(&y.points), &params).unwrap()
 }
 
@@ -40,8 +40,8 @@ fn overlap(a: &(Camera, DepthMap), b: &(Camera, DepthMap), weighting: NormalWeig
 fn scales(a: &(Camera, DepthMap), b: &(Camera, DepthMap)) -> (Option<SurfaceScale>, Option<SurfaceScale>) {
     let (x, y) = (cloud(a), cloud(b));
     (
-        surface_scale(&x, &a.0, &KdTree::build(&y.points), &b.0, RADIUS),
-        surface_scale(&y, &b.0, &KdTree::build(&x.points), &a.0, RADIUS),
+        surface_scale(&x, &a.0, &KdTree::build(&y.points), &b.0, geometry::Radius::Metric(RADIUS)),
+        surface_scale(&y, &b.0, &KdTree::build(&x.points), &a.0, geometry::Radius::Metric(RADIUS)),
     )
 }
 

@@ -59,6 +59,18 @@ pub struct Scene {
     pub name: String,
     pub root: PathBuf,
     pub frames: Vec<Frame>,
+    /// Whether depths and poses are in metres.
+    pub units: Units,
+}
+
+/// The units of a scene's depths and pose translations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Units {
+    /// Metres: RGB-D sensors (7-Scenes, TUM, SUN3D-style folders, the synthetic scenes).
+    Metric,
+    /// Whatever scale a structure-from-motion reconstruction chose (COLMAP, MegaDepth).
+    Arbitrary,
 }
 
 impl Scene {

@@ -14,5 +14,5 @@ pub mod synth;
 
 pub use depth_io::{read_colmap_bin, read_megadepth_h5, read_png16, write_png16};
 pub use error::{Result, ScenesError};
-pub use frame::{DepthSource, Frame, Scene};
+pub use frame::{DepthSource, Frame, Scene, Units};
 pub use split::Split;

@@ -60,7 +60,8 @@ fn every_pixel_against_every_pixel_equals_brute_force() {
         let options = CloudOptions { sampling: PointSampling::All, normals: true };
         SurfaceCloud::from_depth(&f.load_depth().unwrap(), &f.camera, &options).unwrap()
     };
-    let r2 = config.nso.radius * config.nso.radius;
+    let r = config.nso.radius.as_metric().unwrap();
+    let r2 = r * r;
     let mut partial = 0;
     for (i, j) in [(0, 1), (2, 0), (1, 3), (10, 3), (0, 9), (5, 7)] {
         let (x, y) = (cloud(&scene.frames[i]), cloud(&scene.frames[j]));
@@ -82,6 +83,48 @@ fn every_pixel_against_every_pixel_equals_brute_force() {
         partial += usize::from(want > 0.05 && want < 0.95);
     }
     assert!(partial >= 4, "the pairs should include partial overlaps");
+}
+
+/// The scene ten times larger: depths and pose translations × 10.
+fn scaled(frames: &[Frame], factor: f32) -> Vec<Frame> {
+    frames
+        .iter()
+        .map(|f| {
+            let mut big = f.clone();
+            let scenes::DepthSource::Png16 { metres_per_unit, .. } = &mut big.depth else {
+                panic!("synthetic depth is PNG")
+            };
+            *metres_per_unit *= factor;
+            big.camera.world_from_camera.translation *= factor as f64;
+            big
+        })
+        .collect()
+}
+
+#[test]
+fn a_relative_radius_gives_the_same_overlaps_at_any_scale_and_a_metric_one_does_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir.path().join("scene"), 14);
+    let big = scaled(&scene.frames, 10.0);
+    let overlaps = |frames: &[Frame], radius: geometry::Radius, log: &str| {
+        let config = OverlapConfig {
+            nso: geometry::NsoParams { radius, ..Default::default() },
+            ..OverlapConfig::default()
+        };
+        let (truth, _) = run(frames, &config, generous(), &dir.path().join(log));
+        truth.records().unwrap().iter().flat_map(|r| [r.nso_ab, r.nso_ba]).collect::<Vec<f64>>()
+    };
+    let relative = geometry::Radius::Relative(0.025);
+    let (small, large) = (overlaps(&scene.frames, relative, "a"), overlaps(&big, relative, "b"));
+    // The same pixels are sampled and every distance scales by 10; only points at the radius
+    // itself may flip with single-precision rounding (1 of 4,800 points: 2e-4).
+    let worst = small.iter().zip(&large).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(worst < 5e-4, "relative radius: NSO moved by {worst} when the scene was scaled");
+    assert!(small.iter().filter(|v| **v > 0.1).count() > 20, "the scene should have overlaps");
+    let metric = geometry::Radius::Metric(0.05);
+    let (small, large) = (overlaps(&scene.frames, metric, "c"), overlaps(&big, metric, "d"));
+    let mean = small.iter().zip(&large).map(|(a, b)| a - b).sum::<f64>() / small.len() as f64;
+    assert!(mean > 0.05, "a metric radius must see the scaled scene differently: mean change {mean}");
 }
 
 #[test]

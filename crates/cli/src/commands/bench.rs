@@ -283,6 +283,8 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
     let pair_idx: Vec<(usize, usize)> =
         (0..args.pairs).map(|k| ((k * step) % n, (k * step + 7) % n)).filter(|(a, b)| a != b).collect();
     let params = NsoParams::default();
+    // The bench measures the metric default (the voxel grid's cell and SciPy's radius).
+    let radius = geometry::Radius::METRIC_DEFAULT;
     let load = |i: usize| -> Result<_> {
         let f = &scene.frames[i];
         Ok((f.load_depth()?, f.camera))
@@ -307,7 +309,7 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         scene.frames[0].camera.width,
         scene.frames[0].camera.height,
         threads,
-        params.radius
+        radius
     );
 
     // 1. Sampled clouds, indexes built once per frame (as the overlap job does).
@@ -318,7 +320,7 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
             pair_overlap(a, ta, b, tb, &params)
         });
     let (grid_build_ms, grids) = time_per(&sampled, |(a, b)| {
-        (VoxelGrid::build(&a.points, params.radius), VoxelGrid::build(&b.points, params.radius))
+        (VoxelGrid::build(&a.points, radius), VoxelGrid::build(&b.points, radius))
     });
     let (grid_ms, grid_res) =
         time_per(&sampled.iter().zip(&grids).collect::<Vec<_>>(), |((a, b), (ga, gb))| {
@@ -364,10 +366,8 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         pair_overlap(a, &ia, b, &ib, &params)
     });
     let (full_grid_ms, full_grid_res) = time_per(&full, |(a, b)| {
-        let (ga, gb) = rayon::join(
-            || VoxelGrid::build(&a.points, params.radius),
-            || VoxelGrid::build(&b.points, params.radius),
-        );
+        let (ga, gb) =
+            rayon::join(|| VoxelGrid::build(&a.points, radius), || VoxelGrid::build(&b.points, radius));
         pair_overlap(a, &ga, b, &gb, &params)
     });
     // Builds and queries on their own, and the `--target-points all` case: sampled points
@@ -398,7 +398,7 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
             directed_overlap(sb, fa, ia, &params)?,
         ))
     });
-    let scipy = scipy_baseline(&full, params.radius, rayon::current_num_threads(), args.python.as_deref());
+    let scipy = scipy_baseline(&full, radius, rayon::current_num_threads(), args.python.as_deref());
     let mean_points =
         full.iter().map(|(a, b)| (a.len() + b.len()) as f64 / 2.0).sum::<f64>() / full.len() as f64;
 

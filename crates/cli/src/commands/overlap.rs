@@ -4,13 +4,13 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use geometry::{NormalWeighting, NsoParams, PointSampling};
+use geometry::{NormalWeighting, NsoParams, PointSampling, Radius};
 use scenes::ground_truth::{
     human_bytes, peak_rss, GroundTruth, JobOptions, JobStats, MemoryBudget, OverlapConfig, OverlapJob,
     PairSelection, ResultLog, Shard, ShardFiles, RESUME_LOG,
 };
 use scenes::pairs::{write_pair_csv, write_pair_list};
-use scenes::{Frame, Split};
+use scenes::{Frame, Split, Units};
 use serde::{Deserialize, Serialize};
 
 use crate::data::{open_scene, SceneFormat};
@@ -77,10 +77,18 @@ pub struct Args {
     /// 0.02–0.03 low on redkitchen at 5,000 points and 0.06–0.15 low on a deeper room.
     #[arg(long, default_value = "all")]
     pub target_points: Count,
-    /// Neighbour radius in the scene's units (0.05 m suits Kinect depth; the paper's 0.1 was
-    /// in MegaDepth's SfM units).
-    #[arg(long, default_value_t = 0.05, allow_negative_numbers = true)]
-    pub radius: f32,
+    /// Neighbour radius: a length in the scene's units (`0.05`: 5 cm on metric RGB-D data,
+    /// about Kinect depth noise at 2 m), or a share of each measured point's depth (`2.5%`:
+    /// the same in any units, 5 cm at 2 m, growing with depth as sensor noise does)
+    /// [default: 0.05 for metric scenes (folders, 7-Scenes, TUM, synth); 2.5% for COLMAP and
+    /// MegaDepth, whose units are whatever the reconstruction chose].
+    #[arg(long, allow_negative_numbers = true, value_parser = parse_radius)]
+    pub radius: Option<Radius>,
+    /// Metres per scene unit, for SfM scenes whose scale you know (e.g. from a measured
+    /// distance): the default radius becomes 0.05 m, and a metric --radius and --frustum-far
+    /// are read in metres.
+    #[arg(long, value_name = "FACTOR", allow_negative_numbers = true)]
+    pub metric_scale: Option<f64>,
     /// Normal weighting of overlapping points: none, cos01 = 0.5·(cos+1) (the released
     /// data), cos = max(0, cos) (the paper's text).
     #[arg(long, value_enum, default_value_t = Weighting::Cos01)]
@@ -106,6 +114,10 @@ pub struct Args {
     /// for checking the pruning).
     #[arg(long, hide_short_help = true)]
     pub no_prune: bool,
+}
+
+fn parse_radius(s: &str) -> Result<Radius, String> {
+    s.parse()
 }
 
 fn parse_memory(s: &str) -> Result<MemoryBudget, String> {
@@ -164,6 +176,11 @@ impl From<Weighting> for NormalWeighting {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunMeta {
     pub scene: PathBuf,
+    /// The scene's units, which chose the default radius.
+    pub units: Units,
+    /// Metres per scene unit, when the user gave it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub metric_scale: Option<f64>,
     pub split: Option<Split>,
     /// The second group of `--against` runs.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -218,17 +235,48 @@ pub struct Summary {
 }
 
 impl Args {
-    pub fn config(&self) -> OverlapConfig {
-        OverlapConfig {
-            nso: NsoParams { radius: self.radius, weighting: self.weighting.into() },
+    /// The job's settings for a scene in `units`, and why the radius is what it is.
+    pub fn config(&self, units: Units) -> Result<(OverlapConfig, String)> {
+        let scale = match self.metric_scale {
+            Some(f) if !(f.is_finite() && f > 0.0) => bail!("--metric-scale must be positive, got {f}"),
+            Some(f) => Some(f),
+            None => None,
+        };
+        // Lengths the user gives in metres, in scene units.
+        let scene_length = |metres: f64| scale.map_or(metres, |f| metres / f);
+        let (radius, why) = match (self.radius, units, scale) {
+            (Some(Radius::Metric(r)), _, Some(f)) => {
+                (Radius::Metric(scene_length(r as f64) as f32), format!("{r} m at {f} m per unit"))
+            }
+            (Some(r), _, _) => (r, "as given".to_owned()),
+            (None, _, Some(f)) => (
+                Radius::Metric(scene_length(Radius::METRIC_DEFAULT as f64) as f32),
+                format!("{} m at --metric-scale {f} m per unit", Radius::METRIC_DEFAULT),
+            ),
+            (None, Units::Metric, None) => {
+                (Radius::Metric(Radius::METRIC_DEFAULT), "the default for metric scenes".to_owned())
+            }
+            (None, Units::Arbitrary, None) => (
+                Radius::Relative(Radius::RELATIVE_DEFAULT),
+                format!(
+                    "the default for reconstructions without known units, {} m at {} m depth; \
+                     --metric-scale to use metres",
+                    Radius::METRIC_DEFAULT,
+                    Radius::REFERENCE_DEPTH
+                ),
+            ),
+        };
+        let config = OverlapConfig {
+            nso: NsoParams { radius, weighting: self.weighting.into() },
             sampling: if self.all_points { Count::All } else { Count::N(self.points) }.sampling(self.seed),
             target_sampling: self.target_points.sampling(self.seed),
-            frustum_far: self.frustum_far,
+            frustum_far: scene_length(self.frustum_far),
             selection: match self.pairs {
                 Count::All => PairSelection::All,
                 Count::N(per_image) => PairSelection::Sampled { per_image, seed: self.seed },
             },
-        }
+        };
+        Ok((config, format!("radius {radius} ({why})")))
     }
 }
 
@@ -238,8 +286,6 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
         Some(p) => p.clone(),
         None => crate::data::redkitchen()?,
     };
-    let mut config = args.config();
-    config.nso.validate().context("--radius")?;
     if !(args.frustum_far.is_finite() && args.frustum_far > 0.0) {
         bail!("--frustum-far must be a positive depth, got {}", args.frustum_far);
     }
@@ -247,6 +293,8 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
         bail!("--points must be positive");
     }
     let scene = open_scene(&scene_path, args.format)?;
+    let (mut config, radius_note) = args.config(scene.units)?;
+    config.nso.validate().context("--radius")?;
     let mut frames: Vec<&Frame> = match args.split {
         Some(split) => scenes::split::select_in(&scene.frames, split, args.split_block)
             .into_iter()
@@ -284,7 +332,15 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
     for name in &empty_frames {
         eprintln!("warning: frame {name} has no valid depth pixel; its overlaps are 0");
     }
-    let meta = RunMeta { scene: scene_path.clone(), split: args.split, against: args.against, empty_frames };
+    let meta = RunMeta {
+        scene: scene_path.clone(),
+        units: scene.units,
+        metric_scale: args.metric_scale,
+        split: args.split,
+        against: args.against,
+        empty_frames,
+    };
+    println!("{}: {} frames, {radius_note}", scene_path.display(), job.names().len());
 
     let shard = args.shard.unwrap_or(Shard::WHOLE);
     if args.shard.is_some() && args.out.join(scenes::ground_truth::SHARD_FILE).exists() {
@@ -474,4 +530,43 @@ fn print_run(r: &RunReport, out: &Path) {
         human_bytes(r.memory_budget_bytes),
         out.display()
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: Args,
+    }
+
+    fn config(extra: &[&str], units: Units) -> (OverlapConfig, String) {
+        let argv = ["overlap", "--out", "o"].iter().chain(extra).copied();
+        Cli::try_parse_from(argv).unwrap().args.config(units).unwrap()
+    }
+
+    #[test]
+    fn the_default_radius_follows_the_scenes_units_and_metric_scale_converts_metres() {
+        let (metric, why) = config(&[], Units::Metric);
+        assert_eq!(metric.nso.radius, Radius::Metric(0.05));
+        assert!(why.contains("metric scenes"), "{why}");
+        let (sfm, why) = config(&[], Units::Arbitrary);
+        assert_eq!(sfm.nso.radius, Radius::Relative(0.025));
+        assert!(why.contains("2.5%") && why.contains("--metric-scale"), "{why}");
+        // 0.2 m per unit: 5 cm is 0.25 units, the 4 m frustum 20 units.
+        let (scaled, why) = config(&["--metric-scale", "0.2"], Units::Arbitrary);
+        assert_eq!(scaled.nso.radius, Radius::Metric(0.25));
+        assert_eq!(scaled.frustum_far, 20.0);
+        assert!(why.contains("0.2 m per unit"), "{why}");
+        let (given, _) = config(&["--radius", "0.1", "--metric-scale", "0.5"], Units::Arbitrary);
+        assert_eq!(given.nso.radius, Radius::Metric(0.2));
+        let (relative, _) = config(&["--radius", "4%", "--metric-scale", "0.5"], Units::Metric);
+        assert_eq!(relative.nso.radius, Radius::Relative(0.04), "a share of depth has no units");
+        let bad = Cli::try_parse_from(["overlap", "--out", "o", "--metric-scale", "-2"]).unwrap();
+        assert!(bad.args.config(Units::Metric).unwrap_err().to_string().contains("--metric-scale"));
+    }
 }

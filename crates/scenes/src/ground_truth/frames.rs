@@ -29,6 +29,8 @@ pub struct FrameSurvey {
     pub frustum: Frustum,
     /// Where the source points lie.
     pub source_footprint: Footprint,
+    /// The largest search radius of the source points.
+    pub max_radius: f32,
     /// Where the searched points lie, dilated ([`Footprint::may_reach`]).
     pub target_footprint: Footprint,
     /// FNV-1a of the frame's name, depth values, intrinsics, size and pose: what decides its
@@ -102,12 +104,18 @@ pub fn build_target(frame: &Frame, config: &OverlapConfig) -> Result<IndexedSurf
 }
 
 /// Loads `frame` once and surveys it; keeps the source points when `keep_source`.
-pub fn survey(frame: &Frame, config: &OverlapConfig, keep_source: bool, coarse: bool) -> Result<FrameSurvey> {
+/// `cell` is the side of the pruning grid ([`OverlapConfig::footprint_cell`]).
+pub fn survey(
+    frame: &Frame,
+    config: &OverlapConfig,
+    cell: f32,
+    keep_source: bool,
+    coarse: bool,
+) -> Result<FrameSurvey> {
     let depth = frame.load_depth()?;
     let path = frame.depth.path();
     let frustum =
         Frustum::new(frame.camera, 0.0, config.frustum_far).map_err(|e| ScenesError::geometry(path, e))?;
-    let cell = config.footprint_cell();
     // Every valid pixel bounds the searched points, whatever the target sample.
     let all = cloud(frame, &depth, PointSampling::All, false, 0)?;
     let target_footprint = Footprint::of(&all.points, cell).dilated();
@@ -122,12 +130,14 @@ pub fn survey(frame: &Frame, config: &OverlapConfig, keep_source: bool, coarse: 
         normals: source.normals.iter().step_by(COARSE_STRIDE).copied().collect(),
         valid_pixels: source.valid_pixels,
         pixels: source.pixels.iter().step_by(COARSE_STRIDE).copied().collect(),
+        depths: source.depths.iter().step_by(COARSE_STRIDE).copied().collect(),
     });
     Ok(FrameSurvey {
         source_points: source.len() as u32,
         valid_pixels: source.valid_pixels as u32,
         image_pixels: frame.camera.width * frame.camera.height,
         source_footprint: Footprint::of(&source.points, cell),
+        max_radius: config.nso.radius.max_over(&source),
         source: keep_source.then_some(source),
         coarse,
         frustum,

@@ -66,13 +66,16 @@ impl Directed {
     }
 }
 
+/// Directed overlaps by (source, target) frame index.
+pub type DirectedResults = HashMap<(u32, u32), Directed>;
+
 /// What a job (or a merge of its shards) computed: every directed overlap of its pairs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GroundTruth {
     pub names: Vec<String>,
     /// Unordered pairs (i < j), in output order.
     pub pairs: Vec<(u32, u32)>,
-    pub results: HashMap<(u32, u32), Directed>,
+    pub results: DirectedResults,
 }
 
 impl GroundTruth {
@@ -178,6 +181,21 @@ pub(crate) fn pairs_hash(pairs: &[(u32, u32)]) -> String {
     format!("{h:016x}")
 }
 
+/// The median valid depth of the first frame with one: the scene's scale, for a relative
+/// radius's pruning grid (any value keeps pruning exact; a typical one makes it effective).
+fn typical_depth(frames: &[&Frame]) -> Result<f32> {
+    for frame in frames {
+        let depth = frame.load_depth()?;
+        let mut valid: Vec<f32> =
+            depth.values().iter().copied().filter(|d| d.is_finite() && *d > 0.0).collect();
+        if !valid.is_empty() {
+            let mid = valid.len() / 2;
+            return Ok(*valid.select_nth_unstable_by(mid, f32::total_cmp).1);
+        }
+    }
+    Ok(geometry::Radius::REFERENCE_DEPTH)
+}
+
 /// Upper edges of the coarse-overlap strata used by [`PairSelection::Sampled`].
 const STRATA: [f64; 6] = [0.02, 0.2, 0.4, 0.6, 0.8, f64::INFINITY];
 
@@ -213,10 +231,11 @@ impl<'a> OverlapJob<'a> {
         let room = options.memory.0.saturating_sub(current_rss().unwrap_or(0));
         let keep_sources = n * frames::source_bytes(per_source) <= room / 4;
         let coarse = matches!(config.selection, PairSelection::Sampled { .. });
+        let cell = config.footprint_cell(typical_depth(&frames)?);
         let surveys: Vec<FrameSurvey> = frames
             .par_iter()
             .map(|f| {
-                let s = frames::survey(f, &config, keep_sources, coarse);
+                let s = frames::survey(f, &config, cell, keep_sources, coarse);
                 tick();
                 s
             })
@@ -283,7 +302,7 @@ impl<'a> OverlapJob<'a> {
     /// Whether the footprints leave x→y possible.
     fn may_reach(&self, x: u32, y: u32) -> bool {
         let (sx, sy) = (&self.surveys[x as usize], &self.surveys[y as usize]);
-        sx.source_footprint.may_reach(&sy.target_footprint, self.config.nso.radius)
+        sx.source_footprint.may_reach(&sy.target_footprint, sx.max_radius)
     }
 
     /// The directed pairs into each target: `columns[y]` lists the x of every x→y.
@@ -328,12 +347,14 @@ impl<'a> OverlapJob<'a> {
 
     /// How many targets fit in memory at once, and how many source frames per row block
     /// (`None`: all sources are resident).
-    fn plan_memory(&self, directed: u64) -> Result<(usize, Option<usize>)> {
+    /// `column_queries`: the most source points searched in one target.
+    fn plan_memory(&self, directed: u64, column_queries: u64) -> Result<(usize, Option<usize>)> {
         let budget = self.options.memory.0;
         let used = current_rss().unwrap_or(0) + directed * 64;
         let largest = self.surveys.iter().map(|s| s.image_pixels as u64).max().unwrap_or(0);
         // A searched surface while it is built, and the buffers of one batch of its queries.
-        let target = frames::target_peak_bytes(largest) + geometry::BATCH_QUERY_BYTES;
+        let batch = column_queries.min(geometry::BATCH_QUERIES as u64) * geometry::QUERY_BYTES;
+        let target = frames::target_peak_bytes(largest) + batch;
         let resident = self.surveys.iter().all(|s| s.source.is_some());
         let room = budget.saturating_sub(used);
         let (for_targets, block) = if resident {
@@ -366,9 +387,9 @@ impl<'a> OverlapJob<'a> {
         &self,
         shard: Shard,
         log: &mut ResultLog,
-        mut done: HashMap<(u32, u32), Directed>,
+        mut done: DirectedResults,
         tick: &(dyn Fn(u64) + Sync),
-    ) -> Result<(HashMap<(u32, u32), Directed>, JobStats)> {
+    ) -> Result<(DirectedResults, JobStats)> {
         let columns = self.columns();
         let shard_of = self.shard_of_columns(&columns, shard.count);
         let mut stats = JobStats::default();
@@ -402,11 +423,16 @@ impl<'a> OverlapJob<'a> {
         for column in pruned {
             done.extend(column.results.into_iter().map(|(x, d)| ((x, column.target), d)));
         }
-        let (wave, block) = self.plan_memory(stats.directed_pairs)?;
+        let column_queries = todo
+            .iter()
+            .map(|(_, xs)| xs.iter().map(|&x| self.surveys[x as usize].source_points as u64).sum::<u64>())
+            .max()
+            .unwrap_or(0);
+        let (wave, block) = self.plan_memory(stats.directed_pairs, column_queries)?;
         stats.concurrent_targets = wave;
         let n = self.frames.len();
         let blocks: Vec<std::ops::Range<usize>> = match block {
-            None => vec![0..n],
+            None => std::iter::once(0..n).collect(),
             Some(b) => (0..n).step_by(b).map(|s| s..(s + b).min(n)).collect(),
         };
         stats.row_blocks = blocks.len();
@@ -545,7 +571,9 @@ impl<'a> OverlapJob<'a> {
         let all: Vec<(u32, Vec<u32>)> =
             (0..n as u32).map(|y| (y, (0..n as u32).filter(|&x| x != y).collect())).collect();
         let mut coarse = vec![0f64; n * n];
-        let (wave, _) = self.plan_memory((n * n) as u64 / 8)?;
+        let coarse_points: u64 =
+            self.surveys.iter().filter_map(|s| s.coarse.as_ref()).map(|c| c.len() as u64).sum();
+        let (wave, _) = self.plan_memory((n * n) as u64 / 8, coarse_points)?;
         self.walk(
             &all,
             wave,

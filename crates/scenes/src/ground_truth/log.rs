@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::job::{fixed_pairs, pairs_hash, Directed, GroundTruth, JobKey, JobStats};
+use super::job::{fixed_pairs, pairs_hash, Directed, DirectedResults, GroundTruth, JobKey, JobStats};
 use super::plan::Shard;
 use crate::error::{Result, ScenesError};
 
@@ -94,7 +94,7 @@ fn read_lines(
     path: &Path,
     lines: impl Iterator<Item = std::io::Result<String>>,
     strict: bool,
-) -> Result<HashMap<(u32, u32), Directed>> {
+) -> Result<DirectedResults> {
     let mut done = HashMap::new();
     for (n, line) in lines.enumerate() {
         let line = line.map_err(|e| ScenesError::io(path, e))?;
@@ -113,7 +113,7 @@ fn read_lines(
 impl ResultLog {
     /// Opens (or creates) the log of `key`'s `shard`; returns it with the results already
     /// finished. A log of another job is refused, never reused, with the reason.
-    pub fn open(path: &Path, key: &JobKey, shard: Shard) -> Result<(Self, HashMap<(u32, u32), Directed>)> {
+    pub fn open(path: &Path, key: &JobKey, shard: Shard) -> Result<(Self, DirectedResults)> {
         let header = serde_json::to_string(&Header { key: key.clone(), shard })
             .map_err(|e| ScenesError::invalid(path, e.to_string()))?;
         let mut done = HashMap::new();

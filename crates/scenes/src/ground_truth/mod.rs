@@ -29,7 +29,7 @@ use geometry::{
 use serde::{Deserialize, Serialize};
 
 pub use frames::{build_target, survey, FrameSurvey};
-pub use job::{Directed, GroundTruth, JobKey, JobOptions, JobStats, OverlapJob};
+pub use job::{Directed, DirectedResults, GroundTruth, JobKey, JobOptions, JobStats, OverlapJob};
 pub use log::{read_shards, ColumnOf, MergedShards, ResultLog, ShardFiles, SHARD_FILE, SHARD_PAIRS_FILE};
 pub use plan::{current_rss, human_bytes, machine_memory, peak_rss, MemoryBudget, Shard};
 
@@ -71,10 +71,11 @@ impl Default for OverlapConfig {
 }
 
 impl OverlapConfig {
-    /// Side of the pruning grid: a few radii, so that a frame's footprint holds a few hundred
-    /// cells and a pair's test takes microseconds.
-    pub fn footprint_cell(&self) -> f32 {
-        4.0 * self.nso.radius
+    /// Side of the pruning grid: a few radii (at `typical_depth` for a relative radius), so
+    /// that a frame's footprint holds a few hundred cells and a pair's test takes
+    /// microseconds.
+    pub fn footprint_cell(&self, typical_depth: f32) -> f32 {
+        4.0 * self.nso.radius.at_depth(typical_depth)
     }
 }
 
@@ -121,7 +122,7 @@ impl FrameSurface {
     /// median magnification from this frame's image to y's over this frame's source points
     /// that have a neighbour among y's target points within `radius` (usually the NSO
     /// radius) and lie inside y's image; > 1 when the shared surface appears larger in y.
-    pub fn surface_scale(&self, y: &FrameSurface, radius: f32) -> Option<SurfaceScale> {
+    pub fn surface_scale(&self, y: &FrameSurface, radius: geometry::Radius) -> Option<SurfaceScale> {
         surface_scale(&self.source, &self.frustum.camera, y.target.index(), &y.frustum.camera, radius)
     }
 }

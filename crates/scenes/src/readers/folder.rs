@@ -10,7 +10,7 @@ use nalgebra::Matrix4;
 use super::text::{read_numbers, read_text, Line};
 use super::{folder_name, image_size, par_try_map};
 use crate::error::{Result, ScenesError};
-use crate::frame::{DepthSource, Frame, Scene};
+use crate::frame::{DepthSource, Frame, Scene, Units};
 
 /// 7-Scenes' depth-camera intrinsics fx = fy = 585, cx = 320, cy = 240 (pixel centres at
 /// integers), in this crate's convention: cx = 320.5, cy = 240.5.
@@ -72,7 +72,7 @@ pub fn read_frame_folder(dir: &Path, default_k: Option<Intrinsics>) -> Result<Sc
             ),
         ));
     }
-    Ok(Scene { name: folder_name(dir), root: frames_dir, frames })
+    Ok(Scene { name: folder_name(dir), root: frames_dir, frames, units: Units::Metric })
 }
 
 /// `(frame-NNNNNN, path)` of every colour image in `dir`, sorted by frame number.
@@ -147,7 +147,12 @@ pub fn read_seven_scenes(scene_dir: &Path, intrinsics: Option<Intrinsics>) -> Re
             let scene = read_frame_folder(&seq_dir, Some(k))?;
             frames.extend(scene.frames.into_iter().map(|f| Frame { name: format!("{seq}/{}", f.name), ..f }));
         }
-        Ok(Scene { name: format!("{scene_name}/{split_name}"), root: scene_dir.to_path_buf(), frames })
+        Ok(Scene {
+            name: format!("{scene_name}/{split_name}"),
+            root: scene_dir.to_path_buf(),
+            frames,
+            units: Units::Metric,
+        })
     };
     Ok(SevenScenes { train: split("TrainSplit.txt", "train")?, test: split("TestSplit.txt", "test")? })
 }

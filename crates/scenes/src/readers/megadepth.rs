@@ -6,7 +6,7 @@ use super::colmap::{find_model_dir, read_colmap_model};
 use super::folder_name;
 use crate::depth_io::megadepth_h5_size;
 use crate::error::{Result, ScenesError};
-use crate::frame::{DepthSource, Scene};
+use crate::frame::{DepthSource, Scene, Units};
 
 /// Reads one MegaDepth `dense*` folder: the (undistorted, pinhole) COLMAP model in `sparse/`
 /// (text or binary; `sparse/0/` or the folder itself also work), images `imgs/<name>` and
@@ -28,7 +28,7 @@ pub fn read_megadepth(dense_dir: &Path) -> Result<Scene> {
         Some(scene) => format!("{}/{}", folder_name(scene), folder_name(&resolved)),
         None => folder_name(&resolved),
     };
-    Ok(Scene { name, root: dense_dir.to_path_buf(), frames })
+    Ok(Scene { name, root: dense_dir.to_path_buf(), frames, units: Units::Arbitrary })
 }
 
 /// Reads every `dense*` folder of a MegaDepth scene folder (e.g. `0015/dense0`, `0015/dense1`),

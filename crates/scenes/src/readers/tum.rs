@@ -8,7 +8,7 @@ use nalgebra::{Rotation3, UnitQuaternion};
 use super::text::{read_text, Line};
 use super::{folder_name, image_size, par_try_map, require_file};
 use crate::error::Result;
-use crate::frame::{DepthSource, Frame, Scene};
+use crate::frame::{DepthSource, Frame, Scene, Units};
 
 /// Default largest time difference, in seconds, between a depth frame and the colour image
 /// and ground-truth samples associated with it (the value of TUM's `associate.py`).
@@ -91,7 +91,7 @@ pub fn read_tum(dir: &Path, options: &TumOptions) -> Result<Scene> {
             camera: Camera { intrinsics, width, height, world_from_camera },
         })
     })?;
-    Ok(Scene { name, root: dir.to_path_buf(), frames })
+    Ok(Scene { name, root: dir.to_path_buf(), frames, units: Units::Metric })
 }
 
 /// One `timestamp path` entry.

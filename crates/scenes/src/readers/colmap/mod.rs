@@ -10,7 +10,7 @@ use geometry::{Camera, Intrinsics, Pose};
 
 use crate::depth_io::colmap_bin_size;
 use crate::error::{Result, ScenesError};
-use crate::frame::{DepthSource, Frame, Scene};
+use crate::frame::{DepthSource, Frame, Scene, Units};
 
 /// COLMAP's camera models, with COLMAP's numeric ids as discriminants.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -320,7 +320,12 @@ pub fn read_colmap_workspace(workspace: &Path, kind: ColmapDepthKind) -> Result<
         let (w, h) = colmap_bin_size(&path)?;
         Ok((DepthSource::ColmapBin(path), w, h))
     })?;
-    Ok(Scene { name: super::folder_name(workspace), root: workspace.to_path_buf(), frames })
+    Ok(Scene {
+        name: super::folder_name(workspace),
+        root: workspace.to_path_buf(),
+        frames,
+        units: Units::Arbitrary,
+    })
 }
 
 /// The folder holding a model under `dir`: `dir/sparse`, `dir/sparse/0` or `dir` itself.
