@@ -1,10 +1,10 @@
-use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use rand::SeedableRng;
 use rayon::prelude::*;
 
 use crate::camera::Camera;
 use crate::depth::DepthMap;
 use crate::error::{GeometryError, Result};
+use crate::normals::{camera_normals, NormalSupport};
 use crate::Point3;
 
 /// Which valid pixels become points.
@@ -21,8 +21,8 @@ pub enum PointSampling {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CloudOptions {
     pub sampling: PointSampling,
-    /// Estimate a normal per point (needed for normal-weighted NSO).
-    pub normals: bool,
+    /// Estimate a normal per point with this support (needed for normal-weighted NSO).
+    pub normals: Option<NormalSupport>,
 }
 
 /// World-space points of one depth map, with optional unit normals (NaN where undefined).
@@ -70,39 +70,27 @@ impl SurfaceCloud {
             }
         }
         let pose = &camera.world_from_camera;
-        let to_world = |p: Vector3<f64>| {
-            let w = pose.transform(&p);
-            [w.x as f32, w.y as f32, w.z as f32]
-        };
-        let (points, normals): (Vec<Point3>, Vec<Point3>) = pixels
+        let points: Vec<Point3> = pixels
             .par_iter()
             .with_min_len(1024)
             .map(|&i| {
                 let (u, v) = ((i as usize % width) as u32, (i as usize / width) as u32);
-                let d = depth.values()[i as usize] as f64;
-                let point = to_world(camera.back_project_pixel(u, v, d));
-                let normal = if options.normals {
-                    match plane_normal(depth, camera, u, v) {
-                        Some(n) => {
-                            let w = pose.rotation * n;
-                            [w.x as f32, w.y as f32, w.z as f32]
-                        }
-                        None => [f32::NAN; 3],
-                    }
-                } else {
-                    [f32::NAN; 3]
-                };
-                (point, normal)
+                let w = pose.transform(&camera.back_project_pixel(u, v, depth.values()[i as usize] as f64));
+                [w.x as f32, w.y as f32, w.z as f32]
             })
-            .unzip();
+            .collect();
+        let normals = match options.normals {
+            Some(support) => camera_normals(depth, camera, support, &pixels)
+                .into_par_iter()
+                .map(|n| {
+                    let w = pose.rotation * n;
+                    [w.x as f32, w.y as f32, w.z as f32]
+                })
+                .collect(),
+            None => Vec::new(),
+        };
         let depths = pixels.iter().map(|&i| depth.values()[i as usize]).collect();
-        Ok(Self {
-            points,
-            normals: if options.normals { normals } else { Vec::new() },
-            valid_pixels,
-            pixels,
-            depths,
-        })
+        Ok(Self { points, normals, valid_pixels, pixels, depths })
     }
 
     pub fn len(&self) -> usize {
@@ -118,53 +106,10 @@ impl SurfaceCloud {
     }
 }
 
-/// Camera-space unit normal of the plane fitted to the valid back-projected points of the
-/// 3×3 neighbourhood of (u, v): the eigenvector of the smallest eigenvalue of their
-/// covariance, oriented towards the camera. `None` with fewer than 3 valid points or when
-/// they are (nearly) collinear, so that no plane is defined.
-fn plane_normal(depth: &DepthMap, camera: &Camera, u: u32, v: u32) -> Option<Vector3<f64>> {
-    let mut pts = [Vector3::zeros(); 9];
-    let mut n = 0;
-    for dv in -1i64..=1 {
-        for du in -1i64..=1 {
-            let (uu, vv) = (u as i64 + du, v as i64 + dv);
-            if uu < 0 || vv < 0 || uu >= camera.width as i64 || vv >= camera.height as i64 {
-                continue;
-            }
-            if let Some(d) = depth.get(uu as u32, vv as u32) {
-                pts[n] = camera.back_project_pixel(uu as u32, vv as u32, d as f64);
-                n += 1;
-            }
-        }
-    }
-    if n < 3 {
-        return None;
-    }
-    let pts = &pts[..n];
-    let mean = pts.iter().sum::<Vector3<f64>>() / n as f64;
-    let cov = pts.iter().fold(Matrix3::zeros(), |acc, p| {
-        let q = p - mean;
-        acc + q * q.transpose()
-    });
-    let eig = SymmetricEigen::new(cov);
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-    let (smallest, middle) = (order[0], order[1]);
-    // Collinear points: the two smallest spreads are both ~0, so the plane is undefined.
-    if eig.eigenvalues[middle] <= 1e-12 * eig.eigenvalues[order[2]].max(1e-300) {
-        return None;
-    }
-    let mut normal: Vector3<f64> = eig.eigenvectors.column(smallest).into_owned();
-    normal.normalize_mut();
-    let centre = camera.back_project_pixel(u, v, depth.get(u, v)? as f64);
-    if normal.dot(&centre) > 0.0 {
-        normal = -normal;
-    }
-    normal.iter().all(|c| c.is_finite()).then_some(normal)
-}
-
 #[cfg(test)]
 mod tests {
+    use nalgebra::Vector3;
+
     use super::*;
     use crate::{Intrinsics, Pose};
 
@@ -194,7 +139,7 @@ mod tests {
         let cloud = SurfaceCloud::from_depth(
             &depth,
             &cam,
-            &CloudOptions { sampling: PointSampling::All, normals: true },
+            &CloudOptions { sampling: PointSampling::All, normals: Some(NormalSupport::Pixels3x3) },
         )
         .unwrap();
         assert_eq!(cloud.len(), 1200);
@@ -216,7 +161,7 @@ mod tests {
         let cloud = SurfaceCloud::from_depth(
             &depth,
             &cam,
-            &CloudOptions { sampling: PointSampling::All, normals: true },
+            &CloudOptions { sampling: PointSampling::All, normals: Some(NormalSupport::Pixels3x3) },
         )
         .unwrap();
         assert_eq!(cloud.valid_pixels, 4);
@@ -225,7 +170,7 @@ mod tests {
         let flat = DepthMap::new(40, 30, vec![2.0; 1200]).unwrap();
         let big = camera(40, 30);
         let sample = |seed| {
-            let opts = CloudOptions { sampling: PointSampling::Random { count: 100, seed }, normals: false };
+            let opts = CloudOptions { sampling: PointSampling::Random { count: 100, seed }, normals: None };
             SurfaceCloud::from_depth(&flat, &big, &opts).unwrap()
         };
         assert_eq!(sample(7).len(), 100);

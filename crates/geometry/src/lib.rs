@@ -16,6 +16,7 @@ mod error;
 mod footprint;
 mod frustum;
 mod neighbours;
+mod normals;
 mod nso;
 mod pose;
 mod scale;
@@ -28,6 +29,7 @@ pub use error::{GeometryError, Result};
 pub use footprint::Footprint;
 pub use frustum::{frustum_overlap, frustum_overlap_monte_carlo, ConvexPolyhedron, Frustum};
 pub use neighbours::{BruteForce, CloudIndex, KdTree, Neighbour, NeighbourIndex, PixelIndex, VoxelGrid};
+pub use normals::{NormalSupport, DEPTH_JUMP};
 pub use nso::{
     directed_overlap, pair_overlap, DirectedOverlap, NormalWeighting, NsoParams, PairOverlap, Radius,
     BATCH_QUERIES, QUERY_BYTES,

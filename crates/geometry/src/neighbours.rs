@@ -893,7 +893,7 @@ mod tests {
             })
             .collect();
         let depth = DepthMap::new(w, h, depth).unwrap();
-        let options = CloudOptions { sampling, normals: false };
+        let options = CloudOptions { sampling, normals: None };
         (SurfaceCloud::from_depth(&depth, &camera, &options).unwrap(), camera)
     }
 

@@ -658,7 +658,10 @@ mod tests {
             SurfaceCloud::from_depth(
                 &depth,
                 cam,
-                &CloudOptions { sampling: PointSampling::All, normals: true },
+                &CloudOptions {
+                    sampling: PointSampling::All,
+                    normals: Some(crate::NormalSupport::Pixels3x3),
+                },
             )
             .unwrap()
         };
@@ -746,7 +749,10 @@ mod tests {
             SurfaceCloud::from_depth(
                 &depth,
                 cam,
-                &CloudOptions { sampling: PointSampling::All, normals: true },
+                &CloudOptions {
+                    sampling: PointSampling::All,
+                    normals: Some(crate::NormalSupport::Pixels3x3),
+                },
             )
             .unwrap()
         };

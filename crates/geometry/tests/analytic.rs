@@ -23,7 +23,8 @@ fn facing_plane(centre: [f64; 3], focal: f64, plane_z: f64) -> (Camera, DepthMap
 }
 
 fn cloud(frame: &(Camera, DepthMap)) -> SurfaceCloud {
-    let options = CloudOptions { sampling: PointSampling::All, normals: true };
+    let options =
+        CloudOptions { sampling: PointSampling::All, normals: Some(geometry::NormalSupport::Pixels3x3) };
     SurfaceCloud::from_depth(&frame.1, &frame.0, &options).unwrap()
 }
 

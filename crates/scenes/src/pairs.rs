@@ -47,10 +47,14 @@ impl PairRecord {
     }
 }
 
-/// Writes a pair list atomically.
-pub fn write_pair_list(path: &Path, pairs: &[DirectedPair]) -> Result<()> {
+/// Writes a pair list atomically (streamed: `pairs` may be a lazy iterator).
+pub fn write_pair_list<P: std::borrow::Borrow<DirectedPair>>(
+    path: &Path,
+    pairs: impl IntoIterator<Item = P>,
+) -> Result<()> {
     write_atomic(path, |w| {
         for p in pairs {
+            let p = p.borrow();
             writeln!(w, "{} {} {:.6}", p.a, p.b, p.nso)?;
         }
         Ok(())
@@ -87,12 +91,15 @@ pub fn read_pair_list(path: &Path) -> Result<Vec<DirectedPair>> {
     Ok(pairs)
 }
 
-/// Writes the pair CSV atomically.
-pub fn write_pair_csv(path: &Path, records: &[PairRecord]) -> Result<()> {
+/// Writes the pair CSV atomically (streamed: `records` may be a lazy iterator).
+pub fn write_pair_csv<R: std::borrow::Borrow<PairRecord>>(
+    path: &Path,
+    records: impl IntoIterator<Item = R>,
+) -> Result<()> {
     write_atomic(path, |w| {
         let mut csv = csv::Writer::from_writer(w);
         for r in records {
-            csv.serialize(r).map_err(std::io::Error::other)?;
+            csv.serialize(r.borrow()).map_err(std::io::Error::other)?;
         }
         csv.flush()
     })

@@ -57,7 +57,8 @@ fn every_pixel_against_every_pixel_equals_brute_force() {
     let config = OverlapConfig { sampling: PointSampling::All, ..OverlapConfig::default() };
     let (truth, _) = run(&scene.frames, &config, generous(), &dir.path().join("log"));
     let cloud = |f: &Frame| {
-        let options = CloudOptions { sampling: PointSampling::All, normals: true };
+        let options =
+            CloudOptions { sampling: PointSampling::All, normals: Some(geometry::NormalSupport::Pixels3x3) };
         SurfaceCloud::from_depth(&f.load_depth().unwrap(), &f.camera, &options).unwrap()
     };
     let r = config.nso.radius.as_metric().unwrap();
@@ -112,7 +113,7 @@ fn a_relative_radius_gives_the_same_overlaps_at_any_scale_and_a_metric_one_does_
             ..OverlapConfig::default()
         };
         let (truth, _) = run(frames, &config, generous(), &dir.path().join(log));
-        truth.records().unwrap().iter().flat_map(|r| [r.nso_ab, r.nso_ba]).collect::<Vec<f64>>()
+        truth.records().unwrap().flat_map(|r| [r.nso_ab, r.nso_ba]).collect::<Vec<f64>>()
     };
     let relative = geometry::Radius::Relative(0.025);
     let (small, large) = (overlaps(&scene.frames, relative, "a"), overlaps(&big, relative, "b"));
@@ -261,7 +262,7 @@ fn sampled_pairs_spread_over_overlap_ranges() {
     assert_eq!(truth.pairs, again.pairs, "deterministic");
     let pairs = truth.pairs.len();
     assert!((100 * 12 / 2..=100 * 12).contains(&pairs), "{pairs} pairs");
-    let sym: Vec<f64> = truth.records().unwrap().iter().map(|r| 0.5 * (r.nso_ab + r.nso_ba)).collect();
+    let sym: Vec<f64> = truth.records().unwrap().map(|r| 0.5 * (r.nso_ab + r.nso_ba)).collect();
     let share =
         |lo: f64, hi: f64| sym.iter().filter(|v| **v >= lo && **v < hi).count() as f64 / sym.len() as f64;
     // All pairs of this scene are ~75% zeros; the sample must not be.

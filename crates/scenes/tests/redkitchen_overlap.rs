@@ -18,7 +18,12 @@ fn redkitchen() -> Option<Scene> {
 
 fn cloud(frame: &Frame, sampling: PointSampling) -> SurfaceCloud {
     let depth = frame.load_depth().unwrap();
-    SurfaceCloud::from_depth(&depth, &frame.camera, &CloudOptions { sampling, normals: true }).unwrap()
+    SurfaceCloud::from_depth(
+        &depth,
+        &frame.camera,
+        &CloudOptions { sampling, normals: Some(geometry::NormalSupport::Pixels3x3) },
+    )
+    .unwrap()
 }
 
 fn nso_with(a: &Frame, b: &Frame, sampling: PointSampling, params: &NsoParams) -> (f64, f64) {
@@ -139,4 +144,30 @@ fn dense_targets_remove_the_bias_of_sampling_both_clouds() {
         paper_err / 8.0,
         dense_err / 8.0
     );
+}
+
+#[test]
+fn consecutive_kinect_frames_weigh_about_one_with_supported_normals() {
+    use geometry::NormalWeighting;
+    use scenes::ground_truth::{compute_pair, FrameSurface, OverlapConfig};
+    let Some(scene) = redkitchen() else { return };
+    let overlap = |i: usize, j: usize, config: &OverlapConfig| {
+        let (a, b) = (&scene.frames[i], &scene.frames[j]);
+        let (x, y) = (FrameSurface::build(a, config).unwrap(), FrameSurface::build(b, config).unwrap());
+        compute_pair((&a.name, &b.name), &x, &y, &config.nso).unwrap().nso_ab
+    };
+    let supported = OverlapConfig::default();
+    let plain = OverlapConfig { normals: geometry::NormalSupport::Pixels3x3, ..supported.clone() };
+    let none = OverlapConfig {
+        nso: NsoParams { weighting: NormalWeighting::None, ..supported.nso },
+        ..supported.clone()
+    };
+    for j in [101, 102] {
+        let (robust, noisy, unweighted) =
+            (overlap(100, j, &supported), overlap(100, j, &plain), overlap(100, j, &none));
+        eprintln!("100→{j}: none {unweighted:.4}, cos01 with 3×3 normals {noisy:.3}, with supported normals {robust:.3}");
+        assert!(unweighted > 0.99, "unweighted 100→{j}: {unweighted}");
+        assert!(robust >= 0.95, "100→{j}: cos01 {robust} with supported normals");
+        assert!(noisy < 0.9, "the 3×3 fit should show the noise: {noisy}");
+    }
 }

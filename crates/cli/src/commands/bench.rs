@@ -291,7 +291,12 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
     };
     let depths: Vec<_> = pair_idx.iter().map(|&(a, b)| Ok((load(a)?, load(b)?))).collect::<Result<_>>()?;
     let build = |(depth, camera): &(geometry::DepthMap, geometry::Camera), sampling| {
-        SurfaceCloud::from_depth(depth, camera, &CloudOptions { sampling, normals: true }).context("cloud")
+        SurfaceCloud::from_depth(
+            depth,
+            camera,
+            &CloudOptions { sampling, normals: Some(geometry::NormalSupport::Pixels3x3) },
+        )
+        .context("cloud")
     };
     let sampled: Vec<(SurfaceCloud, SurfaceCloud)> = depths
         .iter()

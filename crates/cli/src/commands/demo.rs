@@ -44,6 +44,7 @@ pub fn run(args: &Args) -> Result<()> {
         height: args.width * 3 / 4,
         supersampling: 2,
         rooms: 1,
+        depth_noise: synth::NoiseArg::None,
     };
     synth::run(&synth_args)?;
 
@@ -61,6 +62,7 @@ pub fn run(args: &Args) -> Result<()> {
         target_points: Count::All,
         radius: None,
         metric_scale: None,
+        normal_support: None,
         weighting: Weighting::Cos01,
         seed: args.seed,
         frustum_far: 4.0,

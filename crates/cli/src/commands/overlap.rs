@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use geometry::{NormalWeighting, NsoParams, PointSampling, Radius};
+use geometry::{NormalSupport, NormalWeighting, NsoParams, PointSampling, Radius};
 use scenes::ground_truth::{
     human_bytes, peak_rss, GroundTruth, JobOptions, JobStats, MemoryBudget, OverlapConfig, OverlapJob,
     PairSelection, ResultLog, Shard, ShardFiles, RESUME_LOG,
@@ -93,6 +93,12 @@ pub struct Args {
     /// data), cos = max(0, cos) (the paper's text).
     #[arg(long, value_enum, default_value_t = Weighting::Cos01)]
     pub weighting: Weighting,
+    /// The neighbours each normal's plane is fitted to: a support radius, metric (`0.15`) or
+    /// relative to depth (`7.5%`), cut at depth discontinuities; or `3x3` pixels, as earlier
+    /// versions did (noise on real sensors: 100→101 on redkitchen weighs 0.85 instead of ≈ 1)
+    /// [default: three NSO radii, 0.15 m with the metric default, 7.5% with the relative one].
+    #[arg(long, value_parser = parse_normal_support)]
+    pub normal_support: Option<NormalSupport>,
     /// Seed of the point sampling and pair sampling.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -114,6 +120,10 @@ pub struct Args {
     /// for checking the pruning).
     #[arg(long, hide_short_help = true)]
     pub no_prune: bool,
+}
+
+fn parse_normal_support(s: &str) -> Result<NormalSupport, String> {
+    s.parse()
 }
 
 fn parse_radius(s: &str) -> Result<Radius, String> {
@@ -266,8 +276,19 @@ impl Args {
                 ),
             ),
         };
+        let normals = match self.normal_support {
+            Some(NormalSupport::Radius(Radius::Metric(r))) => {
+                NormalSupport::Radius(Radius::Metric(scene_length(r as f64) as f32))
+            }
+            Some(given) => given,
+            None => NormalSupport::Radius(match radius {
+                Radius::Metric(r) => Radius::Metric(3.0 * r),
+                Radius::Relative(share) => Radius::Relative(3.0 * share),
+            }),
+        };
         let config = OverlapConfig {
             nso: NsoParams { radius, weighting: self.weighting.into() },
+            normals,
             sampling: if self.all_points { Count::All } else { Count::N(self.points) }.sampling(self.seed),
             target_sampling: self.target_points.sampling(self.seed),
             frustum_far: scene_length(self.frustum_far),
@@ -276,7 +297,7 @@ impl Args {
                 Count::N(per_image) => PairSelection::Sampled { per_image, seed: self.seed },
             },
         };
-        Ok((config, format!("radius {radius} ({why})")))
+        Ok((config, format!("radius {radius} ({why}), normals fitted within {normals}")))
     }
 }
 
@@ -385,8 +406,8 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
         return Ok(None);
     }
     let truth = GroundTruth { names: job.names(), pairs: job.pairs().to_vec(), results };
-    let summary = summarise(meta, job.config().clone(), &truth, report(vec![stats]))?;
-    write_outputs(&args.out, &truth, &summary)?;
+    let mut summary = summarise(meta, job.config().clone(), &truth, report(vec![stats]))?;
+    write_outputs(&args.out, &truth, &mut summary)?;
     log.finish()?;
     print_summary(&summary, &args.out);
     Ok(Some(summary))
@@ -430,53 +451,58 @@ pub fn merge(args: &MergeArgs) -> Result<Summary> {
         shards: merged.stats,
         ..RunReport::default()
     };
-    let summary = summarise(meta, merged.key.config.clone(), &merged.truth, report)?;
+    let mut summary = summarise(meta, merged.key.config.clone(), &merged.truth, report)?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
-    write_outputs(&args.out, &merged.truth, &summary)?;
+    write_outputs(&args.out, &merged.truth, &mut summary)?;
     print_summary(&summary, &args.out);
     Ok(summary)
 }
 
 fn summarise(meta: RunMeta, config: OverlapConfig, truth: &GroundTruth, run: RunReport) -> Result<Summary> {
-    let records = truth.records()?;
-    let directed: Vec<f64> = records.iter().flat_map(|r| [r.nso_ab, r.nso_ba]).collect();
-    let mut histogram = [0usize; 10];
-    for v in &directed {
-        histogram[((v * 10.0) as usize).min(9)] += 1;
-    }
-    let n = directed.len().max(1) as f64;
+    truth.check()?;
     let sampled = config.sampling != PointSampling::All;
-    let errors: Vec<f64> = records
-        .iter()
-        .flat_map(|r| [(r.nso_ab, r.points_a), (r.nso_ba, r.points_b)])
-        .map(|(p, points)| if sampled && points > 0 { (p * (1.0 - p) / points as f64).sqrt() } else { 0.0 })
-        .collect();
+    let mut histogram = [0usize; 10];
+    let (mut pairs, mut sum, mut zeros, mut asymmetry, mut error_sum, mut error_max) =
+        (0, 0.0, 0, 0.0, 0.0, 0.0f64);
+    for (_, ab, ba) in truth.both_ways() {
+        pairs += 1;
+        asymmetry += (ab.nso() - ba.nso()).abs();
+        for d in [ab, ba] {
+            let v = d.nso();
+            histogram[((v * 10.0) as usize).min(9)] += 1;
+            sum += v;
+            zeros += usize::from(v == 0.0);
+            // The binomial standard error of a mean of `points` weights in [0, 1].
+            let error = if sampled && d.points > 0 { (v * (1.0 - v) / d.points as f64).sqrt() } else { 0.0 };
+            error_sum += error;
+            error_max = error_max.max(error);
+        }
+    }
+    let directed = 2 * pairs;
+    let n = directed.max(1) as f64;
     Ok(Summary {
         meta,
         config,
         frames: truth.names.len(),
-        pairs: records.len(),
-        directed: directed.len(),
-        mean_nso: directed.iter().sum::<f64>() / n,
-        share_zero: directed.iter().filter(|v| **v == 0.0).count() as f64 / n,
-        mean_asymmetry: records.iter().map(|r| (r.nso_ab - r.nso_ba).abs()).sum::<f64>()
-            / records.len().max(1) as f64,
+        pairs,
+        directed,
+        mean_nso: sum / n,
+        share_zero: zeros as f64 / n,
+        mean_asymmetry: asymmetry / pairs.max(1) as f64,
         histogram,
-        sampling_error: SamplingError {
-            mean: errors.iter().sum::<f64>() / errors.len().max(1) as f64,
-            max: errors.iter().copied().fold(0.0, f64::max),
-        },
+        sampling_error: SamplingError { mean: error_sum / n, max: error_max },
         run,
     })
 }
 
-fn write_outputs(out: &Path, truth: &GroundTruth, summary: &Summary) -> Result<()> {
-    let records = truth.records()?;
-    let directed: Vec<_> = records.iter().flat_map(|r| r.directed()).collect();
-    write_pair_list(&out.join("pairs.txt"), &directed)?;
-    write_pair_csv(&out.join("pairs.csv"), &records)?;
+/// Writes every output of `truth`, streaming the pair files (no second copy of the pairs);
+/// overlap.json last, with the peak memory of the whole run.
+fn write_outputs(out: &Path, truth: &GroundTruth, summary: &mut Summary) -> Result<()> {
+    write_pair_list(&out.join("pairs.txt"), truth.records()?.flat_map(|r| r.directed()))?;
+    write_pair_csv(&out.join("pairs.csv"), truth.records()?)?;
     let matrix = truth.matrix();
     matrix.write(&out.join("nso.npy"))?;
+    summary.run.peak_rss_bytes = peak_rss();
     let json = serde_json::to_vec_pretty(summary)?;
     scenes::atomic::write_bytes_atomic(&out.join("overlap.json"), &json)?;
     plot::matrix_png(&out.join("nso.png"), &matrix)?;

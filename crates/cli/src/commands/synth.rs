@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Result};
-use scenes::synth::{write_rooms, SynthConfig, SyntheticScene};
+use scenes::synth::{write_rooms, DepthNoise, SynthConfig, SyntheticScene};
 
 use crate::ui;
 
@@ -39,6 +39,27 @@ pub struct Args {
     /// data set.
     #[arg(long, default_value_t = 1)]
     pub rooms: usize,
+    /// Sensor noise on the written depth: none (exact), kinect (Kinect v1: axial noise growing
+    /// with depth², disparity quantisation, dropouts at edges) or realsense (active stereo).
+    #[arg(long, value_enum, default_value_t = NoiseArg::None)]
+    pub depth_noise: NoiseArg,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum NoiseArg {
+    None,
+    Kinect,
+    Realsense,
+}
+
+impl From<NoiseArg> for DepthNoise {
+    fn from(n: NoiseArg) -> Self {
+        match n {
+            NoiseArg::None => Self::None,
+            NoiseArg::Kinect => Self::Kinect,
+            NoiseArg::Realsense => Self::Realsense,
+        }
+    }
 }
 
 impl Args {
@@ -47,6 +68,7 @@ impl Args {
             seed: self.seed,
             frames: self.frames,
             supersampling: self.supersampling,
+            depth_noise: self.depth_noise.into(),
             ..SynthConfig::default().with_size(self.width, self.height)
         }
     }

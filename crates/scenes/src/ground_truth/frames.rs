@@ -2,7 +2,9 @@
 //! (the measured points, the frustum, footprints for pruning, a fingerprint of the inputs),
 //! and the expensive searched surface, built on demand and dropped after use.
 
-use geometry::{CloudOptions, Footprint, Frustum, IndexedSurface, PointSampling, SurfaceCloud};
+use geometry::{
+    CloudOptions, Footprint, Frustum, IndexedSurface, NormalSupport, PointSampling, SurfaceCloud,
+};
 
 use super::OverlapConfig;
 use crate::error::{Result, ScenesError};
@@ -69,7 +71,7 @@ fn cloud(
     frame: &Frame,
     depth: &geometry::DepthMap,
     sampling: PointSampling,
-    normals: bool,
+    normals: Option<NormalSupport>,
     salt: u64,
 ) -> Result<SurfaceCloud> {
     let sampling = match sampling {
@@ -92,14 +94,14 @@ pub(crate) fn source_cloud(
     depth: &geometry::DepthMap,
     config: &OverlapConfig,
 ) -> Result<SurfaceCloud> {
-    cloud(frame, depth, config.sampling, config.nso.weighting.needs_normals(), 0)
+    cloud(frame, depth, config.sampling, config.normal_support(), 0)
 }
 
 /// The frame's surface, searched for other frames' points.
 pub fn build_target(frame: &Frame, config: &OverlapConfig) -> Result<IndexedSurface> {
     let depth = frame.load_depth()?;
     let salt = if config.target_sampling == config.sampling { 0 } else { TARGET_SALT };
-    let cloud = cloud(frame, &depth, config.target_sampling, config.nso.weighting.needs_normals(), salt)?;
+    let cloud = cloud(frame, &depth, config.target_sampling, config.normal_support(), salt)?;
     Ok(IndexedSurface::new(cloud, &frame.camera))
 }
 
@@ -117,7 +119,7 @@ pub fn survey(
     let frustum =
         Frustum::new(frame.camera, 0.0, config.frustum_far).map_err(|e| ScenesError::geometry(path, e))?;
     // Every valid pixel bounds the searched points, whatever the target sample.
-    let all = cloud(frame, &depth, PointSampling::All, false, 0)?;
+    let all = cloud(frame, &depth, PointSampling::All, None, 0)?;
     let target_footprint = Footprint::of(&all.points, cell).dilated();
     let source = if config.sampling == PointSampling::All && !config.nso.weighting.needs_normals() {
         all

@@ -88,11 +88,26 @@ impl GroundTruth {
         })
     }
 
-    /// Both directions of pair `k`, as a CSV row.
-    pub fn record(&self, k: usize) -> Result<PairRecord> {
-        let (i, j) = self.pairs[k];
-        let (ab, ba) = (self.directed(i, j)?, self.directed(j, i)?);
-        Ok(PairRecord {
+    /// Checks that both directions of every pair were computed.
+    pub fn check(&self) -> Result<()> {
+        match self.pairs.iter().flat_map(|&(i, j)| [(i, j), (j, i)]).find(|p| !self.results.contains_key(p)) {
+            Some((i, j)) => self.directed(i, j).map(|_| ()),
+            None => Ok(()),
+        }
+    }
+
+    /// Both directions of every pair, in order ([`GroundTruth::check`] them first: a pair
+    /// missing a direction is left out).
+    pub fn both_ways(&self) -> impl Iterator<Item = ((u32, u32), &Directed, &Directed)> + '_ {
+        self.pairs
+            .iter()
+            .filter_map(|&(i, j)| Some(((i, j), self.results.get(&(i, j))?, self.results.get(&(j, i))?)))
+    }
+
+    /// Every pair's CSV row, in order, made as they are read (for streaming outputs).
+    pub fn records(&self) -> Result<impl Iterator<Item = PairRecord> + '_> {
+        self.check()?;
+        Ok(self.both_ways().map(|((i, j), ab, ba)| PairRecord {
             name_a: self.names[i as usize].clone(),
             name_b: self.names[j as usize].clone(),
             nso_ab: ab.nso(),
@@ -103,12 +118,7 @@ impl GroundTruth {
             points_b: ba.points,
             frustum_ab: ab.frustum,
             frustum_ba: ba.frustum,
-        })
-    }
-
-    /// Every pair's record, in order.
-    pub fn records(&self) -> Result<Vec<PairRecord>> {
-        (0..self.pairs.len()).map(|k| self.record(k)).collect()
+        }))
     }
 
     /// The dense matrix: NSO(i→j), NaN where not computed, 1 on the diagonal.
@@ -179,6 +189,15 @@ pub(crate) fn fixed_pairs(n: usize, selection: &PairSelection) -> Result<Option<
 pub(crate) fn pairs_hash(pairs: &[(u32, u32)]) -> String {
     let h = pairs.iter().fold(FNV_OFFSET, |h, (i, j)| fnv1a(fnv1a(h, &i.to_le_bytes()), &j.to_le_bytes()));
     format!("{h:016x}")
+}
+
+/// What remains of one target column: its pairs, how many were resumed, the proven zeros,
+/// and the sources to search.
+struct ColumnPlan {
+    directed: u64,
+    resumed: u64,
+    pruned: Option<Column>,
+    search: Option<(u32, Vec<u32>)>,
 }
 
 /// The median valid depth of the first frame with one: the scene's scale, for a relative
@@ -393,28 +412,37 @@ impl<'a> OverlapJob<'a> {
         let columns = self.columns();
         let shard_of = self.shard_of_columns(&columns, shard.count);
         let mut stats = JobStats::default();
-        // This shard's remaining work, split into proven zeros and searches.
-        let mut pruned: Vec<Column> = Vec::new();
-        let mut todo: Vec<(u32, Vec<u32>)> = Vec::new();
-        for (y, xs) in columns.iter().enumerate() {
-            if shard_of[y] != shard.index {
-                continue;
-            }
-            stats.directed_pairs += xs.len() as u64;
-            let y = y as u32;
-            let open: Vec<u32> = xs.iter().copied().filter(|&x| !done.contains_key(&(x, y))).collect();
-            stats.resumed_pairs += (xs.len() - open.len()) as u64;
-            let (search, zero): (Vec<u32>, Vec<u32>) =
-                open.into_iter().partition(|&x| !self.options.prune || self.may_reach(x, y));
-            if !zero.is_empty() {
-                pruned.push(Column {
+        // This shard's remaining work, split into proven zeros (with their frustum overlaps,
+        // computed here) and searches; columns in parallel.
+        let split: Vec<ColumnPlan> = columns
+            .par_iter()
+            .enumerate()
+            .filter(|(y, _)| shard_of[*y] == shard.index)
+            .map(|(y, xs)| {
+                let y = y as u32;
+                let open: Vec<u32> = xs.iter().copied().filter(|&x| !done.contains_key(&(x, y))).collect();
+                let resumed = (xs.len() - open.len()) as u64;
+                let (search, zero): (Vec<u32>, Vec<u32>) =
+                    open.into_iter().partition(|&x| !self.options.prune || self.may_reach(x, y));
+                let pruned = (!zero.is_empty()).then(|| Column {
                     target: y,
                     results: zero.into_iter().map(|x| (x, self.zero(x, y))).collect(),
                 });
-            }
-            if !search.is_empty() {
-                todo.push((y, search));
-            }
+                ColumnPlan {
+                    directed: xs.len() as u64,
+                    resumed,
+                    pruned,
+                    search: (!search.is_empty()).then_some((y, search)),
+                }
+            })
+            .collect();
+        let mut pruned: Vec<Column> = Vec::new();
+        let mut todo: Vec<(u32, Vec<u32>)> = Vec::new();
+        for plan in split {
+            stats.directed_pairs += plan.directed;
+            stats.resumed_pairs += plan.resumed;
+            pruned.extend(plan.pruned);
+            todo.extend(plan.search);
         }
         tick(stats.resumed_pairs);
         stats.pruned_pairs = pruned.iter().map(|c| c.results.len() as u64).sum();

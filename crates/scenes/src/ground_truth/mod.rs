@@ -23,8 +23,8 @@ mod log;
 mod plan;
 
 use geometry::{
-    frustum_overlap, surface_scale, Frustum, IndexedSurface, NsoParams, PointSampling, SurfaceCloud,
-    SurfaceScale,
+    frustum_overlap, surface_scale, Frustum, IndexedSurface, NormalSupport, NsoParams, PointSampling,
+    SurfaceCloud, SurfaceScale,
 };
 use serde::{Deserialize, Serialize};
 
@@ -53,6 +53,8 @@ pub struct OverlapConfig {
     /// neighbours, so NSO reads low: 0.02–0.03 on redkitchen at 5,000 points, 0.06–0.15 on
     /// a deeper room.
     pub target_sampling: PointSampling,
+    /// The neighbours each normal's plane is fitted to (for the normal weighting).
+    pub normals: NormalSupport,
     /// Frustums are truncated at this depth for the frustum-overlap baseline.
     pub frustum_far: f64,
     pub selection: PairSelection,
@@ -64,6 +66,7 @@ impl Default for OverlapConfig {
             nso: NsoParams::default(),
             sampling: PointSampling::Random { count: 5000, seed: 0 },
             target_sampling: PointSampling::All,
+            normals: NormalSupport::default(),
             frustum_far: 4.0,
             selection: PairSelection::All,
         }
@@ -71,6 +74,11 @@ impl Default for OverlapConfig {
 }
 
 impl OverlapConfig {
+    /// The support of the normals, when the weighting needs them.
+    pub fn normal_support(&self) -> Option<NormalSupport> {
+        self.nso.weighting.needs_normals().then_some(self.normals)
+    }
+
     /// Side of the pruning grid: a few radii (at `typical_depth` for a relative radius), so
     /// that a frame's footprint holds a few hundred cells and a pair's test takes
     /// microseconds.

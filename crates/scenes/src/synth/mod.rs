@@ -31,6 +31,8 @@ use geometry::{Camera, Intrinsics};
 pub use cameras::{BLOCK_LEN, TRAJECTORY_PER_BLOCK};
 pub use shapes::{Object, Room, Shape};
 pub use texture::{Rgb, Texture};
+mod noise;
+pub use noise::DepthNoise;
 pub use write::{write_rooms, write_scene, FrameMeta, RoomMeta, SynthMetadata, METADATA_FILE};
 
 /// What to generate.
@@ -49,12 +51,24 @@ pub struct SynthConfig {
     /// Colour rays per pixel along each axis (anti-aliasing); depth always comes from the
     /// single ray through the pixel centre.
     pub supersampling: u32,
+    /// The sensor noise added to the written depth (the renderer's depth is exact).
+    #[serde(default)]
+    pub depth_noise: DepthNoise,
 }
 
 impl Default for SynthConfig {
     /// 300 frames of 640×480 with the 7-Scenes focal length (585 px).
     fn default() -> Self {
-        Self { seed: 0, frames: 300, width: 640, height: 480, fx: 585.0, fy: 585.0, supersampling: 2 }
+        Self {
+            seed: 0,
+            frames: 300,
+            width: 640,
+            height: 480,
+            fx: 585.0,
+            fy: 585.0,
+            supersampling: 2,
+            depth_noise: DepthNoise::None,
+        }
     }
 }
 

@@ -169,7 +169,11 @@ fn write_frame(
     data: &Path,
 ) -> Result<()> {
     let name = frame_name(first + camera.index);
-    let (rgb, depth) = scene.render(&camera.camera);
+    let (rgb, exact) = scene.render(&camera.camera);
+    let config = scene.config();
+    let depth = config
+        .depth_noise
+        .apply(&exact, config.seed ^ ((first + camera.index) as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
     let colour_path = data.join(format!("{name}.color.png"));
     let mut png = std::io::Cursor::new(Vec::new());
     rgb.write_to(&mut png, image::ImageFormat::Png)

@@ -1,0 +1,311 @@
+//! Surface normals of a depth map that agree across frames.
+//!
+//! A plane fitted to a pixel's 3×3 neighbours spans a few millimetres of surface, so on a
+//! real sensor (depth noise of a centimetre at 2 m) its normal is mostly noise: consecutive
+//! Kinect frames of one wall get normals tens of degrees apart. [`NormalSupport::Radius`]
+//! fits the plane to every valid pixel within a support radius R around the point instead —
+//! the square window of ⌈f·R/z⌉ pixels around it, which covers a disc of radius R on a
+//! surface facing the camera (Holzer et al., "Adaptive neighborhood selection for real-time
+//! surface normal estimation from organized point cloud data using integral images", IROS
+//! 2012). The window never crosses a depth discontinuity: it shrinks to stay within the
+//! distance to the nearest pixel where the depth jumps (by more than [`DEPTH_JUMP`] of the
+//! depth between neighbours) or is invalid. Sums over windows come from summed-area tables,
+//! so a normal costs the same for any support.
+
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::camera::Camera;
+use crate::depth::DepthMap;
+use crate::nso::Radius;
+
+/// Which neighbours a normal's plane is fitted to.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NormalSupport {
+    /// The pixel's 3×3 neighbourhood (what earlier versions did; noisy on real sensors).
+    Pixels3x3,
+    /// Every valid pixel within this radius of the point (metric, or relative to its
+    /// depth), cut at depth discontinuities.
+    Radius(Radius),
+}
+
+impl Default for NormalSupport {
+    /// 0.15 m: three NSO radii, a patch over which Kinect-class noise averages out.
+    fn default() -> Self {
+        Self::Radius(Radius::Metric(0.15))
+    }
+}
+
+impl std::fmt::Display for NormalSupport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Pixels3x3 => write!(f, "3x3"),
+            Self::Radius(r) => write!(f, "{r}"),
+        }
+    }
+}
+
+impl std::str::FromStr for NormalSupport {
+    type Err = String;
+
+    /// `3x3`, a metric radius (`0.15`) or a relative one (`7.5%`).
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim() {
+            "3x3" | "3×3" => Ok(Self::Pixels3x3),
+            r => r.parse().map(Self::Radius),
+        }
+    }
+}
+
+/// Neighbouring pixels whose depths differ by more than this share of the depth are on
+/// different surfaces (a plane would need to be within 3° of grazing to jump so far).
+pub const DEPTH_JUMP: f32 = 0.03;
+/// Largest window half-width, in pixels (a bound on the cost of the distance limit).
+const MAX_HALF: i32 = 64;
+/// Fewest points a plane is fitted to.
+const MIN_POINTS: f64 = 5.0;
+
+/// Camera-space unit normals, oriented towards the camera, of the valid pixels `pixels`
+/// (row-major indices) of `depth`; NaN where no plane is defined.
+pub(crate) fn camera_normals(
+    depth: &DepthMap,
+    camera: &Camera,
+    support: NormalSupport,
+    pixels: &[u32],
+) -> Vec<Vector3<f64>> {
+    use rayon::prelude::*;
+    let nan = Vector3::repeat(f64::NAN);
+    let width = depth.width() as usize;
+    match support {
+        NormalSupport::Pixels3x3 => pixels
+            .par_iter()
+            .with_min_len(1024)
+            .map(|&i| {
+                plane_normal_3x3(depth, camera, (i as usize % width) as u32, (i as usize / width) as u32)
+                    .unwrap_or(nan)
+            })
+            .collect(),
+        NormalSupport::Radius(radius) => {
+            let tables = Tables::new(depth, camera);
+            let reach = edge_distance(depth);
+            let focal = camera.intrinsics.fx.max(camera.intrinsics.fy);
+            pixels
+                .par_iter()
+                .with_min_len(1024)
+                .map(|&i| {
+                    let (u, v) = ((i as usize % width) as i32, (i as usize / width) as i32);
+                    let z = depth.values()[i as usize];
+                    let wanted = (focal * radius.at_depth(z) as f64 / z as f64).ceil() as i32;
+                    let half = wanted.clamp(1, MAX_HALF).min(reach[i as usize] as i32).max(1);
+                    tables
+                        .normal(u, v, half, camera.back_project_pixel(u as u32, v as u32, z as f64))
+                        .unwrap_or(nan)
+                })
+                .collect()
+        }
+    }
+}
+
+/// Summed-area tables of the valid pixels' camera-space points, centred on their mean (so
+/// the covariance's subtraction loses no precision): count, Σp, and the six Σ pᵢpⱼ.
+struct Tables {
+    width: usize,
+    height: usize,
+    /// (width + 1) × (height + 1) entries of 10 sums each.
+    sums: Vec<[f64; 10]>,
+}
+
+impl Tables {
+    fn new(depth: &DepthMap, camera: &Camera) -> Self {
+        let (w, h) = (depth.width() as usize, depth.height() as usize);
+        let point = |u: usize, v: usize| {
+            depth.get(u as u32, v as u32).map(|z| camera.back_project_pixel(u as u32, v as u32, z as f64))
+        };
+        let (mut mean, mut n) = (Vector3::zeros(), 0.0);
+        for v in 0..h {
+            for u in 0..w {
+                if let Some(p) = point(u, v) {
+                    mean += p;
+                    n += 1.0;
+                }
+            }
+        }
+        let mean = if n > 0.0 { mean / n } else { mean };
+        let stride = w + 1;
+        let mut sums = vec![[0.0f64; 10]; stride * (h + 1)];
+        for v in 0..h {
+            let mut row = [0.0f64; 10];
+            for u in 0..w {
+                if let Some(p) = point(u, v) {
+                    let q = p - mean;
+                    let add = [
+                        1.0,
+                        q.x,
+                        q.y,
+                        q.z,
+                        q.x * q.x,
+                        q.x * q.y,
+                        q.x * q.z,
+                        q.y * q.y,
+                        q.y * q.z,
+                        q.z * q.z,
+                    ];
+                    row.iter_mut().zip(add).for_each(|(r, a)| *r += a);
+                }
+                let above = sums[v * stride + u + 1];
+                sums[(v + 1) * stride + u + 1] = std::array::from_fn(|k| row[k] + above[k]);
+            }
+        }
+        Self { width: w, height: h, sums }
+    }
+
+    /// The sums over pixels [u0, u1) × [v0, v1).
+    #[inline]
+    fn window(&self, u0: usize, v0: usize, u1: usize, v1: usize) -> [f64; 10] {
+        let s = self.width + 1;
+        let (a, b, c, d) = (
+            &self.sums[v1 * s + u1],
+            &self.sums[v0 * s + u1],
+            &self.sums[v1 * s + u0],
+            &self.sums[v0 * s + u0],
+        );
+        std::array::from_fn(|k| a[k] - b[k] - c[k] + d[k])
+    }
+
+    /// The normal of the plane fitted to the valid pixels of the square of half-width `half`
+    /// around (u, v), oriented towards the camera (`centre` is the pixel's point).
+    fn normal(&self, u: i32, v: i32, half: i32, centre: Vector3<f64>) -> Option<Vector3<f64>> {
+        let clamp = |x: i32, hi: usize| x.clamp(0, hi as i32) as usize;
+        let (u0, u1) = (clamp(u - half, self.width), clamp(u + half + 1, self.width));
+        let (v0, v1) = (clamp(v - half, self.height), clamp(v + half + 1, self.height));
+        let s = self.window(u0, v0, u1, v1);
+        let n = s[0];
+        if n < MIN_POINTS {
+            return None;
+        }
+        let m = Vector3::new(s[1], s[2], s[3]) / n;
+        let cov = Matrix3::new(
+            s[4] / n - m.x * m.x,
+            s[5] / n - m.x * m.y,
+            s[6] / n - m.x * m.z,
+            s[5] / n - m.x * m.y,
+            s[7] / n - m.y * m.y,
+            s[8] / n - m.y * m.z,
+            s[6] / n - m.x * m.z,
+            s[8] / n - m.y * m.z,
+            s[9] / n - m.z * m.z,
+        );
+        smallest_eigenvector(&cov).map(|normal| if normal.dot(&centre) > 0.0 { -normal } else { normal })
+    }
+}
+
+/// Per pixel, how far (in pixels, Chebyshev) the nearest pixel at a depth jump is: a window
+/// of that half-width stays on the pixel's own side.
+fn edge_distance(depth: &DepthMap) -> Vec<u16> {
+    let (w, h) = (depth.width() as usize, depth.height() as usize);
+    let z = |u: usize, v: usize| depth.get(u as u32, v as u32);
+    let jump = |a: f32, b: f32| (a - b).abs() > DEPTH_JUMP * a.min(b);
+    let far = u16::MAX / 2;
+    // 0 on both sides of a jump between valid pixels that are neighbours, or two apart with
+    // an invalid pixel between (the shadow at an object's edge); invalid pixels themselves
+    // are no edge (the sums skip them). The rest from two chamfer passes.
+    let mut d: Vec<u16> = (0..w * h)
+        .map(|i| {
+            let (u, v) = (i % w, i / w);
+            let Some(here) = z(u, v) else { return far };
+            let edge = [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)].iter().any(|&(du, dv)| {
+                let at = |k: i64| {
+                    let (x, y) = (u as i64 + k * du, v as i64 + k * dv);
+                    (x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h)
+                        .then(|| z(x as usize, y as usize))
+                        .flatten()
+                };
+                match at(1) {
+                    Some(there) => jump(here, there),
+                    None => at(2).is_some_and(|there| jump(here, there)),
+                }
+            });
+            if edge {
+                0
+            } else {
+                far
+            }
+        })
+        .collect();
+    for v in 0..h {
+        for u in 0..w {
+            let mut best = d[v * w + u];
+            for (du, dv) in [(-1i64, -1i64), (0, -1), (1, -1), (-1, 0)] {
+                let (x, y) = (u as i64 + du, v as i64 + dv);
+                if x >= 0 && y >= 0 && (x as usize) < w {
+                    best = best.min(d[y as usize * w + x as usize].saturating_add(1));
+                }
+            }
+            d[v * w + u] = best;
+        }
+    }
+    for v in (0..h).rev() {
+        for u in (0..w).rev() {
+            let mut best = d[v * w + u];
+            for (du, dv) in [(1i64, 1i64), (0, 1), (-1, 1), (1, 0)] {
+                let (x, y) = (u as i64 + du, v as i64 + dv);
+                if x >= 0 && (x as usize) < w && (y as usize) < h {
+                    best = best.min(d[y as usize * w + x as usize].saturating_add(1));
+                }
+            }
+            d[v * w + u] = best;
+        }
+    }
+    // A window of half-width k reaches k pixels away: it stops short of the nearest edge.
+    d
+}
+
+/// The unit eigenvector of the smallest eigenvalue of a symmetric positive semi-definite
+/// matrix; `None` when the plane is undefined (the two smallest spreads both ~0).
+fn smallest_eigenvector(cov: &Matrix3<f64>) -> Option<Vector3<f64>> {
+    if !cov.iter().all(|c| c.is_finite()) {
+        return None;
+    }
+    let eig = SymmetricEigen::new(*cov);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let (smallest, middle) = (order[0], order[1]);
+    if eig.eigenvalues[middle] <= 1e-12 * eig.eigenvalues[order[2]].max(1e-300) {
+        return None;
+    }
+    let normal: Vector3<f64> = eig.eigenvectors.column(smallest).normalize();
+    normal.iter().all(|c| c.is_finite()).then_some(normal)
+}
+
+/// Camera-space unit normal of the plane fitted to the valid back-projected points of the
+/// 3×3 neighbourhood of (u, v), oriented towards the camera. `None` with fewer than 3 valid
+/// points or when they are (nearly) collinear, so that no plane is defined.
+fn plane_normal_3x3(depth: &DepthMap, camera: &Camera, u: u32, v: u32) -> Option<Vector3<f64>> {
+    let mut pts = [Vector3::zeros(); 9];
+    let mut n = 0;
+    for dv in -1i64..=1 {
+        for du in -1i64..=1 {
+            let (uu, vv) = (u as i64 + du, v as i64 + dv);
+            if uu < 0 || vv < 0 || uu >= camera.width as i64 || vv >= camera.height as i64 {
+                continue;
+            }
+            if let Some(d) = depth.get(uu as u32, vv as u32) {
+                pts[n] = camera.back_project_pixel(uu as u32, vv as u32, d as f64);
+                n += 1;
+            }
+        }
+    }
+    if n < 3 {
+        return None;
+    }
+    let pts = &pts[..n];
+    let mean = pts.iter().sum::<Vector3<f64>>() / n as f64;
+    let cov = pts.iter().fold(Matrix3::zeros(), |acc, p| {
+        let q = p - mean;
+        acc + q * q.transpose()
+    });
+    let normal = smallest_eigenvector(&cov)?;
+    let centre = camera.back_project_pixel(u, v, depth.get(u, v)? as f64);
+    Some(if normal.dot(&centre) > 0.0 { -normal } else { normal })
+}

@@ -1,0 +1,85 @@
+//! Depth noise of real sensors, for synthetic frames that test what real data does to normals
+//! and overlaps. Deterministic per seed and frame.
+//!
+//! - `kinect` (Kinect v1 / structured light): axial noise σ(z) = 1.2 mm + 1.9 mm·(z − 0.4 m)²
+//!   (Nguyen, Izadi, Lovell, "Modeling Kinect sensor noise for improved 3D reconstruction and
+//!   tracking", 3DIMPVT 2012), depth quantised to the 1/8-pixel disparity steps of a 7.5 cm
+//!   baseline at 580 px (step z²/348 m), and half the pixels within 2 px of a depth
+//!   discontinuity dropped (the projector's shadow).
+//! - `realsense` (active stereo, D400-class): σ(z) = 0.08 px subpixel disparity error over a
+//!   5 cm baseline at 640 px (σ = z²·0.0025 m⁻¹), 1 mm depth units, 70% of the pixels within 3 px
+//!   of a discontinuity dropped and 0.5% speckle dropouts elsewhere.
+
+use geometry::{DepthMap, DEPTH_JUMP};
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+/// Which sensor's noise the rendered depth gets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DepthNoise {
+    /// Exact depth.
+    #[default]
+    None,
+    Kinect,
+    Realsense,
+}
+
+impl DepthNoise {
+    /// `(σ(z), quantisation step(z), edge band in pixels, edge dropout share, speckle share)`.
+    fn model(self, z: f32) -> (f32, f32, usize, f64, f64) {
+        match self {
+            Self::None => (0.0, 0.0, 0, 0.0, 0.0),
+            Self::Kinect => (0.0012 + 0.0019 * (z - 0.4) * (z - 0.4), z * z / 348.0, 2, 0.5, 0.0),
+            Self::Realsense => (0.0025 * z * z, 0.001, 3, 0.7, 0.005),
+        }
+    }
+
+    /// The noisy version of an exact depth map (0 = invalid stays invalid), drawn from `seed`.
+    pub fn apply(self, exact: &DepthMap, seed: u64) -> DepthMap {
+        if self == Self::None {
+            return exact.clone();
+        }
+        let (w, h) = (exact.width() as usize, exact.height() as usize);
+        let z = |u: usize, v: usize| exact.get(u as u32, v as u32);
+        // Pixels on either side of a depth jump, then the band around them.
+        let (_, _, band, _, _) = self.model(1.0);
+        let mut near_edge = vec![false; w * h];
+        for v in 0..h {
+            for u in 0..w {
+                let Some(here) = z(u, v) else { continue };
+                let jump = [(u + 1, v), (u, v + 1)].iter().any(|&(x, y)| {
+                    x < w && y < h && z(x, y).is_some_and(|t| (t - here).abs() > DEPTH_JUMP * t.min(here))
+                });
+                if jump {
+                    for y in v.saturating_sub(band)..(v + band + 2).min(h) {
+                        for x in u.saturating_sub(band)..(u + band + 2).min(w) {
+                            near_edge[y * w + x] = true;
+                        }
+                    }
+                }
+            }
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut gaussian = move || {
+            // Box–Muller: a standard normal from two uniforms.
+            let (a, b): (f64, f64) = (rng.random::<f64>().max(1e-300), rng.random());
+            ((-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos(), b)
+        };
+        let values = (0..w * h)
+            .map(|i| {
+                let Some(true_z) = z(i % w, i / w) else { return 0.0 };
+                let (sigma, step, _, edge_drop, speckle) = self.model(true_z);
+                let (n, u) = gaussian();
+                let dropped = if near_edge[i] { u < edge_drop } else { u < speckle };
+                if dropped {
+                    return 0.0;
+                }
+                let noisy = true_z + sigma * n as f32;
+                let quantised = if step > 0.0 { (noisy / step).round() * step } else { noisy };
+                quantised.max(0.0)
+            })
+            .collect();
+        DepthMap::new(w as u32, h as u32, values).expect("the same size as the exact map")
+    }
+}
