@@ -106,6 +106,12 @@ pub fn project_venv_python() -> Result<PathBuf> {
 
 /// An overlap matrix given as an `overlap` output folder or its `nso.npy`, and the file read.
 pub fn read_overlap_matrix(gt: &Path) -> Result<(scenes::pairs::OverlapMatrix, PathBuf)> {
+    // Sparse outputs (overlap --outputs sparse) have no dense matrix: made from their pairs.
+    if gt.is_dir() && !gt.join("nso.npy").exists() && gt.join("overlap.json").exists() {
+        let listed = scenes::pairs::ListedPairs::read(gt)
+            .with_context(|| format!("NSO ground truth {}", gt.display()))?;
+        return Ok((listed.matrix()?, gt.join("pairs.csv")));
+    }
     let npy = if gt.is_dir() { gt.join("nso.npy") } else { gt.to_owned() };
     let matrix = scenes::pairs::OverlapMatrix::read(&npy)
         .with_context(|| format!("NSO ground truth {}", npy.display()))?;

@@ -226,3 +226,64 @@ fn bad_numbers_are_refused_by_name_and_an_empty_frame_is_skipped() {
         }
     }
 }
+
+#[test]
+fn sparse_outputs_list_only_overlapping_pairs_and_read_back_as_the_dense_ones() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    common::ok(&boxoverlap(&[
+        "synth",
+        "--out",
+        common::s(&scene),
+        "--frames",
+        "24",
+        "--rooms",
+        "2",
+        "--width",
+        "64",
+        "--height",
+        "48",
+        "--supersampling",
+        "1",
+    ]));
+    let run = |outputs: &str| {
+        let out = tmp.path().join(outputs);
+        common::ok(&boxoverlap(&[
+            "overlap",
+            common::s(&scene),
+            "--outputs",
+            outputs,
+            "--out",
+            common::s(&out),
+        ]));
+        out
+    };
+    let (dense, sparse) = (run("dense"), run("sparse"));
+    assert!(!sparse.join("nso.npy").exists() && !sparse.join("nso.png").exists());
+    let (all, nonzero) = (
+        scenes::pairs::read_pair_csv(&dense.join("pairs.csv")).unwrap(),
+        scenes::pairs::read_pair_csv(&sparse.join("pairs.csv")).unwrap(),
+    );
+    assert_eq!(all.len(), 24 * 23 / 2);
+    assert!(nonzero.len() < all.len() / 2, "rooms apart: {} of {} pairs overlap", nonzero.len(), all.len());
+    assert!(nonzero.iter().all(|r| r.nso_ab > 0.0 || r.nso_ba > 0.0));
+    let listed = scenes::pairs::ListedPairs::read(&sparse).unwrap();
+    assert_eq!(listed.listed, scenes::pairs::Listed::Nonzero);
+    let from_sparse = listed.matrix().unwrap();
+    assert_eq!(from_sparse, scenes::pairs::OverlapMatrix::read(&dense.join("nso.npy")).unwrap());
+    let targets = model::OverlapTargets::from_listed(&listed).unwrap();
+    let want = model::OverlapTargets::read_pair_csv(&dense.join("pairs.csv")).unwrap();
+    assert_eq!(targets.names, want.names);
+    assert_eq!(targets.matrix(model::Target::Nso), want.matrix(model::Target::Nso));
+    let err = common::fails(&boxoverlap(&[
+        "overlap",
+        common::s(&scene),
+        "--pairs",
+        "5",
+        "--outputs",
+        "sparse",
+        "--out",
+        common::s(&tmp.path().join("x")),
+    ]));
+    assert!(err.contains("--outputs sparse"), "{err}");
+}

@@ -131,3 +131,46 @@ fn identical_frames_have_scale_one_and_disjoint_views_none() {
     let beside = facing_plane([10.0, 0.0, 0.0], 200.0, 2.0);
     assert_eq!(scales(&a, &beside), (None, None));
 }
+
+#[test]
+fn one_surface_seen_60_degrees_apart_weighs_fully_with_supported_normals() {
+    // The plane z = 2 head-on, and from a camera whose axis is 60° off the plane's normal:
+    // the same surface, so its normals agree and the weighting keeps the whole overlap.
+    let front = facing_plane([0.0, 0.0, 0.0], 200.0, 2.0);
+    let angle = 60f64.to_radians();
+    let rotation = Matrix3::new(angle.cos(), 0.0, angle.sin(), 0.0, 1.0, 0.0, -angle.sin(), 0.0, angle.cos());
+    let centre = Vector3::new(-2.0 * angle.sin(), 0.0, 2.0 - 2.0 * angle.cos());
+    let camera = Camera { world_from_camera: Pose::new(rotation, centre).unwrap(), ..front.0 };
+    let depth: Vec<f32> = (0..H)
+        .flat_map(|v| (0..W).map(move |u| (u, v)))
+        .map(|(u, v)| {
+            let ray = camera.intrinsics.ray(u as f64 + 0.5, v as f64 + 0.5);
+            let dir = rotation * ray;
+            let t = (2.0 - centre.z) / dir.z;
+            if dir.z > 0.0 && t > 0.0 {
+                t as f32
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let slanted = (camera, DepthMap::new(W, H, depth).unwrap());
+    let supported = |frame: &(Camera, DepthMap)| {
+        let options =
+            CloudOptions { sampling: PointSampling::All, normals: Some(geometry::NormalSupport::default()) };
+        SurfaceCloud::from_depth(&frame.1, &frame.0, &options).unwrap()
+    };
+    let (x, y) = (supported(&front), supported(&slanted));
+    let at = |weighting| {
+        let params = NsoParams { radius: geometry::Radius::Metric(RADIUS), weighting };
+        pair_overlap(&x, &KdTree::build(&x.points), &y, &KdTree::build(&y.points), &params).unwrap()
+    };
+    let plain = at(NormalWeighting::None);
+    assert!(plain.forward.nso() > 0.1 && plain.backward.nso() > 0.1, "{plain:?}");
+    for weighting in [NormalWeighting::Cos01, NormalWeighting::Cos] {
+        let weighted = at(weighting);
+        for (w, p) in [(weighted.forward, plain.forward), (weighted.backward, plain.backward)] {
+            assert!(w.nso() > 0.995 * p.nso(), "{weighting:?}: {} of {}", w.nso(), p.nso());
+        }
+    }
+}

@@ -64,6 +64,37 @@ impl OverlapTargets {
         Ok(OverlapTargets { names, nso, frustum })
     }
 
+    /// The targets of an `overlap` output folder, dense or sparse ([`scenes::pairs::ListedPairs`]):
+    /// with a sparse listing, the unlisted pairs of the job have NSO exactly 0 (their frustum
+    /// overlap is not recorded: NaN).
+    pub fn from_listed(listed: &scenes::pairs::ListedPairs) -> Result<Self> {
+        let dense = listed.matrix()?;
+        let mut order: Vec<usize> = (0..listed.names.len()).collect();
+        order.sort_by(|&a, &b| listed.names[a].cmp(&listed.names[b]));
+        let names: Vec<String> = order.iter().map(|&i| listed.names[i].clone()).collect();
+        let n = names.len();
+        let nso: Vec<f32> = order
+            .iter()
+            .flat_map(|&i| order.iter().map(move |&j| (i, j)))
+            .map(|(i, j)| dense.get(i, j))
+            .collect();
+        let position: HashMap<&str, usize> = names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
+        let mut frustum = vec![f32::NAN; n * n];
+        (0..n).for_each(|i| frustum[i * n + i] = 1.0);
+        for r in &listed.records {
+            let (a, b) = (position[r.name_a.as_str()], position[r.name_b.as_str()]);
+            frustum[a * n + b] = r.frustum_ab as f32;
+            frustum[b * n + a] = r.frustum_ba as f32;
+        }
+        if let Some(v) = nso.iter().chain(&frustum).find(|v| v.is_finite() && !(0.0..=1.0).contains(*v)) {
+            return Err(ModelError::file(
+                std::path::Path::new("pairs.csv"),
+                format!("overlap {v} is not in [0, 1]"),
+            ));
+        }
+        Ok(OverlapTargets { names, nso, frustum })
+    }
+
     /// The targets among the frames whose (sorted) position and name pass `keep`.
     #[must_use]
     pub fn select(&self, keep: impl Fn(usize, &str) -> bool) -> OverlapTargets {

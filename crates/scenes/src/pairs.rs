@@ -212,6 +212,111 @@ impl OverlapMatrix {
     }
 }
 
+/// Which pairs an `overlap` output folder lists (overlap.json's `listed`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Listed {
+    /// Every computed pair, and the dense matrix `nso.npy`.
+    All,
+    /// Only pairs with a non-zero direction, no dense matrix (for scenes of tens of thousands
+    /// of frames); every other pair of the job is exactly 0.
+    Nonzero,
+}
+
+/// The pairs of an `overlap` output folder, dense or sparse.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ListedPairs {
+    /// Every frame of the job (`nso.names.txt`), in job order.
+    pub names: Vec<String>,
+    pub records: Vec<PairRecord>,
+    pub listed: Listed,
+    /// The job's pair selection, which says which unlisted pairs are 0 when sparse.
+    pub selection: crate::ground_truth::PairSelection,
+}
+
+impl ListedPairs {
+    /// Reads `dir`'s `pairs.csv`, `nso.names.txt` and `overlap.json`.
+    pub fn read(dir: &Path) -> Result<Self> {
+        let json_path = dir.join("overlap.json");
+        let bytes = std::fs::read(&json_path).map_err(|e| ScenesError::io(&json_path, e))?;
+        #[derive(Deserialize)]
+        struct Header {
+            #[serde(default = "all")]
+            listed: Listed,
+            config: HeaderConfig,
+        }
+        #[derive(Deserialize)]
+        struct HeaderConfig {
+            selection: crate::ground_truth::PairSelection,
+        }
+        fn all() -> Listed {
+            Listed::All
+        }
+        let header: Header = serde_json::from_slice(&bytes)
+            .map_err(|e| ScenesError::invalid(&json_path, format!("not an overlap summary ({e})")))?;
+        let names_file = dir.join("nso.names.txt");
+        let names = std::fs::read_to_string(&names_file)
+            .map_err(|e| ScenesError::io(&names_file, e))?
+            .lines()
+            .map(str::to_owned)
+            .collect();
+        Ok(Self {
+            names,
+            records: read_pair_csv(&dir.join("pairs.csv"))?,
+            listed: header.listed,
+            selection: header.config.selection,
+        })
+    }
+
+    /// Whether the job computed pair (i, j) (positions in `names`): listed pairs, and for a
+    /// sparse listing every pair of the selection (unlisted ones are 0).
+    pub fn unlisted_is_zero(&self, i: usize, j: usize) -> bool {
+        use crate::ground_truth::PairSelection;
+        self.listed == Listed::Nonzero
+            && i != j
+            && match self.selection {
+                PairSelection::All => true,
+                PairSelection::Between { first } => (i < first) != (j < first),
+                PairSelection::Sampled { .. } => false,
+            }
+    }
+
+    /// The dense matrix: NSO(i→j) of listed pairs, 0 for the unlisted pairs a sparse listing
+    /// implies, NaN for pairs not computed, 1 on the diagonal.
+    pub fn matrix(&self) -> Result<OverlapMatrix> {
+        let mut m = OverlapMatrix::new(self.names.clone());
+        let n = self.names.len();
+        for i in 0..n {
+            for j in 0..n {
+                if i == j {
+                    m.set(i, i, 1.0);
+                } else if self.unlisted_is_zero(i, j) {
+                    m.set(i, j, 0.0);
+                }
+            }
+        }
+        let index: std::collections::HashMap<&str, usize> =
+            self.names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
+        for (row, r) in self.records.iter().enumerate() {
+            let (Some(&a), Some(&b)) = (index.get(r.name_a.as_str()), index.get(r.name_b.as_str())) else {
+                return Err(ScenesError::parse(
+                    "pairs.csv",
+                    row + 2,
+                    "a frame that nso.names.txt does not list",
+                ));
+            };
+            m.set(a, b, r.nso_ab as f32);
+            m.set(b, a, r.nso_ba as f32);
+        }
+        Ok(m)
+    }
+}
+
+/// Writes only `<stem>.names.txt` (sparse outputs have no dense matrix).
+pub fn write_names(npy: &Path, names: &[String]) -> Result<()> {
+    write_atomic(&names_path(npy), |w| names.iter().try_for_each(|name| writeln!(w, "{name}")))
+}
+
 /// `nso.npy` → `nso.names.txt`.
 pub fn names_path(npy: &Path) -> std::path::PathBuf {
     npy.with_extension("names.txt")

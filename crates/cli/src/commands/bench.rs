@@ -290,14 +290,14 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         Ok((f.load_depth()?, f.camera))
     };
     let depths: Vec<_> = pair_idx.iter().map(|&(a, b)| Ok((load(a)?, load(b)?))).collect::<Result<_>>()?;
-    let build = |(depth, camera): &(geometry::DepthMap, geometry::Camera), sampling| {
-        SurfaceCloud::from_depth(
-            depth,
-            camera,
-            &CloudOptions { sampling, normals: Some(geometry::NormalSupport::Pixels3x3) },
-        )
-        .context("cloud")
+    // Normals as the overlap job estimates them by default.
+    let support = geometry::NormalSupport::default();
+    let build_with = |(depth, camera): &(geometry::DepthMap, geometry::Camera), sampling, normals| {
+        SurfaceCloud::from_depth(depth, camera, &CloudOptions { sampling, normals: Some(normals) })
+            .context("cloud")
     };
+    let build =
+        |frame: &(geometry::DepthMap, geometry::Camera), sampling| build_with(frame, sampling, support);
     let sampled: Vec<(SurfaceCloud, SurfaceCloud)> = depths
         .iter()
         .enumerate()
@@ -358,6 +358,15 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         (1e3 * start.elapsed().as_secs_f64() / (2 * depths.len()) as f64, full)
     };
     bar.finish_and_clear();
+    let plain_ms = {
+        let start = Instant::now();
+        for (a, b) in &depths {
+            for frame in [a, b] {
+                build_with(frame, PointSampling::All, geometry::NormalSupport::Pixels3x3)?;
+            }
+        }
+        1e3 * start.elapsed().as_secs_f64() / (2 * depths.len()) as f64
+    };
     let cams: Vec<(geometry::Camera, geometry::Camera)> = depths.iter().map(|(a, b)| (a.1, b.1)).collect();
     let pixel_index =
         |cloud: &SurfaceCloud, camera| PixelIndex::build(cloud, camera).expect("a depth map's cloud");
@@ -442,8 +451,9 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
     );
     println!("{table}");
     println!(
-        "index build per frame at {} points: k-d tree {:.2} ms, voxel grid {:.2} ms; full cloud with normals {:.0} ms per frame",
-        args.points, build_tree_ms / 2.0, grid_build_ms / 2.0, cloud_ms
+        "index build per frame at {} points: k-d tree {:.2} ms, voxel grid {:.2} ms; full cloud with normals \
+         (support {support}) {:.0} ms per frame, with the 3×3 fit {:.0} ms",
+        args.points, build_tree_ms / 2.0, grid_build_ms / 2.0, cloud_ms, plain_ms
     );
     println!(
         "full resolution, per frame: k-d tree build {:.1} ms (two threads above 100k points), pixel index build {:.1} ms; \

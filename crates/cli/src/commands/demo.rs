@@ -68,6 +68,7 @@ pub fn run(args: &Args) -> Result<()> {
         frustum_far: 4.0,
         out: args.out.join("overlap"),
         memory: None,
+        outputs: overlap::Outputs::Dense,
         shard: None,
         no_prune: false,
     };
@@ -251,7 +252,7 @@ fn zoom_scales(
     box_model: &Path,
     cache: &Path,
 ) -> Result<()> {
-    let matrix = scenes::pairs::OverlapMatrix::read(&overlap_dir.join("nso.npy"))?;
+    let matrix = crate::data::read_overlap_matrix(overlap_dir)?.0;
     let mut pairs = Vec::new();
     let mut zooms = Vec::new();
     for f in &meta.frames {
@@ -314,7 +315,7 @@ fn localize_test_views(args: &Args, scene_dir: &Path, overlap_dir: &Path, learne
 /// parent covers all of it).
 fn relation_table(synth: &synth::Args, overlap_dir: &std::path::Path) -> Result<()> {
     let scene = scenes::synth::SyntheticScene::generate(&synth.config());
-    let matrix = scenes::pairs::OverlapMatrix::read(&overlap_dir.join("nso.npy"))?;
+    let matrix = crate::data::read_overlap_matrix(overlap_dir)?.0;
     let mut table = ui::table(["derived view", "count", "NSO(parent→view)", "NSO(view→parent)"]);
     for label in &FrameKind::LABELS[1..] {
         let pairs: Vec<(f32, f32)> = scene

@@ -9,7 +9,7 @@ use scenes::ground_truth::{
     human_bytes, peak_rss, GroundTruth, JobOptions, JobStats, MemoryBudget, OverlapConfig, OverlapJob,
     PairSelection, ResultLog, Shard, ShardFiles, RESUME_LOG,
 };
-use scenes::pairs::{write_pair_csv, write_pair_list};
+use scenes::pairs::{write_names, write_pair_csv, write_pair_list, Listed};
 use scenes::{Frame, Split, Units};
 use serde::{Deserialize, Serialize};
 
@@ -113,6 +113,12 @@ pub struct Args {
     /// smaller budget; the numbers do not change.
     #[arg(long, value_parser = parse_memory)]
     pub memory: Option<MemoryBudget>,
+    /// What to write: `dense` (every pair in pairs.txt/pairs.csv, the n×n nso.npy and
+    /// nso.png), `sparse` (only pairs with a non-zero direction, no matrix: every other pair
+    /// of the job is 0; train, eval and localize read both), or `auto` (dense up to 20,000
+    /// frames).
+    #[arg(long, value_enum, default_value_t = Outputs::Auto)]
+    pub outputs: Outputs,
     /// Compute only part I of N (0-based) into --out; join the parts with `overlap-merge`.
     #[arg(long, value_name = "I/N")]
     pub shard: Option<Shard>,
@@ -132,6 +138,29 @@ fn parse_radius(s: &str) -> Result<Radius, String> {
 
 fn parse_memory(s: &str) -> Result<MemoryBudget, String> {
     MemoryBudget::parse(s)
+}
+
+/// Dense or sparse outputs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Outputs {
+    Auto,
+    Dense,
+    Sparse,
+}
+
+/// Above this many frames `--outputs auto` writes sparse outputs (a dense float32 matrix of
+/// 20,000 frames is 1.6 GB).
+const DENSE_UP_TO: usize = 20_000;
+
+impl Outputs {
+    fn listed(self, frames: usize) -> Listed {
+        match self {
+            Self::Dense => Listed::All,
+            Self::Sparse => Listed::Nonzero,
+            Self::Auto if frames > DENSE_UP_TO => Listed::Nonzero,
+            Self::Auto => Listed::All,
+        }
+    }
 }
 
 /// `all`, or a positive count.
@@ -241,6 +270,8 @@ pub struct Summary {
     /// Directed NSO counts in ten bins [0, 0.1), …, [0.9, 1].
     pub histogram: [usize; 10],
     pub sampling_error: SamplingError,
+    /// Which pairs pairs.txt and pairs.csv list: `all`, or `nonzero` (sparse outputs).
+    pub listed: Listed,
     pub run: RunReport,
 }
 
@@ -339,6 +370,9 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
         bail!("{}: need at least 2 frames, the selection has {}", scene_path.display(), frames.len());
     }
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    if args.outputs == Outputs::Sparse && matches!(config.selection, PairSelection::Sampled { .. }) {
+        bail!("--outputs sparse needs --pairs all or --against: the unlisted pairs of a sample are not known to be 0");
+    }
     let options = JobOptions {
         memory: args.memory.unwrap_or_else(MemoryBudget::for_this_machine),
         prune: !args.no_prune,
@@ -406,7 +440,8 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
         return Ok(None);
     }
     let truth = GroundTruth { names: job.names(), pairs: job.pairs().to_vec(), results };
-    let mut summary = summarise(meta, job.config().clone(), &truth, report(vec![stats]))?;
+    let listed = args.outputs.listed(truth.names.len());
+    let mut summary = summarise(meta, job.config().clone(), &truth, listed, report(vec![stats]))?;
     write_outputs(&args.out, &truth, &mut summary)?;
     log.finish()?;
     print_summary(&summary, &args.out);
@@ -434,6 +469,9 @@ pub struct MergeArgs {
     /// The shard folders (all N of one job, any order).
     #[arg(required = true)]
     pub shards: Vec<PathBuf>,
+    /// Dense or sparse outputs, as `overlap --outputs`.
+    #[arg(long, value_enum, default_value_t = Outputs::Auto)]
+    pub outputs: Outputs,
     /// Output folder.
     #[arg(long, short)]
     pub out: PathBuf,
@@ -451,14 +489,21 @@ pub fn merge(args: &MergeArgs) -> Result<Summary> {
         shards: merged.stats,
         ..RunReport::default()
     };
-    let mut summary = summarise(meta, merged.key.config.clone(), &merged.truth, report)?;
+    let listed = args.outputs.listed(merged.truth.names.len());
+    let mut summary = summarise(meta, merged.key.config.clone(), &merged.truth, listed, report)?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     write_outputs(&args.out, &merged.truth, &mut summary)?;
     print_summary(&summary, &args.out);
     Ok(summary)
 }
 
-fn summarise(meta: RunMeta, config: OverlapConfig, truth: &GroundTruth, run: RunReport) -> Result<Summary> {
+fn summarise(
+    meta: RunMeta,
+    config: OverlapConfig,
+    truth: &GroundTruth,
+    listed: Listed,
+    run: RunReport,
+) -> Result<Summary> {
     truth.check()?;
     let sampled = config.sampling != PointSampling::All;
     let mut histogram = [0usize; 10];
@@ -491,6 +536,7 @@ fn summarise(meta: RunMeta, config: OverlapConfig, truth: &GroundTruth, run: Run
         mean_asymmetry: asymmetry / pairs.max(1) as f64,
         histogram,
         sampling_error: SamplingError { mean: error_sum / n, max: error_max },
+        listed,
         run,
     })
 }
@@ -498,14 +544,31 @@ fn summarise(meta: RunMeta, config: OverlapConfig, truth: &GroundTruth, run: Run
 /// Writes every output of `truth`, streaming the pair files (no second copy of the pairs);
 /// overlap.json last, with the peak memory of the whole run.
 fn write_outputs(out: &Path, truth: &GroundTruth, summary: &mut Summary) -> Result<()> {
-    write_pair_list(&out.join("pairs.txt"), truth.records()?.flat_map(|r| r.directed()))?;
-    write_pair_csv(&out.join("pairs.csv"), truth.records()?)?;
-    let matrix = truth.matrix();
-    matrix.write(&out.join("nso.npy"))?;
+    let listed =
+        |r: &scenes::pairs::PairRecord| summary.listed == Listed::All || r.nso_ab > 0.0 || r.nso_ba > 0.0;
+    write_pair_list(&out.join("pairs.txt"), truth.records()?.filter(listed).flat_map(|r| r.directed()))?;
+    write_pair_csv(&out.join("pairs.csv"), truth.records()?.filter(listed))?;
+    let npy = out.join("nso.npy");
+    let matrix = (summary.listed == Listed::All).then(|| truth.matrix());
+    match &matrix {
+        Some(m) => m.write(&npy)?,
+        None => {
+            write_names(&npy, &truth.names)?;
+            // A dense matrix of an earlier run must not contradict the new outputs.
+            for stale in [npy.clone(), out.join("nso.png")] {
+                if stale.exists() {
+                    std::fs::remove_file(&stale)
+                        .with_context(|| format!("cannot remove {}", stale.display()))?;
+                }
+            }
+        }
+    }
     summary.run.peak_rss_bytes = peak_rss();
     let json = serde_json::to_vec_pretty(summary)?;
     scenes::atomic::write_bytes_atomic(&out.join("overlap.json"), &json)?;
-    plot::matrix_png(&out.join("nso.png"), &matrix)?;
+    if let Some(m) = &matrix {
+        plot::matrix_png(&out.join("nso.png"), m)?;
+    }
     plot::histogram_svg(&out.join("nso_hist.svg"), "directed NSO", &summary.histogram)?;
     Ok(())
 }

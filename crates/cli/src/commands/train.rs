@@ -179,8 +179,12 @@ impl NetArgs {
     }
 }
 
-/// The pairs.csv of an `overlap` output folder, or the file itself.
+/// The targets of an `overlap` output folder (dense or sparse outputs), or of a pairs.csv.
 pub fn read_targets(path: &Path) -> Result<OverlapTargets> {
+    if path.is_dir() && !path.join("nso.npy").exists() && path.join("overlap.json").exists() {
+        let listed = scenes::pairs::ListedPairs::read(path)?;
+        return Ok(OverlapTargets::from_listed(&listed)?);
+    }
     let csv = if path.is_dir() { path.join("pairs.csv") } else { path.to_owned() };
     Ok(OverlapTargets::read_pair_csv(&csv)?)
 }
