@@ -1,17 +1,33 @@
 #!/usr/bin/env bash
 # The project's test command: every crate's unit and integration tests, release build (the
-# geometry tests do real work), then one closing line with the totals.
+# geometry tests do real work); then the Python tests (scripts/ray_overlap.py on a local,
+# loopback-only Ray cluster, against the release binary); then one closing line with the
+# totals.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
-# OpenCV for crates/localize and libtorch for crates/model (no-ops once installed).
+# OpenCV for crates/localize, libtorch for crates/model, Ray and pytest for the Python tests
+# (no-ops once installed).
 bash scripts/install-system-deps.sh
 bash scripts/setup-libtorch.sh
+bash scripts/setup-ray.sh
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 status=0
 cargo test --workspace --release --locked --lib --bins --tests "$@" 2>&1 | tee "$log" || status=$?
 passed=$(grep -Eo '^test result: .* ([0-9]+) passed' "$log" | grep -Eo '[0-9]+ passed' | awk '{s += $1} END {print s + 0}')
 failed=$(grep -Eo '[0-9]+ failed;' "$log" | awk '{s += $1} END {print s + 0}')
+# The Python tests drive the binary itself.
+cargo build --release --locked --bin boxoverlap
+pylog=$(mktemp)
+trap 'rm -f "$log" "$pylog"' EXIT
+.venv/bin/python -m pytest tests/python -q -p no:cacheprovider 2>&1 | tee "$pylog" || status=$?
+py_passed=$(grep -Eo '[0-9]+ passed' "$pylog" | tail -n 1 | grep -Eo '[0-9]+' || echo 0)
+py_failed=$(grep -Eo '[0-9]+ failed' "$pylog" | tail -n 1 | grep -Eo '[0-9]+' || echo 0)
+py_skipped=$(grep -Eo '[0-9]+ skipped' "$pylog" | tail -n 1 | grep -Eo '[0-9]+' || echo 0)
+if [ "$py_skipped" != "0" ]; then
+    echo "error: $py_skipped Python test(s) skipped; they must run here" >&2
+    status=1
+fi
 echo
-echo "${passed} passed, ${failed} failed"
+echo "$((passed + py_passed)) passed, $((failed + py_failed)) failed (Rust: ${passed} passed, ${failed} failed; Python: ${py_passed} passed, ${py_failed} failed)"
 exit "$status"
