@@ -29,5 +29,6 @@ if [ "$py_skipped" != "0" ]; then
     status=1
 fi
 echo
-echo "$((passed + py_passed)) passed, $((failed + py_failed)) failed (Rust: ${passed} passed, ${failed} failed; Python: ${py_passed} passed, ${py_failed} failed)"
+echo "Rust: ${passed} passed, ${failed} failed; Python: ${py_passed} passed, ${py_failed} failed"
+echo "$((passed + py_passed)) passed, $((failed + py_failed)) failed"
 exit "$status"
