@@ -30,10 +30,22 @@ pub enum NormalSupport {
     Radius(Radius),
 }
 
+impl NormalSupport {
+    /// Three NSO radii, of the same kind: a patch over which Kinect-class noise averages out
+    /// (0.15 m for the metric default, 7.5% of the depth for the relative one), so that a
+    /// relative radius keeps the whole computation free of units.
+    pub fn for_radius(radius: Radius) -> Self {
+        Self::Radius(match radius {
+            Radius::Metric(r) => Radius::Metric(3.0 * r),
+            Radius::Relative(share) => Radius::Relative(3.0 * share),
+        })
+    }
+}
+
 impl Default for NormalSupport {
-    /// 0.15 m: three NSO radii, a patch over which Kinect-class noise averages out.
+    /// [`NormalSupport::for_radius`] of the default metric radius: 0.15 m.
     fn default() -> Self {
-        Self::Radius(Radius::Metric(0.15))
+        Self::for_radius(Radius::Metric(Radius::METRIC_DEFAULT))
     }
 }
 

@@ -57,8 +57,7 @@ fn every_pixel_against_every_pixel_equals_brute_force() {
     let config = OverlapConfig { sampling: PointSampling::All, ..OverlapConfig::default() };
     let (truth, _) = run(&scene.frames, &config, generous(), &dir.path().join("log"));
     let cloud = |f: &Frame| {
-        let options =
-            CloudOptions { sampling: PointSampling::All, normals: Some(geometry::NormalSupport::Pixels3x3) };
+        let options = CloudOptions { sampling: PointSampling::All, normals: Some(config.normals) };
         SurfaceCloud::from_depth(&f.load_depth().unwrap(), &f.camera, &options).unwrap()
     };
     let r = config.nso.radius.as_metric().unwrap();
@@ -110,6 +109,7 @@ fn a_relative_radius_gives_the_same_overlaps_at_any_scale_and_a_metric_one_does_
     let overlaps = |frames: &[Frame], radius: geometry::Radius, log: &str| {
         let config = OverlapConfig {
             nso: geometry::NsoParams { radius, ..Default::default() },
+            normals: geometry::NormalSupport::for_radius(radius),
             ..OverlapConfig::default()
         };
         let (truth, _) = run(frames, &config, generous(), &dir.path().join(log));

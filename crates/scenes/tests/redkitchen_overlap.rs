@@ -21,7 +21,7 @@ fn cloud(frame: &Frame, sampling: PointSampling) -> SurfaceCloud {
     SurfaceCloud::from_depth(
         &depth,
         &frame.camera,
-        &CloudOptions { sampling, normals: Some(geometry::NormalSupport::Pixels3x3) },
+        &CloudOptions { sampling, normals: Some(geometry::NormalSupport::default()) },
     )
     .unwrap()
 }
@@ -42,10 +42,10 @@ fn self_overlap_is_one_and_neighbours_overlap_strongly() {
     let f = &scene.frames;
     let unweighted = NsoParams { weighting: geometry::NormalWeighting::None, ..NsoParams::default() };
     assert_eq!(nso_with(&f[0], &f[0], PointSampling::All, &unweighted), (1.0, 1.0));
-    // Weighted, the few pixels without a defined normal (isolated valid pixels) weigh 0,
-    // as in the released data.
+    // Weighted, the few pixels without a defined normal (fewer than 5 valid pixels in a window
+    // cut short by depth jumps on all sides) weigh 0, as in the released data: 0.99987 here.
     let (weighted, _) = nso(&f[0], &f[0], PointSampling::All);
-    assert!(weighted > 0.9999 && weighted <= 1.0, "{weighted}");
+    assert!(weighted > 0.9995 && weighted <= 1.0, "{weighted}");
     for i in [0, 300, 700] {
         let (ab, ba) = nso(&f[i], &f[i + 1], PointSampling::All);
         assert!(ab > 0.8 && ba > 0.8, "frames {i}, {}: {ab:.3} {ba:.3}", i + 1);

@@ -312,10 +312,7 @@ impl Args {
                 NormalSupport::Radius(Radius::Metric(scene_length(r as f64) as f32))
             }
             Some(given) => given,
-            None => NormalSupport::Radius(match radius {
-                Radius::Metric(r) => Radius::Metric(3.0 * r),
-                Radius::Relative(share) => Radius::Relative(3.0 * share),
-            }),
+            None => NormalSupport::for_radius(radius),
         };
         let config = OverlapConfig {
             nso: NsoParams { radius, weighting: self.weighting.into() },
