@@ -287,3 +287,22 @@ fn sparse_outputs_list_only_overlapping_pairs_and_read_back_as_the_dense_ones() 
     ]));
     assert!(err.contains("--outputs sparse"), "{err}");
 }
+
+#[test]
+fn batch_and_thread_counts_that_would_panic_are_refused_by_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("o");
+    for (args, option) in [
+        (vec!["train", "--batch", "0"], "--batch"),
+        (vec!["train", "--batch", "1"], "--batch"),
+        (vec!["train", "--threads", "0"], "--threads"),
+        (vec!["train", "--threads=-1"], "--threads"),
+        (vec!["embed", "--batch", "0"], "--batch"),
+    ] {
+        let mut argv = args.clone();
+        argv.extend(["--out", common::s(&out)]);
+        let run = boxoverlap(&argv);
+        assert_eq!(run.status.code(), Some(2), "{args:?}: a usage error, not a panic: {}", stderr(&run));
+        assert!(stderr(&run).contains(option) && !stderr(&run).contains("panicked"), "{}", stderr(&run));
+    }
+}

@@ -37,8 +37,9 @@ pub fn save(
     metrics: Option<serde_json::Value>,
     extra: &dyn Fn(&Path) -> Result<()>,
 ) -> Result<CheckpointConfig> {
+    // An earlier save that was killed leaves its pieces: sort them out before writing anew.
+    recover(dir)?;
     let tmp = sibling(dir, "tmp");
-    let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| ModelError::file(&tmp, e))?;
     let weights = tmp.join(MODEL_FILE);
     net.vs.save(&weights).map_err(|e| ModelError::file(&weights, e))?;
@@ -49,17 +50,57 @@ pub fn save(
         training,
         metrics,
     };
+    extra(&tmp)?;
+    // config.json last: a folder that has it is complete (see `recover`).
     let json = serde_json::to_vec_pretty(&config).expect("config serialises");
     std::fs::write(tmp.join(CONFIG_FILE), json).map_err(|e| ModelError::file(&tmp.join(CONFIG_FILE), e))?;
-    extra(&tmp)?;
-    let old = sibling(dir, "old");
-    let _ = std::fs::remove_dir_all(&old);
+    promote(dir)?;
+    Ok(config)
+}
+
+/// Puts the complete `.NAME.tmp` in place of `dir`: `dir` → `.NAME.old`, `.NAME.tmp` → `dir`,
+/// then `.NAME.old` is removed. Killed at any point, a complete checkpoint is left that
+/// [`recover`] puts back.
+fn promote(dir: &Path) -> Result<()> {
+    let (tmp, old) = (sibling(dir, "tmp"), sibling(dir, "old"));
     if dir.exists() {
+        if old.exists() {
+            std::fs::remove_dir_all(&old).map_err(|e| ModelError::file(&old, e))?;
+        }
         std::fs::rename(dir, &old).map_err(|e| ModelError::file(dir, e))?;
     }
     std::fs::rename(&tmp, dir).map_err(|e| ModelError::file(dir, e))?;
-    let _ = std::fs::remove_dir_all(&old);
-    Ok(config)
+    if old.exists() {
+        std::fs::remove_dir_all(&old).map_err(|e| ModelError::file(&old, e))?;
+    }
+    Ok(())
+}
+
+/// Whether a checkpoint folder was written to the end (its config.json comes last).
+fn complete(dir: &Path) -> bool {
+    dir.join(CONFIG_FILE).is_file()
+}
+
+/// Finishes or rolls back a [`save`] that was interrupted (a kill between its steps), so that
+/// `dir` holds the newest complete checkpoint: a complete `.NAME.tmp` is promoted; otherwise,
+/// when `dir` is missing, the complete `.NAME.old` is put back; leftovers that a complete
+/// `dir` supersedes are removed. A complete copy is only ever removed once a newer or equal
+/// complete one is in place. Call it before deciding whether a run can resume.
+pub fn recover(dir: &Path) -> Result<()> {
+    let (tmp, old) = (sibling(dir, "tmp"), sibling(dir, "old"));
+    if complete(&tmp) {
+        return promote(dir);
+    }
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(|e| ModelError::file(&tmp, e))?;
+    }
+    if !dir.exists() && complete(&old) {
+        std::fs::rename(&old, dir).map_err(|e| ModelError::file(&old, e))?;
+    }
+    if complete(dir) && old.exists() {
+        std::fs::remove_dir_all(&old).map_err(|e| ModelError::file(&old, e))?;
+    }
+    Ok(())
 }
 
 fn sibling(dir: &Path, what: &str) -> PathBuf {

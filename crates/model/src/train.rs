@@ -290,6 +290,10 @@ pub fn train(
     let data_hash = format!("{:016x}", train_set.targets.hash());
     let last = out.join("last");
     let best = out.join("best");
+    // A save killed midway leaves `.last.tmp` / `.last.old`: make `last/` the newest complete
+    // checkpoint again before deciding whether this run can start or resume.
+    checkpoint::recover(&last)?;
+    checkpoint::recover(&best)?;
     let (net, mut adam, mut state) = if let Start::Fresh { weights } = start {
         if last.exists() {
             return Err(ModelError::file(

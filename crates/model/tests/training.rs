@@ -63,6 +63,56 @@ fn boxes_are_valid_and_vectors_have_d_dims() {
 }
 
 #[test]
+fn a_save_killed_at_any_step_leaves_a_complete_checkpoint_that_resume_finds() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a_net, b_net) = (
+        OverlapNet::seeded(box_config(), 1, Device::Cpu).unwrap(),
+        OverlapNet::seeded(box_config(), 2, Device::Cpu).unwrap(),
+    );
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    checkpoint::save(&a, &a_net, None, None, &|_| Ok(())).unwrap();
+    checkpoint::save(&b, &b_net, None, None, &|_| Ok(())).unwrap();
+    let copy = |from: &std::path::Path, to: &std::path::Path, files: &[&str]| {
+        std::fs::create_dir_all(to).unwrap();
+        for f in files {
+            std::fs::copy(from.join(f), to.join(f)).unwrap();
+        }
+    };
+    // The save of B over A, step by step: tmp made, weights, config.json (last), last → old,
+    // tmp → last, old removed. Killed after each step, then resumed.
+    for killed_after in 0..=6 {
+        let case = dir.path().join(format!("case-{killed_after}"));
+        let (last, tmp, old) = (case.join("last"), case.join(".last.tmp"), case.join(".last.old"));
+        copy(&a, &last, &["model.safetensors", "config.json"]);
+        let steps: [&dyn Fn(); 6] = [
+            &|| std::fs::create_dir_all(&tmp).unwrap(),
+            &|| copy(&b, &tmp, &["model.safetensors"]),
+            &|| copy(&b, &tmp, &["config.json"]),
+            &|| std::fs::rename(&last, &old).unwrap(),
+            &|| std::fs::rename(&tmp, &last).unwrap(),
+            &|| std::fs::remove_dir_all(&old).unwrap(),
+        ];
+        steps.iter().take(killed_after).for_each(|step| step());
+        let complete = [&last, &tmp, &old].iter().any(|d| d.join("config.json").exists());
+        assert!(complete, "after step {killed_after} no complete checkpoint is on disk");
+        checkpoint::recover(&last).unwrap();
+        let (net, _) = checkpoint::load(&last, Device::Cpu).unwrap();
+        let want = if killed_after >= 3 { &b_net } else { &a_net };
+        assert_eq!(weights(&net), weights(want), "killed after step {killed_after}");
+        assert!(!tmp.exists() && !old.exists(), "leftovers after step {killed_after}");
+    }
+    // Killed between the renames (no last/ at all), the next save still keeps a checkpoint.
+    let case = dir.path().join("resave");
+    let (last, tmp, old) = (case.join("last"), case.join(".last.tmp"), case.join(".last.old"));
+    copy(&a, &old, &["model.safetensors", "config.json"]);
+    copy(&b, &tmp, &["model.safetensors"]);
+    let c_net = OverlapNet::seeded(box_config(), 3, Device::Cpu).unwrap();
+    checkpoint::save(&last, &c_net, None, None, &|_| Ok(())).unwrap();
+    assert_eq!(weights(&checkpoint::load(&last, Device::Cpu).unwrap().0), weights(&c_net));
+    assert!(!tmp.exists() && !old.exists());
+}
+
+#[test]
 fn checkpoints_round_trip_and_report_foreign_keys() {
     let dir = tempfile::tempdir().unwrap();
     let net = OverlapNet::seeded(box_config(), 1, Device::Cpu).unwrap();

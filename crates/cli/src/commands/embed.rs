@@ -51,7 +51,7 @@ pub struct EmbedArgs {
     #[arg(long, short)]
     pub out: PathBuf,
     /// Images per forward pass.
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 32, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     pub batch: usize,
 }
 

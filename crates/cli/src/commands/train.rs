@@ -59,8 +59,8 @@ pub struct Args {
     /// What the model learns: nso (the paper) or frustum (the frustum-overlap vector baseline).
     #[arg(long, value_enum, default_value_t = TargetArg::Nso)]
     pub target: TargetArg,
-    /// Images per batch.
-    #[arg(long, default_value_t = 32)]
+    /// Images per batch (at least 2: the pairs within a batch are the supervision).
+    #[arg(long, default_value_t = 32, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(2..))]
     pub batch: usize,
     /// Images per group of overlapping frames within a batch.
     #[arg(long, default_value_t = 4)]
@@ -101,7 +101,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// libtorch threads [default: all cores].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = clap::value_parser!(i32).range(1..))]
     pub threads: Option<i32>,
 }
 
