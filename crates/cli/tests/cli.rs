@@ -298,6 +298,8 @@ fn batch_and_thread_counts_that_would_panic_are_refused_by_name() {
         (vec!["train", "--threads", "0"], "--threads"),
         (vec!["train", "--threads=-1"], "--threads"),
         (vec!["embed", "--batch", "0"], "--batch"),
+        (vec!["train", "--steps", "0"], "--steps"),
+        (vec!["train", "--minutes", "0"], "--minutes"),
     ] {
         let mut argv = args.clone();
         argv.extend(["--out", common::s(&out)]);
@@ -305,4 +307,15 @@ fn batch_and_thread_counts_that_would_panic_are_refused_by_name() {
         assert_eq!(run.status.code(), Some(2), "{args:?}: a usage error, not a panic: {}", stderr(&run));
         assert!(stderr(&run).contains(option) && !stderr(&run).contains("panicked"), "{}", stderr(&run));
     }
+}
+
+#[test]
+fn intrinsics_written_for_another_resolution_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    synth(&scene, 6);
+    // A 640×480 K (principal point at its centre) beside 64×48 depth maps.
+    let k = "5.85e+02 0 3.195e+02\n0 5.85e+02 2.395e+02\n0 0 1\n";
+    std::fs::write(scene.join("data/camera-intrinsics.txt"), k).unwrap();
+    assert_fails_naming(&scene, "camera-intrinsics.txt", "principal point");
 }

@@ -121,8 +121,21 @@ pub fn read_config(dir: &Path) -> Result<CheckpointConfig> {
 /// taken from its weights (a missing or misshapen one is an error).
 pub fn load(dir: &Path, device: Device) -> Result<(OverlapNet, CheckpointConfig)> {
     let config = read_config(dir)?;
-    let mut net = OverlapNet::new(config.net.clone(), device)?;
     let weights = dir.join(MODEL_FILE);
+    // The weights must be the ones config.json describes (galleries trust that hash).
+    let bytes = std::fs::read(&weights).map_err(|e| ModelError::file(&weights, e))?;
+    let hash = format!("{:016x}", boxes::fnv1a64(&bytes));
+    if hash != config.weights_fnv1a64 {
+        return Err(ModelError::file(
+            &weights,
+            format!(
+                "its hash {hash} is not the {} that config.json records: the weights were replaced or \
+                 belong to another checkpoint",
+                config.weights_fnv1a64
+            ),
+        ));
+    }
+    let mut net = OverlapNet::new(config.net.clone(), device)?;
     let report = load_weights(&mut net, &weights)?;
     if !report.missing.is_empty() || !report.mismatched.is_empty() {
         return Err(ModelError::file(&weights, format!("does not fit its config.json: {report}")));

@@ -138,8 +138,16 @@ fn checkpoints_round_trip_and_report_foreign_keys() {
     assert_eq!(report.unexpected, ["classifier.bias"]);
     assert_eq!(report.mismatched.len(), 1, "{report}");
     assert!(report.missing.contains(&"fc2.weight".to_owned()));
-    // A checkpoint of another D does not load silently.
+    // Swapped weights are refused by their hash, before anything is loaded.
     std::fs::copy(&foreign, dir.path().join("ck/model.safetensors")).unwrap();
+    let err = checkpoint::load(&dir.path().join("ck"), Device::Cpu).unwrap_err().to_string();
+    assert!(err.contains("model.safetensors") && err.contains("replaced"), "{err}");
+    // With a config.json that records their hash, weights of another shape still do not load.
+    let config_path = dir.path().join("ck/config.json");
+    let mut config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&config_path).unwrap()).unwrap();
+    config["weights_fnv1a64"] = format!("{:016x}", boxes::fnv1a64(&std::fs::read(&foreign).unwrap())).into();
+    std::fs::write(&config_path, serde_json::to_vec(&config).unwrap()).unwrap();
     let err = checkpoint::load(&dir.path().join("ck"), Device::Cpu).unwrap_err().to_string();
     assert!(err.contains("model.safetensors") && err.contains("missing"), "{err}");
 }

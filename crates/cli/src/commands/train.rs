@@ -83,11 +83,11 @@ pub struct Args {
     /// Brightness / contrast jitter: factors in [1 − j, 1 + j].
     #[arg(long, default_value_t = 0.2)]
     pub jitter: f64,
-    /// Step limit.
-    #[arg(long, default_value_t = 1_000_000)]
+    /// Step limit (at least 1).
+    #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u64).range(1..))]
     pub steps: u64,
-    /// Time limit in minutes (summed over resumed runs).
-    #[arg(long)]
+    /// Time limit in minutes (summed over resumed runs; positive).
+    #[arg(long, value_parser = parse_minutes)]
     pub minutes: Option<f64>,
     /// Validate and checkpoint every N steps.
     #[arg(long, default_value_t = 100)]
@@ -176,6 +176,13 @@ impl NetArgs {
             },
         };
         NetConfig::new(self.backbone, head, self.dim, self.input)
+    }
+}
+
+fn parse_minutes(s: &str) -> std::result::Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(m) if m.is_finite() && m > 0.0 => Ok(m),
+        _ => Err(format!("{s:?} is not a positive number of minutes")),
     }
 }
 

@@ -72,6 +72,19 @@ pub fn read_frame_folder(dir: &Path, default_k: Option<Intrinsics>) -> Result<Sc
             ),
         ));
     }
+    // K written for another resolution puts the principal point at or past the image's
+    // edge (e.g. 640×480 intrinsics with 320×240 depth): every overlap would be near 0.
+    let (cx, cy) = (intrinsics.cx, intrinsics.cy);
+    if !(cx > 0.0 && cx < first.width as f64 && cy > 0.0 && cy < first.height as f64) {
+        return Err(ScenesError::invalid(
+            &k_path,
+            format!(
+                "the principal point ({cx}, {cy}) lies outside the {}×{} depth images: were these \
+                 intrinsics written for another resolution?",
+                first.width, first.height
+            ),
+        ));
+    }
     Ok(Scene { name: folder_name(dir), root: frames_dir, frames, units: Units::Metric })
 }
 
