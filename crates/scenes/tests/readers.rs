@@ -91,10 +91,11 @@ fn write_colour(path: &Path) {
     image::RgbImage::new(8, 6).save(path).unwrap();
 }
 
-/// Writes frame `i` of an 8×6 folder scene.
+/// Writes frame `i` of a folder scene: 640×480 depth, the size the 7-Scenes intrinsics are
+/// for (the reader refuses a principal point outside the depth image).
 fn write_frame(dir: &Path, i: usize) {
     write_colour(&dir.join(format!("frame-{i:06}.color.png")));
-    write_depth_png(&dir.join(format!("frame-{i:06}.depth.png")), 8, 6, 0.001);
+    write_depth_png(&dir.join(format!("frame-{i:06}.depth.png")), 640, 480, 0.001);
     write(&dir.join(format!("frame-{i:06}.pose.txt")), &pose_text(&test_pose(i)));
 }
 
@@ -117,7 +118,7 @@ fn folder_frames_are_sorted_by_number_and_use_the_default_or_file_intrinsics() {
     let names: Vec<&str> = scene.frames.iter().map(|f| f.name.as_str()).collect();
     assert_eq!(names, ["frame-000001", "frame-000002", "frame-000010"]);
     let f = &scene.frames[2];
-    assert_eq!((f.camera.intrinsics, f.camera.width, f.camera.height), (k, 8, 6));
+    assert_eq!((f.camera.intrinsics, f.camera.width, f.camera.height), (k, 640, 480));
     assert!((f.camera.world_from_camera.to_matrix4() - test_pose(10)).norm() < 1e-9);
     assert!((f.load_depth().unwrap().values()[1] - 0.75).abs() < 1e-6);
 
@@ -178,7 +179,7 @@ fn depth_of_the_wrong_size_is_an_error_naming_the_file() {
     let depth = dir.path().join("frame-000001.depth.png");
     write_depth_png(&depth, 4, 3, 0.001);
     let msg = message_naming(scene.frames[1].load_depth().unwrap_err(), &depth, None);
-    assert!(msg.contains("4×3") && msg.contains("8×6"), "{msg}");
+    assert!(msg.contains("4×3") && msg.contains("640×480"), "{msg}");
     // Reading the folder again notices that the frames no longer share one size.
     message_naming(read_frame_folder(dir.path(), Some(SEVEN_SCENES_INTRINSICS)).unwrap_err(), &depth, None);
 }
