@@ -319,3 +319,27 @@ fn intrinsics_written_for_another_resolution_are_refused() {
     std::fs::write(scene.join("data/camera-intrinsics.txt"), k).unwrap();
     assert_fails_naming(&scene, "camera-intrinsics.txt", "principal point");
 }
+
+#[test]
+fn localizing_an_empty_folder_of_queries_names_the_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    synth(&scene, 10);
+    let empty = tmp.path().join("no-queries-here");
+    std::fs::create_dir_all(&empty).unwrap();
+    let out = tmp.path().join("loc");
+    let err = common::fails(&boxoverlap(&[
+        "localize",
+        common::s(&scene),
+        "--split-block",
+        "5",
+        "--query-images",
+        common::s(&empty),
+        "--out",
+        common::s(&out),
+    ]));
+    assert!(
+        err.contains("no-queries-here") && err.contains("no query images") && !err.contains("split is empty"),
+        "{err}"
+    );
+}

@@ -271,6 +271,15 @@ fn tum_folder(depth_times: &[&str], ground_truth: &str) -> tempfile::TempDir {
 }
 
 #[test]
+fn tum_lists_that_never_meet_in_time_say_so() {
+    // Depth at 10 s, colour at 1–2.3 s, ground truth at 1 s: no frame can be associated.
+    let dir = tum_folder(&["10.000000"], "1.00 0 0 0 0 0 0 1\n");
+    let err = read_tum(dir.path(), &TumOptions::default()).unwrap_err().to_string();
+    assert!(err.contains("depth.txt") && err.contains("none of its 1 depth frames"), "{err}");
+    assert!(err.contains("10.000–10.000 s") && err.contains("groundtruth.txt 1.000–1.000 s"), "{err}");
+}
+
+#[test]
 fn tum_association_interpolation_and_quaternion_order() {
     let (s, c) = (std::f64::consts::FRAC_1_SQRT_2, std::f64::consts::FRAC_1_SQRT_2);
     // Identity at 1.00, 90° about z and t = (2, 0, 0) at 1.02, then nothing until 2.0.

@@ -501,7 +501,12 @@ fn select_frames<'a>(scene: &'a Scene, args: &Args) -> Result<Frames<'a>> {
         }
     };
     if queries.is_empty() {
-        bail!("{}: no query images (the {} split is empty)", scene.root.display(), args.query_split);
+        match &args.query_images {
+            Some(source) => bail!("{}: no query images (.jpg, .jpeg or .png) there", source.display()),
+            None => {
+                bail!("{}: no query images (the {} split is empty)", scene.root.display(), args.query_split)
+            }
+        }
     }
     if let Some(n) = args.queries {
         if n < queries.len() {

@@ -7,7 +7,7 @@ use nalgebra::{Rotation3, UnitQuaternion};
 
 use super::text::{read_text, Line};
 use super::{folder_name, image_size, par_try_map, require_file};
-use crate::error::Result;
+use crate::error::{Result, ScenesError};
 use crate::frame::{DepthSource, Frame, Scene, Units};
 
 /// Default largest time difference, in seconds, between a depth frame and the colour image
@@ -75,6 +75,28 @@ pub fn read_tum(dir: &Path, options: &TumOptions) -> Result<Scene> {
             Some((d, colour, pose_at(&truth, d.time, max_dt)?))
         })
         .collect();
+    if associated.is_empty() && !depth.is_empty() {
+        let span = |times: &mut dyn Iterator<Item = f64>| {
+            let (lo, hi) =
+                times.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| (lo.min(t), hi.max(t)));
+            if lo <= hi {
+                format!("{lo:.3}–{hi:.3} s")
+            } else {
+                "empty".to_owned()
+            }
+        };
+        return Err(ScenesError::invalid(
+            dir.join("depth.txt"),
+            format!(
+                "none of its {} depth frames has a colour image and a ground-truth pose within {max_dt} s \
+                 (depth {}, rgb.txt {}, groundtruth.txt {}): are the lists of one recording?",
+                depth.len(),
+                span(&mut depth.iter().map(|e| e.time)),
+                span(&mut rgb.iter().map(|e| e.time)),
+                span(&mut truth.iter().map(|s| s.0)),
+            ),
+        ));
+    }
     let frames = par_try_map(&associated, |&(d, colour, world_from_camera)| {
         let depth_path = dir.join(&d.path);
         let (width, height) = image_size(&depth_path)?;
