@@ -635,18 +635,34 @@ mod tests {
         );
     }
 
+    /// An 80×60 camera at (x, 0, 0) looking along +z.
+    fn camera(x: f64) -> crate::Camera {
+        crate::Camera {
+            intrinsics: crate::Intrinsics::new(60.0, 60.0, 40.0, 30.0).unwrap(),
+            width: 80,
+            height: 60,
+            world_from_camera: crate::Pose::new(
+                nalgebra::Matrix3::identity(),
+                nalgebra::Vector3::new(x, 0.0, 0.0),
+            )
+            .unwrap(),
+        }
+    }
+
+    /// Every valid pixel of `depth` seen by `camera`, with 3×3 normals.
+    fn every_pixel(depth: &crate::DepthMap, camera: &crate::Camera) -> SurfaceCloud {
+        let options = crate::CloudOptions {
+            sampling: crate::PointSampling::All,
+            normals: Some(crate::NormalSupport::Pixels3x3),
+        };
+        SurfaceCloud::from_depth(depth, camera, &options).unwrap()
+    }
+
     #[test]
     fn many_clouds_searched_together_give_each_cloud_its_own_overlap_bit_for_bit() {
         // Two depth maps of a tilted wall seen by cameras a little apart: the second one
         // indexed by pixels, the first and some random clouds searched in it together.
-        use crate::{Camera, CloudOptions, DepthMap, Intrinsics, PixelIndex, PointSampling, Pose};
-        let camera = |x: f64| Camera {
-            intrinsics: Intrinsics::new(60.0, 60.0, 40.0, 30.0).unwrap(),
-            width: 80,
-            height: 60,
-            world_from_camera: Pose::new(nalgebra::Matrix3::identity(), nalgebra::Vector3::new(x, 0.0, 0.0))
-                .unwrap(),
-        };
+        use crate::{Camera, DepthMap, PixelIndex};
         let wall = |cam: &Camera| {
             let values = (0..60)
                 .flat_map(|v| (0..80).map(move |u| (u, v)))
@@ -654,16 +670,7 @@ mod tests {
                     1.0 + 0.004 * u as f32 + 0.002 * v as f32 + if (u * v) % 7 == 0 { 0.01 } else { 0.0 }
                 })
                 .collect();
-            let depth = DepthMap::new(80, 60, values).unwrap();
-            SurfaceCloud::from_depth(
-                &depth,
-                cam,
-                &CloudOptions {
-                    sampling: PointSampling::All,
-                    normals: Some(crate::NormalSupport::Pixels3x3),
-                },
-            )
-            .unwrap()
+            every_pixel(&DepthMap::new(80, 60, values).unwrap(), cam)
         };
         let (a, b) = (wall(&camera(0.0)), wall(&camera(0.15)));
         let index = PixelIndex::build(&b, &camera(0.15)).unwrap();
@@ -736,25 +743,9 @@ mod tests {
 
     #[test]
     fn a_relative_radius_equals_the_metric_one_on_a_wall_at_the_reference_depth() {
-        use crate::{Camera, CloudOptions, DepthMap, Intrinsics, PixelIndex, PointSampling, Pose};
-        let camera = |x: f64| Camera {
-            intrinsics: Intrinsics::new(60.0, 60.0, 40.0, 30.0).unwrap(),
-            width: 80,
-            height: 60,
-            world_from_camera: Pose::new(nalgebra::Matrix3::identity(), nalgebra::Vector3::new(x, 0.0, 0.0))
-                .unwrap(),
-        };
+        use crate::{Camera, DepthMap, PixelIndex};
         let wall = |cam: &Camera, dz: f32| {
-            let depth = DepthMap::new(80, 60, vec![Radius::REFERENCE_DEPTH + dz; 80 * 60]).unwrap();
-            SurfaceCloud::from_depth(
-                &depth,
-                cam,
-                &CloudOptions {
-                    sampling: PointSampling::All,
-                    normals: Some(crate::NormalSupport::Pixels3x3),
-                },
-            )
-            .unwrap()
+            every_pixel(&DepthMap::new(80, 60, vec![Radius::REFERENCE_DEPTH + dz; 80 * 60]).unwrap(), cam)
         };
         // The second wall 4 cm behind: within 5 cm, so hits depend on the radius near 5 cm.
         let (a, b) = (wall(&camera(0.0), 0.0), wall(&camera(0.7), 0.04));
