@@ -85,7 +85,7 @@ impl Footprint {
         cells.sort_unstable();
         cells.dedup();
         cells.shrink_to_fit();
-        Self { cells, dilated: true, ..self.clone() }
+        Self { cell: self.cell, min: self.min, max: self.max, cells, dilated: true }
     }
 
     pub fn is_empty(&self) -> bool {

@@ -57,12 +57,9 @@ pub struct Directed {
 }
 
 impl Directed {
+    /// NSO(x→y), as [`geometry::DirectedOverlap::nso`] defines it.
     pub fn nso(&self) -> f64 {
-        if self.points == 0 {
-            0.0
-        } else {
-            self.weighted / self.points as f64
-        }
+        geometry::DirectedOverlap { weighted: self.weighted, hits: self.hits, points: self.points }.nso()
     }
 }
 
