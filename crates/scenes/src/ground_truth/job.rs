@@ -159,6 +159,10 @@ pub struct OverlapJob<'a> {
     options: JobOptions,
     surveys: Vec<FrameSurvey>,
     pairs: Vec<(u32, u32)>,
+    /// The directed pairs into each target: `columns[y]` lists the x of every x→y.
+    columns: Vec<Vec<u32>>,
+    /// Each column's expected cost, which shards are balanced by.
+    column_costs: Vec<u64>,
     key: JobKey,
 }
 
@@ -262,6 +266,8 @@ impl<'a> OverlapJob<'a> {
             options,
             surveys,
             pairs: Vec::new(),
+            columns: Vec::new(),
+            column_costs: Vec::new(),
             key: JobKey {
                 config: OverlapConfig::default(),
                 frames: vec![],
@@ -274,6 +280,8 @@ impl<'a> OverlapJob<'a> {
             Some(pairs) => pairs,
             None => job.sample_pairs()?,
         };
+        job.columns = job.build_columns();
+        job.column_costs = job.column_costs();
         job.key = JobKey {
             config: job.config.clone(),
             frames: job.names(),
@@ -322,7 +330,7 @@ impl<'a> OverlapJob<'a> {
     }
 
     /// The directed pairs into each target: `columns[y]` lists the x of every x→y.
-    fn columns(&self) -> Vec<Vec<u32>> {
+    fn build_columns(&self) -> Vec<Vec<u32>> {
         let mut columns = vec![Vec::new(); self.frames.len()];
         for &(i, j) in &self.pairs {
             columns[j as usize].push(i);
@@ -332,10 +340,10 @@ impl<'a> OverlapJob<'a> {
         columns
     }
 
-    /// The shard of every target column, balanced by expected cost: a search per source point
-    /// of every pair the footprints leave, a build per pixel of a target that has one.
-    fn shard_of_columns(&self, columns: &[Vec<u32>], count: usize) -> Vec<usize> {
-        let costs: Vec<u64> = columns
+    /// Each column's expected cost: a search per source point of every pair the footprints
+    /// leave, a build per pixel of a target that has one.
+    fn column_costs(&self) -> Vec<u64> {
+        self.columns
             .par_iter()
             .enumerate()
             .map(|(y, xs)| {
@@ -350,15 +358,18 @@ impl<'a> OverlapJob<'a> {
                     searched + self.surveys[y].valid_pixels as u64
                 }
             })
-            .collect();
-        assign_shards(&costs, count)
+            .collect()
     }
 
     /// Directed pairs in `shard`.
     pub fn shard_pairs(&self, shard: Shard) -> u64 {
-        let columns = self.columns();
-        let shard_of = self.shard_of_columns(&columns, shard.count);
-        columns.iter().zip(&shard_of).filter(|(_, &s)| s == shard.index).map(|(c, _)| c.len() as u64).sum()
+        let shard_of = assign_shards(&self.column_costs, shard.count);
+        self.columns
+            .iter()
+            .zip(&shard_of)
+            .filter(|(_, &s)| s == shard.index)
+            .map(|(c, _)| c.len() as u64)
+            .sum()
     }
 
     /// How many targets fit in memory at once, and how many source frames per row block
@@ -406,12 +417,12 @@ impl<'a> OverlapJob<'a> {
         mut done: DirectedResults,
         tick: &(dyn Fn(u64) + Sync),
     ) -> Result<(DirectedResults, JobStats)> {
-        let columns = self.columns();
-        let shard_of = self.shard_of_columns(&columns, shard.count);
+        let shard_of = assign_shards(&self.column_costs, shard.count);
         let mut stats = JobStats::default();
         // This shard's remaining work, split into proven zeros (with their frustum overlaps,
         // computed here) and searches; columns in parallel.
-        let split: Vec<ColumnPlan> = columns
+        let split: Vec<ColumnPlan> = self
+            .columns
             .par_iter()
             .enumerate()
             .filter(|(y, _)| shard_of[*y] == shard.index)
