@@ -2,23 +2,16 @@
 //! budgets, row blocks, shards and their merge, pair selection and the relative scale, on
 //! small synthetic scenes.
 
-use std::collections::HashMap;
-use std::path::Path;
+mod job;
 
 use geometry::{BruteForce, CloudOptions, NeighbourIndex, PointSampling, SurfaceCloud};
+use job::{generous, run, small_scene, values};
 use scenes::ground_truth::{
-    read_shards, Directed, FrameSurface, GroundTruth, JobOptions, JobStats, MemoryBudget, OverlapConfig,
-    OverlapJob, PairSelection, ResultLog, Shard, SHARD_FILE,
+    read_shards, FrameSurface, GroundTruth, JobOptions, OverlapConfig, OverlapJob, PairSelection, ResultLog,
+    Shard, SHARD_FILE,
 };
-use scenes::readers::read_frame_folder;
-use scenes::synth::{write_scene, FrameKind, SynthConfig, SynthMetadata, SyntheticScene, METADATA_FILE};
+use scenes::synth::{FrameKind, SynthMetadata, METADATA_FILE};
 use scenes::{Frame, Scene};
-
-fn small_scene(dir: &Path, frames: usize) -> Scene {
-    let config = SynthConfig { frames, supersampling: 1, ..SynthConfig::default().with_size(80, 60) };
-    write_scene(&SyntheticScene::generate(&config), dir, &|_| {}).unwrap();
-    read_frame_folder(dir, None).unwrap()
-}
 
 /// The scene's frames, then the same frames in a copy of the room 50 m away along x: every
 /// pair across the two rooms is disjoint.
@@ -31,23 +24,6 @@ fn two_rooms(scene: &Scene) -> Vec<Frame> {
         frames.push(far);
     }
     frames
-}
-
-fn generous() -> JobOptions {
-    JobOptions { memory: MemoryBudget(16 << 30), prune: true }
-}
-
-fn run(frames: &[Frame], config: &OverlapConfig, options: JobOptions, log: &Path) -> (GroundTruth, JobStats) {
-    let job = OverlapJob::prepare(frames.iter().collect(), config.clone(), options, &|| {}).unwrap();
-    let (mut ck, done) = ResultLog::open(log, job.key(), Shard::WHOLE).unwrap();
-    let (results, stats) = job.run(Shard::WHOLE, &mut ck, done, &|_| {}).unwrap();
-    ck.finish().unwrap();
-    (GroundTruth { names: job.names(), pairs: job.pairs().to_vec(), results }, stats)
-}
-
-/// Results without the pruned flag, which says how a value was found, not what it is.
-fn values(truth: &GroundTruth) -> HashMap<(u32, u32), Directed> {
-    truth.results.iter().map(|(k, d)| (*k, Directed { pruned: false, ..*d })).collect()
 }
 
 #[test]

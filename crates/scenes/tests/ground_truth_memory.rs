@@ -1,39 +1,13 @@
 //! Memory budgets: the schedule changes (row blocks, fewer surfaces at once), the numbers do
 //! not. Alone in its test binary, because the budget is measured against the process's RSS.
 
-use std::collections::HashMap;
-use std::path::Path;
+mod job;
 
 use geometry::PointSampling;
+use job::{generous, run, small_scene, values};
 use scenes::ground_truth::{
-    current_rss, Directed, GroundTruth, JobOptions, JobStats, MemoryBudget, OverlapConfig, OverlapJob,
-    ResultLog, Shard,
+    current_rss, JobOptions, MemoryBudget, OverlapConfig, OverlapJob, ResultLog, Shard,
 };
-use scenes::readers::read_frame_folder;
-use scenes::synth::{write_scene, SynthConfig, SyntheticScene};
-use scenes::{Frame, Scene};
-
-fn small_scene(dir: &Path, frames: usize) -> Scene {
-    let config = SynthConfig { frames, supersampling: 1, ..SynthConfig::default().with_size(80, 60) };
-    write_scene(&SyntheticScene::generate(&config), dir, &|_| {}).unwrap();
-    read_frame_folder(dir, None).unwrap()
-}
-
-fn generous() -> JobOptions {
-    JobOptions { memory: MemoryBudget(16 << 30), prune: true }
-}
-
-fn run(frames: &[Frame], config: &OverlapConfig, options: JobOptions, log: &Path) -> (GroundTruth, JobStats) {
-    let job = OverlapJob::prepare(frames.iter().collect(), config.clone(), options, &|| {}).unwrap();
-    let (mut ck, done) = ResultLog::open(log, job.key(), Shard::WHOLE).unwrap();
-    let (results, stats) = job.run(Shard::WHOLE, &mut ck, done, &|_| {}).unwrap();
-    ck.finish().unwrap();
-    (GroundTruth { names: job.names(), pairs: job.pairs().to_vec(), results }, stats)
-}
-
-fn values(truth: &GroundTruth) -> HashMap<(u32, u32), Directed> {
-    truth.results.iter().map(|(k, d)| (*k, Directed { pruned: false, ..*d })).collect()
-}
 
 #[test]
 fn memory_budgets_and_row_blocks_change_nothing_but_the_schedule() {
