@@ -85,6 +85,7 @@ fn cloud(
     cloud.points.shrink_to_fit();
     cloud.normals.shrink_to_fit();
     cloud.pixels.shrink_to_fit();
+    cloud.depths.shrink_to_fit();
     Ok(cloud)
 }
 
@@ -148,9 +149,10 @@ pub fn survey(
     })
 }
 
-/// Bytes a source cloud of `points` points holds (points, normals, pixel indices).
+/// Bytes a source cloud of `points` points holds (points and normals, 12 each; pixel index
+/// and depth, 4 each).
 pub(crate) fn source_bytes(points: u64) -> u64 {
-    points * 28
+    points * 32
 }
 
 /// Bytes a searched surface of an image of `image_pixels` pixels needs at most while it is
