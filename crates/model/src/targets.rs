@@ -39,12 +39,43 @@ impl OverlapTargets {
             records.iter().flat_map(|r| [r.name_a.clone(), r.name_b.clone()]).collect();
         names.sort();
         names.dedup();
+        Self::from_records(path, names, &records, |_, _| false)
+    }
+
+    /// The targets of an `overlap` output folder, dense or sparse ([`scenes::pairs::ListedPairs`]):
+    /// with a sparse listing, the unlisted pairs of the job have NSO exactly 0 (their frustum
+    /// overlap is not recorded: NaN).
+    pub fn from_listed(listed: &scenes::pairs::ListedPairs) -> Result<Self> {
+        let mut order: Vec<usize> = (0..listed.names.len()).collect();
+        order.sort_by(|&a, &b| listed.names[a].cmp(&listed.names[b]));
+        let names = order.iter().map(|&i| listed.names[i].clone()).collect();
+        Self::from_records(Path::new("pairs.csv"), names, &listed.records, |i, j| {
+            listed.unlisted_is_zero(order[i], order[j])
+        })
+    }
+
+    /// Targets over `names` (sorted) from `records` (rows of `path`): NSO and frustum
+    /// overlap both ways per record, NSO 0 where `unlisted_zero(i, j)` says an unlisted pair
+    /// is, NaN elsewhere, 1 on the diagonal. A NaN or out-of-range overlap, or a record of a
+    /// frame not in `names`, is an error naming the row.
+    fn from_records(
+        path: &Path,
+        names: Vec<String>,
+        records: &[scenes::pairs::PairRecord],
+        unlisted_zero: impl Fn(usize, usize) -> bool,
+    ) -> Result<Self> {
         let index: HashMap<&str, usize> = names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
         let n = names.len();
         let (mut nso, mut frustum) = (vec![f32::NAN; n * n], vec![f32::NAN; n * n]);
         for i in 0..n {
-            nso[i * n + i] = 1.0;
-            frustum[i * n + i] = 1.0;
+            for j in 0..n {
+                if i == j {
+                    nso[i * n + i] = 1.0;
+                    frustum[i * n + i] = 1.0;
+                } else if unlisted_zero(i, j) {
+                    nso[i * n + j] = 0.0;
+                }
+            }
         }
         for (row, r) in records.iter().enumerate() {
             for v in [r.nso_ab, r.nso_ba, r.frustum_ab, r.frustum_ba] {
@@ -55,42 +86,16 @@ impl OverlapTargets {
                     ));
                 }
             }
-            let (a, b) = (index[r.name_a.as_str()], index[r.name_b.as_str()]);
+            let (Some(&a), Some(&b)) = (index.get(r.name_a.as_str()), index.get(r.name_b.as_str())) else {
+                return Err(ModelError::file(
+                    path,
+                    format!("row {}: a frame that nso.names.txt does not list", row + 2),
+                ));
+            };
             nso[a * n + b] = r.nso_ab as f32;
             nso[b * n + a] = r.nso_ba as f32;
             frustum[a * n + b] = r.frustum_ab as f32;
             frustum[b * n + a] = r.frustum_ba as f32;
-        }
-        Ok(OverlapTargets { names, nso, frustum })
-    }
-
-    /// The targets of an `overlap` output folder, dense or sparse ([`scenes::pairs::ListedPairs`]):
-    /// with a sparse listing, the unlisted pairs of the job have NSO exactly 0 (their frustum
-    /// overlap is not recorded: NaN).
-    pub fn from_listed(listed: &scenes::pairs::ListedPairs) -> Result<Self> {
-        let dense = listed.matrix()?;
-        let mut order: Vec<usize> = (0..listed.names.len()).collect();
-        order.sort_by(|&a, &b| listed.names[a].cmp(&listed.names[b]));
-        let names: Vec<String> = order.iter().map(|&i| listed.names[i].clone()).collect();
-        let n = names.len();
-        let nso: Vec<f32> = order
-            .iter()
-            .flat_map(|&i| order.iter().map(move |&j| (i, j)))
-            .map(|(i, j)| dense.get(i, j))
-            .collect();
-        let position: HashMap<&str, usize> = names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
-        let mut frustum = vec![f32::NAN; n * n];
-        (0..n).for_each(|i| frustum[i * n + i] = 1.0);
-        for r in &listed.records {
-            let (a, b) = (position[r.name_a.as_str()], position[r.name_b.as_str()]);
-            frustum[a * n + b] = r.frustum_ab as f32;
-            frustum[b * n + a] = r.frustum_ba as f32;
-        }
-        if let Some(v) = nso.iter().chain(&frustum).find(|v| v.is_finite() && !(0.0..=1.0).contains(*v)) {
-            return Err(ModelError::file(
-                std::path::Path::new("pairs.csv"),
-                format!("overlap {v} is not in [0, 1]"),
-            ));
         }
         Ok(OverlapTargets { names, nso, frustum })
     }
