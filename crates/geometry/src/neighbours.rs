@@ -32,12 +32,18 @@ pub trait NeighbourIndex: Sync {
         self.nearest_within(query, radius_sq)
     }
 
-    /// A sort key under which queries close in the key are close in the index, so that
-    /// searching many queries in key order lets each start from the last one's answer. Any
-    /// order gives the same answers; the default (0) keeps the queries' own order.
-    fn locality_key(&self, query: &Point3) -> u64 {
+    /// The bucket of the order the index prefers that `query` falls in: queries in one
+    /// bucket are close in the index, so that searching many queries bucket by bucket lets
+    /// each start from the last one's answer. Any order gives the same answers; the default
+    /// (one bucket) keeps the queries' own order.
+    fn locality(&self, query: &Point3) -> u32 {
         let _ = query;
         0
+    }
+
+    /// How many buckets [`NeighbourIndex::locality`] uses (every bucket is below this).
+    fn locality_buckets(&self) -> u32 {
+        1
     }
 }
 
@@ -641,17 +647,22 @@ impl NeighbourIndex for PixelIndex {
         self.nearest_within_hinted(query, radius_sq, &mut hint)
     }
 
-    /// The tile the query projects to (row-major; behind the camera last), then its depth in
-    /// millimetre-like steps of 1/1024 of the scene unit.
-    fn locality_key(&self, query: &Point3) -> u64 {
-        let Some(p) = self.project(&self.to_camera(query)) else {
-            return u64::MAX;
-        };
+    /// The tile the query projects to (row-major; one bucket past the tiles for queries
+    /// behind the camera). Within a tile, the queries' own order (a cloud's points in its
+    /// image order) measured faster than sorting them by depth.
+    fn locality(&self, query: &Point3) -> u32 {
         let tiles = &self.levels[0];
-        let column = (floor(p.x).clamp(0, self.camera.width as i32 - 1) as u32 / TILE_SIDE) as u64;
-        let row = (floor(p.y).clamp(0, self.camera.height as i32 - 1) as u32 / TILE_SIDE) as u64;
-        let depth = ((p.z * 1024.0) as u64).min((1 << 32) - 1);
-        ((row * tiles.columns as u64 + column) << 32) | depth
+        let Some(p) = self.project(&self.to_camera(query)) else {
+            return tiles.columns * tiles.rows;
+        };
+        let column = floor(p.x).clamp(0, self.camera.width as i32 - 1) as u32 / TILE_SIDE;
+        let row = floor(p.y).clamp(0, self.camera.height as i32 - 1) as u32 / TILE_SIDE;
+        row * tiles.columns + column
+    }
+
+    fn locality_buckets(&self) -> u32 {
+        let tiles = &self.levels[0];
+        tiles.columns * tiles.rows + 1
     }
 
     /// `hint` is the tile lane of the previous answer.
@@ -727,10 +738,17 @@ impl NeighbourIndex for CloudIndex {
         }
     }
 
-    fn locality_key(&self, query: &Point3) -> u64 {
+    fn locality(&self, query: &Point3) -> u32 {
         match self {
-            Self::KdTree(tree) => tree.locality_key(query),
-            Self::Pixels(pixels) => pixels.locality_key(query),
+            Self::KdTree(tree) => tree.locality(query),
+            Self::Pixels(pixels) => pixels.locality(query),
+        }
+    }
+
+    fn locality_buckets(&self) -> u32 {
+        match self {
+            Self::KdTree(tree) => tree.locality_buckets(),
+            Self::Pixels(pixels) => pixels.locality_buckets(),
         }
     }
 }

@@ -12,7 +12,7 @@
 //! depth between neighbours) or is invalid. Sums over windows come from summed-area tables,
 //! so a normal costs the same for any support.
 
-use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
@@ -275,19 +275,49 @@ fn edge_distance(depth: &DepthMap) -> Vec<u16> {
 
 /// The unit eigenvector of the smallest eigenvalue of a symmetric positive semi-definite
 /// matrix; `None` when the plane is undefined (the two smallest spreads both ~0).
+///
+/// In closed form, as every target pixel needs one (an iterative solver took a quarter of
+/// a ground-truth run): the eigenvalues from the trigonometric solution of the
+/// characteristic cubic, then the eigenvector as the largest cross product of two rows of
+/// A − λ₁I, which has rank 2 wherever the plane is defined (λ₂ well above λ₁).
 fn smallest_eigenvector(cov: &Matrix3<f64>) -> Option<Vector3<f64>> {
     if !cov.iter().all(|c| c.is_finite()) {
         return None;
     }
-    let eig = SymmetricEigen::new(*cov);
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-    let (smallest, middle) = (order[0], order[1]);
-    if eig.eigenvalues[middle] <= 1e-12 * eig.eigenvalues[order[2]].max(1e-300) {
+    // λ₂ ≤ 1e-12·λ₃, from the sum of the principal 2×2 minors (λ₁λ₂ + λ₁λ₃ + λ₂λ₃, between
+    // λ₂λ₃ and 3λ₂λ₃) and the trace (between λ₃ and 3λ₃): the roots themselves are only
+    // accurate to √ε where two of them meet, which is this case.
+    let c = |i: usize, j: usize| cov[(i, i)] * cov[(j, j)] - cov[(i, j)] * cov[(i, j)];
+    if c(0, 1) + c(0, 2) + c(1, 2) <= 1e-12 * cov.trace().powi(2).max(1e-300) {
         return None;
     }
-    let normal: Vector3<f64> = eig.eigenvectors.column(smallest).normalize();
+    // λ₁ is accurate where the plane is defined: its root moves quadratically with the
+    // angle of the cubic's solution there.
+    let [smallest, _, _] = symmetric_eigenvalues(cov);
+    let m = cov - Matrix3::from_diagonal_element(smallest);
+    let (r0, r1, r2) = (m.row(0).transpose(), m.row(1).transpose(), m.row(2).transpose());
+    let normal = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)]
+        .into_iter()
+        .max_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()))?
+        .normalize();
     normal.iter().all(|c| c.is_finite()).then_some(normal)
+}
+
+/// The eigenvalues of a symmetric 3×3 matrix, ascending (Smith 1961: with A = qI + pB,
+/// the roots of det(B − βI) = 0 are 2cos(φ + 2πk/3), 3φ = acos(det(B)/2)).
+fn symmetric_eigenvalues(a: &Matrix3<f64>) -> [f64; 3] {
+    let q = a.trace() / 3.0;
+    let off = a[(0, 1)].powi(2) + a[(0, 2)].powi(2) + a[(1, 2)].powi(2);
+    let diagonal = (a[(0, 0)] - q).powi(2) + (a[(1, 1)] - q).powi(2) + (a[(2, 2)] - q).powi(2);
+    let p = ((diagonal + 2.0 * off) / 6.0).sqrt();
+    if p == 0.0 {
+        return [q; 3];
+    }
+    let b = (a - Matrix3::from_diagonal_element(q)) / p;
+    let phi = (b.determinant() / 2.0).clamp(-1.0, 1.0).acos() / 3.0;
+    let largest = q + 2.0 * p * phi.cos();
+    let smallest = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    [smallest, 3.0 * q - largest - smallest, largest]
 }
 
 /// Camera-space unit normal of the plane fitted to the valid back-projected points of the
@@ -320,4 +350,81 @@ fn plane_normal_3x3(depth: &DepthMap, camera: &Camera, u: u32, v: u32) -> Option
     let normal = smallest_eigenvector(&cov)?;
     let centre = camera.back_project_pixel(u, v, depth.get(u, v)? as f64);
     Some(if normal.dot(&centre) > 0.0 { -normal } else { normal })
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+    use rand::{Rng, SeedableRng};
+
+    use super::smallest_eigenvector;
+
+    /// The covariance of `n` points spread `spread` along two random directions of a plane
+    /// and `noise` along its normal, with the normal.
+    fn patch(rng: &mut impl Rng, spread: [f64; 2], noise: f64) -> (Matrix3<f64>, Vector3<f64>) {
+        let random = |rng: &mut dyn rand::RngCore| {
+            Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+        };
+        let normal = random(rng).normalize();
+        let e0 = normal.cross(&random(rng)).normalize();
+        let e1 = normal.cross(&e0);
+        let mut cov = Matrix3::zeros();
+        for _ in 0..50 {
+            let p = e0 * rng.random_range(-spread[0]..spread[0])
+                + e1 * rng.random_range(-spread[1]..spread[1])
+                + normal * rng.random_range(-noise..noise);
+            cov += p * p.transpose();
+        }
+        (cov / 50.0, normal)
+    }
+
+    #[test]
+    fn closed_form_matches_the_iterative_solver() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let mut compared = 0;
+        for case in 0..20_000 {
+            let spread: [f64; 2] = [rng.random_range(1e-3..1.0), rng.random_range(1e-3..1.0)];
+            let noise = spread[0].min(spread[1]) * [1e-9, 1e-4, 1e-2, 0.3][case % 4];
+            let (cov, _) = patch(&mut rng, spread, noise);
+            let eig = SymmetricEigen::new(cov);
+            let mut order = [0, 1, 2];
+            order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+            let gap = (eig.eigenvalues[order[1]] - eig.eigenvalues[order[0]]) / eig.eigenvalues[order[2]];
+            if gap < 1e-6 {
+                // Neither solver's smallest eigenvector is defined to 1e-9 there.
+                continue;
+            }
+            let reference = eig.eigenvectors.column(order[0]).normalize();
+            let ours = smallest_eigenvector(&cov).expect("a plane");
+            let cos = ours.dot(&reference).abs();
+            assert!(cos > 1.0 - 1e-9, "case {case}: {ours:?} against {reference:?} (cos {cos})");
+            compared += 1;
+        }
+        assert!(compared > 19_000, "only {compared} cases had a defined normal");
+    }
+
+    #[test]
+    fn the_normal_of_a_noisy_patch_is_its_plane_normal() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(8);
+        for _ in 0..1_000 {
+            let (cov, normal) = patch(&mut rng, [0.05, 0.03], 1e-4);
+            let ours = smallest_eigenvector(&cov).expect("a plane");
+            assert!(ours.dot(&normal).abs() > 0.9999, "{ours:?} against {normal:?}");
+            assert!((ours.norm() - 1.0).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn lines_points_and_non_finite_matrices_have_no_plane() {
+        let direction = Vector3::new(0.3, -0.5, 0.8);
+        assert_eq!(smallest_eigenvector(&(direction * direction.transpose())), None);
+        assert_eq!(smallest_eigenvector(&Matrix3::zeros()), None);
+        let mut nan = Matrix3::identity();
+        nan[(1, 2)] = f64::NAN;
+        assert_eq!(smallest_eigenvector(&nan), None);
+    }
 }

@@ -344,12 +344,52 @@ impl SearchRun {
 
 /// Queries searched together per batch of [`overlaps_onto_many`] (at least one cloud).
 pub const BATCH_QUERIES: usize = 1 << 20;
-/// What a batch's buffers take per query at most (sort key, weight, per-chunk result).
-pub const QUERY_BYTES: u64 = 40;
+/// What a batch's buffers take per query at most (the buckets, then the ordered queries,
+/// their results and weights).
+pub const QUERY_BYTES: u64 = 44;
+
+/// A query of [`overlaps_onto_many`], copied out of its cloud into search order so the
+/// search reads memory in sequence.
+#[derive(Debug, Clone, Copy)]
+struct OrderedQuery {
+    point: Point3,
+    radius: f32,
+    /// Its place among the batch's points (clouds one after another).
+    flat: u32,
+}
+
+/// The batch's points in the index's preferred order: counted into their locality
+/// buckets and copied there (a counting sort), in their own order within a bucket.
+fn ordered_queries(
+    batch: &[&SurfaceCloud],
+    radii: &[Radii<'_>],
+    index: &impl NeighbourIndex,
+) -> Vec<OrderedQuery> {
+    let buckets: Vec<Vec<u32>> =
+        batch.par_iter().map(|x| x.points.par_iter().map(|p| index.locality(p)).collect()).collect();
+    let mut next = vec![0usize; index.locality_buckets() as usize + 1];
+    for &b in buckets.iter().flatten() {
+        next[b as usize + 1] += 1;
+    }
+    for b in 1..next.len() {
+        next[b] += next[b - 1];
+    }
+    let mut ordered = vec![OrderedQuery { point: [0.0; 3], radius: 0.0, flat: 0 }; next[next.len() - 1]];
+    let mut flat = 0u32;
+    for ((x, r), bs) in batch.iter().zip(radii).zip(&buckets) {
+        for (i, (p, &b)) in x.points.iter().zip(bs).enumerate() {
+            let slot = &mut next[b as usize];
+            ordered[*slot] = OrderedQuery { point: *p, radius: r.at(i), flat };
+            *slot += 1;
+            flat += 1;
+        }
+    }
+    ordered
+}
 
 /// NSO of every cloud of `xs` onto one indexed cloud, bit for bit what [`directed_overlap`]
 /// gives for each, found faster: the points of many clouds are searched together in the
-/// order the index prefers ([`NeighbourIndex::locality_key`]: for the pixel index, where
+/// order the index prefers ([`NeighbourIndex::locality`]: for the pixel index, where
 /// they land in its image, then by depth), so that consecutive searches start next to each
 /// other's answers and runs of misses are proven together. Each point's weight is then summed
 /// per cloud in [`fold_neighbours`]' order, so the sums do not depend on the search order.
@@ -389,38 +429,30 @@ pub(crate) fn overlaps_onto_many(
                 Some(start)
             })
             .collect();
-        let mut order: Vec<(u64, u32)> = batch
-            .par_iter()
-            .zip(&offsets)
-            .flat_map_iter(|(x, &o)| {
-                x.points.iter().enumerate().map(move |(i, p)| (y_index.locality_key(p), (o + i) as u32))
-            })
-            .collect();
-        order.par_sort_unstable();
-        let point = |flat: u32| -> (usize, usize) {
-            let k = offsets.partition_point(|&o| o <= flat as usize) - 1;
-            (k, flat as usize - offsets[k])
-        };
+        let ordered = ordered_queries(batch, batch_radii, y_index);
         // Each query's weight (NaN: no neighbour), found in locality order.
-        let found: Vec<Vec<(u32, f64)>> = order
+        let found: Vec<Vec<(u32, f64)>> = ordered
             .par_chunks(CHUNK)
             .map(|chunk| {
                 let mut run = SearchRun::new();
                 chunk
                     .iter()
-                    .filter_map(|&(_, flat)| {
-                        let (k, i) = point(flat);
-                        let x = batch[k];
-                        let j = run.nearest(y_index, &x.points[i], batch_radii[k].at(i))?;
+                    .filter_map(|q| {
+                        let j = run.nearest(y_index, &q.point, q.radius)?;
                         let w = match weighting {
                             NormalWeighting::None => 1.0,
-                            kind => kind.weight(&x.normals[i], &y_normals[j as usize]),
+                            kind => {
+                                let k = offsets.partition_point(|&o| o <= q.flat as usize) - 1;
+                                let i = q.flat as usize - offsets[k];
+                                kind.weight(&batch[k].normals[i], &y_normals[j as usize])
+                            }
                         };
-                        Some((flat, w))
+                        Some((q.flat, w))
                     })
                     .collect()
             })
             .collect();
+        drop(ordered);
         let mut weights = vec![f64::NAN; size];
         for (flat, w) in found.into_iter().flatten() {
             weights[flat as usize] = w;
