@@ -360,6 +360,10 @@ struct Level {
     nodes: Vec<u32>,
 }
 
+/// Windows up to this many pixels wide are searched tile by tile from their centre
+/// ([`PixelIndex::search_tiles_outward`]), wider ones down the hierarchy.
+const OUTWARD_SPAN: u32 = 8 * TILE_SIDE;
+
 /// Side of a tile, in pixels.
 const TILE_SIDE: u32 = 4;
 const TILE_PIXELS: usize = (TILE_SIDE * TILE_SIDE) as usize;
@@ -587,28 +591,42 @@ impl PixelIndex {
         }
         let lower = |a: f32, b: f32| if a < b { a } else { b };
         let nearest = lower(lower(m[0], m[1]), lower(m[2], m[3]));
+        // Ties go to the lowest point index (a tile's lanes are in index order), as in
+        // `BruteForce`, so the answer does not depend on the order tiles are visited in.
         if nearest <= best.0 {
             let k = d.iter().position(|&x| x == nearest).expect("the minimum is one of the lanes");
-            *best = (nearest, tile * TILE_PIXELS as u32 + k as u32);
+            let lane = tile * TILE_PIXELS as u32 + k as u32;
+            if nearest < best.0
+                || best.1 == u32::MAX
+                || self.original[lane as usize] < self.original[best.1 as usize]
+            {
+                *best = (nearest, lane);
+            }
         }
     }
 
     /// Searches `window` from the nodes of the lowest level whose squares are at least as
     /// wide as it (at most 2×2 of them cover it), or from the tiles themselves when it is
     /// at most two tiles wide; tile `scanned` is skipped.
-    fn search_window(&self, q: &Point3, window: &Window, scanned: Option<u32>, best: &mut (f32, u32)) {
+    fn search_window(
+        &self,
+        q: &Point3,
+        projected: &Projected,
+        window: &Window,
+        scanned: Option<u32>,
+        best: &mut (f32, u32),
+    ) {
         let (w, h) = (self.camera.width as i32, self.camera.height as i32);
         let window = [window[0].max(0), window[1].max(0), window[2].min(w - 1), window[3].min(h - 1)];
         if window[0] > window[2] || window[1] > window[3] {
             return;
         }
         let span = (window[2] - window[0]).max(window[3] - window[1]) as u32 + 1;
-        // Up to twice a tile wide: the (at most 3×3) tiles themselves, without the descent.
-        let level = if span <= 2 * TILE_SIDE {
-            &self.levels[0]
-        } else {
-            self.levels.iter().find(|l| l.side >= span).unwrap_or(&self.levels[self.levels.len() - 1])
-        };
+        if span <= OUTWARD_SPAN {
+            return self.search_tiles_outward(q, projected, scanned, best);
+        }
+        let level =
+            self.levels.iter().find(|l| l.side >= span).unwrap_or(&self.levels[self.levels.len() - 1]);
         let side = level.side as i32;
         for row in window[1] / side..=(window[3] / side).min(level.rows as i32 - 1) {
             for column in window[0] / side..=(window[2] / side).min(level.columns as i32 - 1) {
@@ -619,6 +637,62 @@ impl PixelIndex {
                     continue;
                 }
                 self.search(node, q, &window, best);
+            }
+        }
+    }
+
+    /// Searches the tiles that meet the window of the distance found so far, ring by ring
+    /// outward from the tile under the projection, shrinking the window whenever a closer
+    /// point turns up: most queries have a neighbour a few pixels away, and found first it
+    /// rules out the rest of the window. Tile `scanned` is skipped.
+    fn search_tiles_outward(&self, q: &Point3, p: &Projected, scanned: Option<u32>, best: &mut (f32, u32)) {
+        let tiles = &self.levels[0];
+        let (w, h) = (self.camera.width as i32, self.camera.height as i32);
+        let side = TILE_SIDE as i32;
+        // The window's tiles, clipped to the image (lo > hi: none).
+        let tile_window = |d2: f32| {
+            self.window(p, d2.sqrt()).map_or([0, 0, -1, -1], |win| {
+                [
+                    win[0].max(0).div_euclid(side),
+                    win[1].max(0).div_euclid(side),
+                    win[2].min(w - 1).div_euclid(side),
+                    win[3].min(h - 1).div_euclid(side),
+                ]
+            })
+        };
+        let mut t = tile_window(best.0);
+        let centre = [floor(p.x).clamp(0, w - 1) / side, floor(p.y).clamp(0, h - 1) / side];
+        let mut visit = |column: i32, row: i32, t: &mut [i32; 4]| {
+            let node = tiles.nodes[(row as u32 * tiles.columns + column as u32) as usize];
+            let Some(node) = self.nodes.get(node as usize) else { return };
+            if Some(node.first) == scanned || node.bounds.squared_distance(q) > best.0 {
+                return;
+            }
+            let before = best.0;
+            self.scan(node.first, q, best);
+            if best.0 < before {
+                *t = tile_window(best.0);
+            }
+        };
+        for ring in 0.. {
+            let (c0, c1, r0, r1) = (centre[0] - ring, centre[0] + ring, centre[1] - ring, centre[1] + ring);
+            // The window only shrinks and the rings only grow: once inside, done.
+            if t[0] > t[2] || t[1] > t[3] || (c0 < t[0] && t[2] < c1 && r0 < t[1] && t[3] < r1) {
+                return;
+            }
+            for row in r0.max(t[1])..=r1.min(t[3]) {
+                if row == r0 || row == r1 {
+                    for column in c0.max(t[0])..=c1.min(t[2]) {
+                        visit(column, row, &mut t);
+                    }
+                } else {
+                    if c0 >= t[0] {
+                        visit(c0, row, &mut t);
+                    }
+                    if c1 <= t[2] {
+                        visit(c1, row, &mut t);
+                    }
+                }
             }
         }
     }
@@ -681,8 +755,8 @@ impl NeighbourIndex for PixelIndex {
         if let Some(tile) = under {
             self.scan(tile, query, &mut best);
         }
-        match projected.and_then(|p| self.window(&p, best.0.sqrt())) {
-            Some(window) => self.search_window(query, &window, under, &mut best),
+        match projected.and_then(|p| self.window(&p, best.0.sqrt()).map(|window| (p, window))) {
+            Some((p, window)) => self.search_window(query, &p, &window, under, &mut best),
             None => self.search(root, query, &[i32::MIN, i32::MIN, i32::MAX, i32::MAX], &mut best),
         }
         if best.1 == u32::MAX {
@@ -945,6 +1019,31 @@ mod tests {
                 }
             }
         }
+        // Midpoints of neighbouring points: where both are equally near, the lower index
+        // wins whatever order the tiles are visited in, as in the brute force.
+        let (cloud, camera) = depth_surface(&mut rng, 97, 70, crate::PointSampling::All);
+        let index = PixelIndex::build(&cloud, &camera).unwrap();
+        let brute = BruteForce { points: &cloud.points };
+        let by_pixel: HashMap<u32, usize> = cloud.pixels.iter().enumerate().map(|(i, &px)| (px, i)).collect();
+        let mut ties = 0;
+        // Vertical neighbours across a tile row's edge: in different tiles.
+        for (i, &px) in
+            cloud.pixels.iter().enumerate().filter(|(_, &px)| (px / 97) % TILE_SIDE == TILE_SIDE - 1)
+        {
+            let Some(&j) = by_pixel.get(&(px + 97)) else { continue };
+            let (a, b) = (cloud.points[i], cloud.points[j]);
+            let q: Point3 = std::array::from_fn(|k| 0.5 * (a[k] + b[k]));
+            ties += (squared_distance(&q, &a) == squared_distance(&q, &b)) as usize;
+            let want = brute.nearest_within(&q, 0.01);
+            assert_eq!(index.nearest_within(&q, 0.01), want, "midpoint {q:?}");
+            // Also when the search starts from either point (the hint of a previous answer).
+            for start in [a, b] {
+                let mut hint = u32::MAX;
+                index.nearest_within_hinted(&start, 1e-12, &mut hint);
+                assert_eq!(index.nearest_within_hinted(&q, 0.01, &mut hint), want, "midpoint {q:?}, hinted");
+            }
+        }
+        assert!(ties > 10, "the midpoints should hold exact ties: {ties}");
         // A sampled cloud is indexed too (sparse tiles); clouds without pixels are refused.
         let (sparse, camera) =
             depth_surface(&mut rng, 97, 70, crate::PointSampling::Random { count: 500, seed: 1 });
