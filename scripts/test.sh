@@ -1,15 +1,16 @@
 #!/usr/bin/env bash
 # The project's test command: every crate's unit and integration tests, release build (the
-# geometry tests do real work); then the Python tests (scripts/ray_overlap.py on a local,
-# loopback-only Ray cluster, against the release binary); then one closing line with the
-# totals.
+# geometry tests do real work); then the Python tests (the `boxoverlap` package against
+# NumPy/SciPy and the CLI; scripts/ray_overlap.py on a local, loopback-only Ray cluster,
+# against the release binary); then one closing line with the totals.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 # OpenCV for crates/localize, libtorch for crates/model, Ray and pytest for the Python tests
-# (no-ops once installed).
+# (no-ops once installed), and the Python package (rebuilt each time: it is the code under test).
 bash scripts/install-system-deps.sh
 bash scripts/setup-libtorch.sh
 bash scripts/setup-ray.sh
+bash scripts/setup-python.sh
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 status=0

@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use scenes::readers;
 use scenes::Scene;
 
@@ -24,29 +24,22 @@ pub enum SceneFormat {
     Megadepth,
 }
 
-/// Opens `path` as a scene in `format`.
-pub fn open_scene(path: &Path, format: SceneFormat) -> Result<Scene> {
-    if !path.exists() {
-        bail!("{}: no such file or folder", path.display());
-    }
-    let format = if format == SceneFormat::Auto { detect(path)? } else { format };
-    let scene = match format {
-        SceneFormat::Auto => unreachable!("resolved above"),
-        SceneFormat::Folder => readers::read_frame_folder(path, None)?,
-        SceneFormat::SevenScenes => {
-            let s = readers::read_seven_scenes(path, None)?;
-            let mut all = s.train;
-            all.frames.extend(s.test.frames);
-            all
+impl From<SceneFormat> for readers::SceneFormat {
+    fn from(format: SceneFormat) -> Self {
+        match format {
+            SceneFormat::Auto => Self::Auto,
+            SceneFormat::Folder => Self::Folder,
+            SceneFormat::SevenScenes => Self::SevenScenes,
+            SceneFormat::Tum => Self::Tum,
+            SceneFormat::Colmap => Self::Colmap,
+            SceneFormat::Megadepth => Self::Megadepth,
         }
-        SceneFormat::Tum => readers::read_tum(path, &readers::TumOptions::default())?,
-        SceneFormat::Colmap => readers::read_colmap_workspace(path, readers::ColmapDepthKind::Geometric)?,
-        SceneFormat::Megadepth => readers::read_megadepth(path)?,
-    };
-    if scene.frames.is_empty() {
-        bail!("{}: the scene has no frames", path.display());
     }
-    Ok(scene)
+}
+
+/// Opens `path` as a scene in `format` ([`readers::open_scene`]).
+pub fn open_scene(path: &Path, format: SceneFormat) -> Result<Scene> {
+    Ok(readers::open_scene(path, format.into())?)
 }
 
 /// Opens `path`, or the built-in redkitchen scene when none is given.
@@ -55,26 +48,6 @@ pub fn open_scene_or_default(path: Option<&Path>, format: SceneFormat) -> Result
         Some(p) => open_scene(p, format),
         None => open_scene(&redkitchen()?, format),
     }
-}
-
-fn detect(path: &Path) -> Result<SceneFormat> {
-    let has = |p: &str| path.join(p).exists();
-    Ok(if has("camera-intrinsics.txt") || has("data/camera-intrinsics.txt") || has("frame-000000.pose.txt") {
-        SceneFormat::Folder
-    } else if has("TrainSplit.txt") {
-        SceneFormat::SevenScenes
-    } else if has("groundtruth.txt") && has("depth.txt") {
-        SceneFormat::Tum
-    } else if has("depths") && has("imgs") {
-        SceneFormat::Megadepth
-    } else if has("stereo") && has("sparse") {
-        SceneFormat::Colmap
-    } else {
-        bail!(
-            "{}: cannot tell the data set layout; pass --format (folder, seven-scenes, tum, colmap, megadepth)",
-            path.display()
-        )
-    })
 }
 
 /// `../shared/data/<name>` next to the checkout: looked up from the working directory and

@@ -2,8 +2,10 @@
 //! (the measured points, the frustum, footprints for pruning, a fingerprint of the inputs),
 //! and the expensive searched surface, built on demand and dropped after use.
 
+use std::path::Path;
+
 use geometry::{
-    CloudOptions, Footprint, Frustum, IndexedSurface, NormalSupport, PointSampling, SurfaceCloud,
+    Camera, CloudOptions, Footprint, Frustum, IndexedSurface, NormalSupport, PointSampling, SurfaceCloud,
 };
 
 use super::OverlapConfig;
@@ -66,9 +68,9 @@ fn fingerprint(frame: &Frame, depth: &geometry::DepthMap) -> u64 {
     depth.values().iter().fold(h, |h, d| fnv1a(h, &d.to_bits().to_le_bytes()))
 }
 
-/// The frame's cloud for `sampling`, seeded per frame name (and `salt`).
-fn cloud(
-    frame: &Frame,
+/// A frame's cloud for `sampling`, seeded per frame name (and `salt`); errors name `path`.
+pub(crate) fn cloud(
+    (name, camera, path): (&str, &Camera, &Path),
     depth: &geometry::DepthMap,
     sampling: PointSampling,
     normals: Option<NormalSupport>,
@@ -76,17 +78,22 @@ fn cloud(
 ) -> Result<SurfaceCloud> {
     let sampling = match sampling {
         PointSampling::Random { count, seed } => {
-            PointSampling::Random { count, seed: seed ^ name_hash(&frame.name) ^ salt }
+            PointSampling::Random { count, seed: seed ^ name_hash(name) ^ salt }
         }
         all => all,
     };
-    let mut cloud = SurfaceCloud::from_depth(depth, &frame.camera, &CloudOptions { sampling, normals })
-        .map_err(|e| ScenesError::geometry(frame.depth.path(), e))?;
+    let mut cloud = SurfaceCloud::from_depth(depth, camera, &CloudOptions { sampling, normals })
+        .map_err(|e| ScenesError::geometry(path, e))?;
     cloud.points.shrink_to_fit();
     cloud.normals.shrink_to_fit();
     cloud.pixels.shrink_to_fit();
     cloud.depths.shrink_to_fit();
     Ok(cloud)
+}
+
+/// A frame's name, camera and depth path: what its clouds are made of besides the depth.
+fn parts(frame: &Frame) -> (&str, &Camera, &Path) {
+    (&frame.name, &frame.camera, frame.depth.path())
 }
 
 /// The measured points of `frame`.
@@ -95,15 +102,23 @@ pub(crate) fn source_cloud(
     depth: &geometry::DepthMap,
     config: &OverlapConfig,
 ) -> Result<SurfaceCloud> {
-    cloud(frame, depth, config.sampling, config.normal_support(), 0)
+    cloud(parts(frame), depth, config.sampling, config.normal_support(), 0)
 }
 
 /// The frame's surface, searched for other frames' points.
 pub fn build_target(frame: &Frame, config: &OverlapConfig) -> Result<IndexedSurface> {
-    let depth = frame.load_depth()?;
+    target_from_depth(parts(frame), &frame.load_depth()?, config)
+}
+
+/// The searched surface of a frame given by its name, camera, depth path and depth map.
+pub(crate) fn target_from_depth(
+    frame: (&str, &Camera, &Path),
+    depth: &geometry::DepthMap,
+    config: &OverlapConfig,
+) -> Result<IndexedSurface> {
     let salt = if config.target_sampling == config.sampling { 0 } else { TARGET_SALT };
-    let cloud = cloud(frame, &depth, config.target_sampling, config.normal_support(), salt)?;
-    Ok(IndexedSurface::new(cloud, &frame.camera))
+    let cloud = cloud(frame, depth, config.target_sampling, config.normal_support(), salt)?;
+    Ok(IndexedSurface::new(cloud, frame.1))
 }
 
 /// Loads `frame` once and surveys it; keeps the source points when `keep_source`.
@@ -120,7 +135,7 @@ pub fn survey(
     let frustum =
         Frustum::new(frame.camera, 0.0, config.frustum_far).map_err(|e| ScenesError::geometry(path, e))?;
     // Every valid pixel bounds the searched points, whatever the target sample.
-    let all = cloud(frame, &depth, PointSampling::All, None, 0)?;
+    let all = cloud(parts(frame), &depth, PointSampling::All, None, 0)?;
     let target_footprint = Footprint::of(&all.points, cell).dilated();
     let source = if config.sampling == PointSampling::All && !config.nso.weighting.needs_normals() {
         all

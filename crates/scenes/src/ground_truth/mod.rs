@@ -22,6 +22,8 @@ mod job;
 mod log;
 mod plan;
 
+use std::path::Path;
+
 use geometry::{
     frustum_overlap, surface_scale, Frustum, IndexedSurface, NormalSupport, NsoParams, PointSampling,
     SurfaceCloud, SurfaceScale,
@@ -115,13 +117,25 @@ impl FrameSurface {
     /// Loads the frame's depth and builds its clouds (seeded per frame name), index and
     /// frustum.
     pub fn build(frame: &Frame, config: &OverlapConfig) -> Result<Self> {
-        let depth = frame.load_depth()?;
-        let path = frame.depth.path();
-        let frustum = Frustum::new(frame.camera, 0.0, config.frustum_far)
-            .map_err(|e| ScenesError::geometry(path, e))?;
+        Self::from_depth(&frame.name, &frame.camera, frame.depth.path(), &frame.load_depth()?, config)
+    }
+
+    /// The same for a frame given by its parts and a depth map in memory (the Python API's
+    /// arrays); `path` only names it in errors. `name` seeds the point samples.
+    pub fn from_depth(
+        name: &str,
+        camera: &geometry::Camera,
+        path: &Path,
+        depth: &geometry::DepthMap,
+        config: &OverlapConfig,
+    ) -> Result<Self> {
+        depth.check_size(camera.width, camera.height).map_err(|e| ScenesError::geometry(path, e))?;
+        let frustum =
+            Frustum::new(*camera, 0.0, config.frustum_far).map_err(|e| ScenesError::geometry(path, e))?;
+        let parts = (name, camera, path);
         Ok(Self {
-            source: frames::source_cloud(frame, &depth, config)?,
-            target: build_target(frame, config)?,
+            source: frames::cloud(parts, depth, config.sampling, config.normal_support(), 0)?,
+            target: frames::target_from_depth(parts, depth, config)?,
             frustum,
         })
     }

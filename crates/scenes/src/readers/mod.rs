@@ -63,3 +63,94 @@ fn folder_name(path: &Path) -> String {
     let resolved = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
     resolved.file_name().map_or_else(|| resolved.display().to_string(), |n| n.to_string_lossy().into_owned())
 }
+
+/// The data set layouts [`open_scene`] reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SceneFormat {
+    /// Guess from the files present.
+    #[default]
+    Auto,
+    /// `frame-NNNNNN.{color.png|jpg, depth.png, pose.txt}` + `camera-intrinsics.txt`.
+    Folder,
+    /// Original 7-Scenes: `seq-XX/` folders with `TrainSplit.txt` / `TestSplit.txt`.
+    SevenScenes,
+    /// TUM RGB-D: `rgb.txt`, `depth.txt`, `groundtruth.txt`.
+    Tum,
+    /// A COLMAP dense workspace: `sparse/`, `images/`, `stereo/depth_maps/`.
+    Colmap,
+    /// A MegaDepth `dense*` folder: `imgs/`, `depths/*.h5`, `sparse/`.
+    Megadepth,
+}
+
+impl SceneFormat {
+    /// Every format, with the name [`std::str::FromStr`] reads.
+    pub const NAMES: [(&'static str, Self); 6] = [
+        ("auto", Self::Auto),
+        ("folder", Self::Folder),
+        ("seven-scenes", Self::SevenScenes),
+        ("tum", Self::Tum),
+        ("colmap", Self::Colmap),
+        ("megadepth", Self::Megadepth),
+    ];
+}
+
+impl std::str::FromStr for SceneFormat {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        Self::NAMES.iter().find(|(name, _)| *name == s).map(|(_, f)| *f).ok_or_else(|| {
+            let names: Vec<&str> = Self::NAMES.iter().map(|(n, _)| *n).collect();
+            format!("unknown scene format {s:?}; expected one of {}", names.join(", "))
+        })
+    }
+}
+
+/// Opens `path` as a scene in `format` (7-Scenes: train and test frames together; COLMAP:
+/// geometric depth maps). Refuses a missing path, an undetectable layout and a scene
+/// without frames, by name.
+pub fn open_scene(path: &Path, format: SceneFormat) -> Result<crate::Scene> {
+    if !path.exists() {
+        return Err(ScenesError::io(
+            path,
+            std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or folder"),
+        ));
+    }
+    let format = if format == SceneFormat::Auto { detect_format(path)? } else { format };
+    let scene = match format {
+        SceneFormat::Auto | SceneFormat::Folder => read_frame_folder(path, None)?,
+        SceneFormat::SevenScenes => {
+            let s = read_seven_scenes(path, None)?;
+            let mut all = s.train;
+            all.frames.extend(s.test.frames);
+            all
+        }
+        SceneFormat::Tum => read_tum(path, &TumOptions::default())?,
+        SceneFormat::Colmap => read_colmap_workspace(path, ColmapDepthKind::Geometric)?,
+        SceneFormat::Megadepth => read_megadepth(path)?,
+    };
+    if scene.frames.is_empty() {
+        return Err(ScenesError::invalid(path, "the scene has no frames"));
+    }
+    Ok(scene)
+}
+
+/// The layout of the data set at `path`, from the files present.
+pub fn detect_format(path: &Path) -> Result<SceneFormat> {
+    let has = |p: &str| path.join(p).exists();
+    Ok(if has("camera-intrinsics.txt") || has("data/camera-intrinsics.txt") || has("frame-000000.pose.txt") {
+        SceneFormat::Folder
+    } else if has("TrainSplit.txt") {
+        SceneFormat::SevenScenes
+    } else if has("groundtruth.txt") && has("depth.txt") {
+        SceneFormat::Tum
+    } else if has("depths") && has("imgs") {
+        SceneFormat::Megadepth
+    } else if has("stereo") && has("sparse") {
+        SceneFormat::Colmap
+    } else {
+        return Err(ScenesError::invalid(
+            path,
+            "cannot tell the data set layout; pass a format (folder, seven-scenes, tum, colmap, megadepth)",
+        ));
+    })
+}

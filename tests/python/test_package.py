@@ -1,0 +1,282 @@
+"""The `boxoverlap` Python package against independent NumPy/SciPy computations and the CLI.
+
+Run: `bash scripts/setup-python.sh && .venv/bin/python -m pytest tests/python -q` after
+`cargo build --release` (the CLI comparisons use target/release/boxoverlap, or
+BOXOVERLAP_BIN). Uses ../shared/data/7scenes-redkitchen beside the checkout.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import re
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+from scipy.spatial import cKDTree
+
+import boxoverlap as bo
+
+REPO = Path(__file__).resolve().parents[2]
+BINARY = Path(os.environ.get("BOXOVERLAP_BIN", REPO / "target" / "release" / "boxoverlap")).absolute()
+REDKITCHEN = (REPO / ".." / "shared" / "data" / "7scenes-redkitchen").resolve()
+
+
+def run_cli(*args: str) -> None:
+    subprocess.run([str(BINARY), *args], check=True, capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def synth_scene(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small synthetic room: deeper than redkitchen, another camera."""
+    out = tmp_path_factory.mktemp("synth") / "room"
+    run_cli("synth", "--out", str(out), "--frames", "12", "--width", "96", "--height", "72",
+            "--supersampling", "1", "--seed", "3")
+    return out
+
+
+def back_project(depth: np.ndarray, K: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World points of the valid pixels (centres at +0.5) and their row-major pixel indices."""
+    h, w = depth.shape
+    v, u = np.mgrid[0:h, 0:w]
+    valid = np.isfinite(depth) & (depth > 0)
+    d = depth[valid].astype(np.float64)
+    x = (u[valid] + 0.5 - K[0, 2]) / K[0, 0] * d
+    y = (v[valid] + 0.5 - K[1, 2]) / K[1, 1] * d
+    camera = np.stack([x, y, d], axis=1)
+    return camera @ pose[:3, :3].T + pose[:3, 3], np.flatnonzero(valid.ravel())
+
+
+def unweighted_nso(a: bo.Frame, b: bo.Frame, radius: float) -> float:
+    """NSO(a→b) without normal weighting, every pixel: SciPy's k-d tree."""
+    pa, _ = back_project(a.depth(), a.K, a.pose)
+    pb, _ = back_project(b.depth(), b.K, b.pose)
+    distance, _ = cKDTree(pb).query(pa, k=1, distance_upper_bound=radius)
+    return float(np.mean(distance <= radius))
+
+
+def test_readme_example_runs_as_written() -> None:
+    readme = (REPO / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", readme, flags=re.S)
+    assert blocks, "README.md has no ```python block"
+    example = blocks[0]
+    assert len(example.strip().splitlines()) <= 6, "the README's first example should stay short"
+    cwd = os.getcwd()
+    try:
+        os.chdir(REPO)
+        exec(compile(example, "README.md", "exec"), {})
+    finally:
+        os.chdir(cwd)
+
+
+def test_open_scene_reads_the_files() -> None:
+    scene = bo.open_scene(REDKITCHEN)
+    assert len(scene) == 1000 and scene.units == "metric"
+    frame = scene["frame-000100"]
+    assert scene[100].name == frame.name and scene[-1].name == scene.names[-1]
+    data = REDKITCHEN / "data"
+    # The rotation as written, projected onto SO(3) (the nearest rotation: U·Vᵀ of its SVD).
+    written = np.loadtxt(data / "frame-000100.pose.txt")
+    u, _, vt = np.linalg.svd(written[:3, :3])
+    expected_pose = written.copy()
+    expected_pose[:3, :3] = u @ vt
+    np.testing.assert_allclose(frame.pose, expected_pose, atol=1e-12)
+    assert np.abs(frame.pose - written).max() < 1e-4
+    # 7-Scenes' K has pixel centres at integers: shifted by +0.5 on read.
+    np.testing.assert_array_equal(frame.K, bo.K_from_opencv(np.loadtxt(data / "camera-intrinsics.txt")))
+    # Millimetres times 0.001 in single precision; 65535 marks missing depth in 7-Scenes.
+    raw = np.array(Image.open(data / "frame-000100.depth.png")).astype(np.float32)
+    expected = np.where(raw == 65535, np.float32(0), raw * np.float32(0.001))
+    np.testing.assert_array_equal(frame.depth(), expected)
+    assert frame.size == (640, 480)
+    with pytest.raises(KeyError):
+        scene["no-such-frame"]
+
+
+def test_cloud_is_the_back_projection() -> None:
+    frame = bo.open_scene(REDKITCHEN)[200]
+    depth = frame.depth()
+    points, normals, pixels = bo.cloud(depth, frame.K, frame.pose)
+    expected, expected_pixels = back_project(depth, frame.K, frame.pose)
+    np.testing.assert_array_equal(pixels, expected_pixels)
+    np.testing.assert_allclose(points, expected, atol=1e-5)
+    assert normals is not None and normals.shape == points.shape
+    lengths = np.linalg.norm(normals, axis=1)
+    defined = np.isfinite(lengths)
+    assert defined.mean() > 0.9
+    np.testing.assert_allclose(lengths[defined], 1.0, atol=1e-5)
+    sampled, _, sampled_pixels = bo.cloud(depth, frame.K, frame.pose, points=1000, normals=False)
+    assert sampled.shape == (1000, 3) and np.isin(sampled_pixels, expected_pixels).all()
+
+
+def test_normals_of_a_tilted_plane() -> None:
+    # The plane n·X = 2 seen by a 160×120 camera: depth along each pixel's ray.
+    n = np.array([0.3, -0.2, -1.0])
+    n /= np.linalg.norm(n)
+    K = np.array([[120.0, 0, 80.0], [0, 120.0, 60.0], [0, 0, 1]])
+    v, u = np.mgrid[0:120, 0:160]
+    rays = np.stack([(u + 0.5 - 80.0) / 120.0, (v + 0.5 - 60.0) / 120.0, np.ones_like(u, dtype=float)], -1)
+    depth = (-2.0 / (rays @ n)).astype(np.float32)
+    assert (depth > 0).all()
+    normals = bo.normals(depth, K, normal_support=0.1)
+    cosine = np.abs(normals.reshape(-1, 3) @ n)
+    interior = cosine[np.isfinite(cosine)]
+    assert interior.size > 0.8 * depth.size
+    assert np.degrees(np.arccos(np.clip(interior.min(), -1, 1))) < 0.1
+    # Oriented towards the camera: the normal's z points back at it.
+    assert np.nanmax(normals[..., 2]) < 0
+
+
+def test_nso_without_weighting_matches_scipy() -> None:
+    scene = bo.open_scene(REDKITCHEN)
+    for i, j in [(100, 103), (300, 340), (10, 900)]:
+        a, b = scene[i], scene[j]
+        ab, ba = bo.nso(a.depth(), a.K, a.pose, b.depth(), b.K, b.pose, radius=0.05, weighting="none")
+        assert abs(ab - unweighted_nso(a, b, 0.05)) < 1e-4, (i, j)
+        assert abs(ba - unweighted_nso(b, a, 0.05)) < 1e-4, (i, j)
+
+
+def test_nso_is_one_onto_itself_and_nan_depth_is_invalid() -> None:
+    frame = bo.open_scene(REDKITCHEN)[50]
+    depth = frame.depth()
+    ab, ba = bo.nso(depth, frame.K, frame.pose, depth, frame.K, frame.pose, weighting="none")
+    assert ab == 1.0 and ba == 1.0
+    with_nan = np.where(depth == 0, np.nan, depth)
+    assert bo.nso(with_nan, frame.K, frame.pose, depth, frame.K, frame.pose) == bo.nso(
+        depth, frame.K, frame.pose, depth, frame.K, frame.pose
+    )
+
+
+def test_overlap_matrix_is_the_cli_job(synth_scene: Path, tmp_path: Path) -> None:
+    out = tmp_path / "gt"
+    run_cli("overlap", str(synth_scene), "--out", str(out))
+    scene = bo.open_scene(synth_scene)
+    names, nso, frustum = bo.overlap_matrix(scene, progress=False)
+    assert names == (out / "nso.names.txt").read_text().split()
+    np.testing.assert_array_equal(nso, np.load(out / "nso.npy"))
+    with open(out / "pairs.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == len(names) * (len(names) - 1) // 2
+    index = {n: i for i, n in enumerate(names)}
+    for row in rows:
+        i, j = index[row["name_a"]], index[row["name_b"]]
+        assert abs(frustum[i, j] - float(row["frustum_ab"])) < 1e-6
+        assert abs(frustum[j, i] - float(row["frustum_ba"])) < 1e-6
+    # A pair of it, computed alone with the same points (every pixel, so no sample seeds).
+    _, every, _ = bo.overlap_matrix(scene, frames=names[:3], points=None, progress=False)
+    a, b = scene[names[0]], scene[names[2]]
+    ab, ba = bo.nso(a.depth(), a.K, a.pose, b.depth(), b.K, b.pose)
+    assert abs(every[0, 2] - ab) < 1e-6 and abs(every[2, 0] - ba) < 1e-6
+
+
+def test_frustum_overlap_matches_monte_carlo() -> None:
+    scene = bo.open_scene(REDKITCHEN)
+    a, b = scene[100], scene[130]
+    got_ab, got_ba = bo.frustum_overlap(a.K, a.pose, a.size, b.K, b.pose, b.size, near=0.0, far=4.0)
+    rng = np.random.default_rng(0)
+
+    def share_inside(x: bo.Frame, y: bo.Frame) -> float:
+        # Uniform in x's frustum: pixel uniform, depth with density ∝ z² on (0, far].
+        n = 400_000
+        w, h = x.size
+        u, v = rng.uniform(0, w, n), rng.uniform(0, h, n)
+        z = 4.0 * rng.uniform(0, 1, n) ** (1 / 3)
+        cam = np.stack([(u - x.K[0, 2]) / x.K[0, 0] * z, (v - x.K[1, 2]) / x.K[1, 1] * z, z], 1)
+        world = cam @ x.pose[:3, :3].T + x.pose[:3, 3]
+        inv = np.linalg.inv(y.pose)
+        c = world @ inv[:3, :3].T + inv[:3, 3]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            px = y.K[0, 0] * c[:, 0] / c[:, 2] + y.K[0, 2]
+            py = y.K[1, 1] * c[:, 1] / c[:, 2] + y.K[1, 2]
+        wy, hy = y.size
+        inside = (c[:, 2] > 0) & (c[:, 2] <= 4.0) & (px >= 0) & (px <= wy) & (py >= 0) & (py <= hy)
+        return float(inside.mean())
+
+    assert abs(got_ab - share_inside(a, b)) < 0.01
+    assert abs(got_ba - share_inside(b, a)) < 0.01
+
+
+def test_bad_input_is_a_clear_error(tmp_path: Path) -> None:
+    frame = bo.open_scene(REDKITCHEN)[0]
+    depth, K, pose = frame.depth(), frame.K, frame.pose
+    with pytest.raises(ValueError, match="K_a must be 3×3"):
+        bo.nso(depth, K[:2], pose, depth, K, pose)
+    with pytest.raises(ValueError, match="depth_b"):
+        bo.nso(depth, K, pose, np.full_like(depth, np.inf), K, pose)
+    skewed = K.copy()
+    skewed[0, 1] = 1.0
+    with pytest.raises(ValueError, match="no skew"):
+        bo.nso(depth, skewed, pose, depth, K, pose)
+    not_rigid = pose.copy()
+    not_rigid[:3, :3] *= 2.0
+    with pytest.raises(ValueError, match="frame b"):
+        bo.nso(depth, K, pose, depth, K, not_rigid)
+    with pytest.raises(ValueError, match="weighting"):
+        bo.nso(depth, K, pose, depth, K, pose, weighting="cosine")
+    with pytest.raises(FileNotFoundError, match="no-such-scene"):
+        bo.open_scene(tmp_path / "no-such-scene")
+    with pytest.raises(ValueError, match="cannot tell"):
+        bo.open_scene(tmp_path)
+
+
+def random_boxes(rng: np.random.Generator, n: int, d: int) -> tuple[np.ndarray, np.ndarray]:
+    lower = rng.uniform(-1, 1, (n, d)).astype(np.float32)
+    return lower, (lower + rng.uniform(0.2, 1.5, (n, d))).astype(np.float32)
+
+
+def test_box_algebra_matches_numpy() -> None:
+    rng = np.random.default_rng(1)
+    lower, upper = random_boxes(rng, 200, 8)
+    for i in range(0, 200, 2):
+        x, y = (lower[i], upper[i]), (lower[i + 1], upper[i + 1])
+        side = np.clip(np.minimum(upper[i], upper[i + 1]) - np.maximum(lower[i], lower[i + 1]), 0, None)
+        hard = np.prod(side.astype(np.float64)) / np.prod((upper[i] - lower[i]).astype(np.float64))
+        assert abs(bo.nbo(x, y) - hard) < 1e-5 * max(hard, 1e-3)
+        assert bo.nbo(np.stack(x), np.stack(y)) == bo.nbo(x, y)
+        rho = 5.0
+        soft = lambda v: np.logaddexp(0, rho * v) / rho + 1e-10  # noqa: E731
+        inter = np.minimum(upper[i], upper[i + 1]) - np.maximum(lower[i], lower[i + 1])
+        smooth = np.exp(np.sum(np.log(soft(inter))) - np.sum(np.log(soft(upper[i] - lower[i]))))
+        assert abs(bo.nbo(x, y, rho=rho) - smooth) < 1e-4 * smooth
+    assert bo.nbo((lower[0], upper[0]), (lower[0], upper[0])) == pytest.approx(1.0)
+    assert bo.relation(0.9, 0.8) == "clone-like" and bo.relation(0.2, 0.7) == "zoom-in"
+    assert bo.relation(0.7, 0.2) == "zoom-out" and bo.relation(0.2, 0.3) == "crop-out"
+    assert bo.relation(0.01, 0.02) == "unrelated"
+    s, fx, fy = bo.relative_scale(0.2, 0.8, 1000, 1000)
+    assert s == pytest.approx(2.0) and (fx, fy) == (1.0, pytest.approx(0.5))
+    with pytest.raises(ValueError):
+        bo.relative_scale(0.0, 0.5, 10, 10)
+
+
+def test_gallery_query_is_exact(tmp_path: Path) -> None:
+    rng = np.random.default_rng(2)
+    lower, upper = random_boxes(rng, 500, 6)
+    names = [f"img-{i:04d}" for i in range(500)]
+    bo.Gallery.from_boxes(names, lower, upper, checkpoint="test").save(tmp_path / "gallery")
+    gallery = bo.Gallery.load(tmp_path / "gallery")
+    assert len(gallery) == 500 and gallery.kind == "box" and gallery.dim == 6 and gallery.names == names
+    got_lower, got_upper = gallery.arrays()
+    np.testing.assert_array_equal(got_lower, lower)
+    np.testing.assert_array_equal(got_upper, upper)
+    ql, qu = random_boxes(rng, 1, 6)
+    query = np.stack([ql[0], qu[0]])
+
+    def nbo_rows(xl, xu, yl, yu):
+        side = np.clip(np.minimum(xu, yu) - np.maximum(xl, yl), 0, None).astype(np.float64)
+        return np.prod(side, axis=-1) / np.prod((xu - xl).astype(np.float64), axis=-1)
+
+    enclosure = nbo_rows(ql, qu, lower, upper)
+    concentration = nbo_rows(lower, upper, ql, qu)
+    for by, score in [("symmetric", 0.5 * (enclosure + concentration)), ("enclosure", enclosure),
+                      ("concentration", concentration)]:
+        hits = gallery.query(query, k=10, by=by)
+        expected = np.argsort(-score, kind="stable")[:10]
+        assert [h[0] for h in hits] == [names[i] for i in expected], by
+        np.testing.assert_allclose([h[1] for h in hits], score[expected], rtol=1e-4)
+    with pytest.raises(ValueError, match="by="):
+        gallery.query(query, by="nearest")
+    with pytest.raises(OSError):
+        bo.Gallery.load(tmp_path / "missing")
