@@ -280,3 +280,48 @@ def test_gallery_query_is_exact(tmp_path: Path) -> None:
         gallery.query(query, by="nearest")
     with pytest.raises(OSError):
         bo.Gallery.load(tmp_path / "missing")
+
+
+def test_pairs_files_are_what_kapture_and_hloc_read(tmp_path: Path) -> None:
+    import kapture.io.csv as kapture_csv
+
+    rng = np.random.default_rng(3)
+    lower, upper = random_boxes(rng, 300, 6)
+    names = [f"mapping/img-{i:04d}.jpg" for i in range(300)]
+    bo.Gallery.from_boxes(names, lower, upper, checkpoint="same").save(tmp_path / "map")
+    ql, qu = random_boxes(rng, 12, 6)
+    query_names = [f"query/q-{i:02d}.jpg" for i in range(12)]
+    bo.Gallery.from_boxes(query_names, ql, qu, checkpoint="same").save(tmp_path / "queries")
+    gallery = bo.Gallery.load(tmp_path / "map")
+    expected = [(q, hit[0], hit[1]) for i, q in enumerate(query_names)
+                for hit in gallery.query(np.stack([ql[i], qu[i]]), k=5)]
+
+    kapture_file = tmp_path / "pairs-kapture.txt"
+    run_cli("pairs", "--gallery", str(tmp_path / "map"), "--queries", str(tmp_path / "queries"), "--k", "5",
+            "--format", "kapture", "--out", str(kapture_file))
+    with open(kapture_file) as f:
+        assert f.readline().rstrip("\n") == kapture_csv.KAPTURE_FORMAT_1
+    with open(kapture_file) as f:
+        table = kapture_csv.table_from_file(f)
+    assert [(q, m) for q, m, _ in table] == [(q, m) for q, m, _ in expected]
+    np.testing.assert_allclose([float(s) for _, _, s in table], [s for _, _, s in expected], rtol=1e-6)
+
+    hloc_file = tmp_path / "pairs-hloc.txt"
+    run_cli("pairs", "--gallery", str(tmp_path / "map"), "--queries", str(tmp_path / "queries"), "--k", "5",
+            "--format", "hloc", "--out", str(hloc_file))
+    # hloc's own parsing (hloc.utils.parsers.parse_retrieval / pairs_from_*): whitespace-split lines.
+    pairs = [p.split() for p in hloc_file.read_text().rstrip("\n").split("\n")]
+    assert pairs == [[q, m] for q, m, _ in expected]
+
+    # The gallery against itself (SfM pairs): k others per image, never the image itself.
+    self_file = tmp_path / "pairs-self.txt"
+    run_cli("pairs", "--gallery", str(tmp_path / "map"), "--k", "4", "--out", str(self_file))
+    rows = [p.split() for p in self_file.read_text().rstrip("\n").split("\n")]
+    assert len(rows) == 4 * 300 and all(a != b for a, b in rows)
+    # A gallery of another checkpoint is refused.
+    bo.Gallery.from_boxes(query_names, ql, qu, checkpoint="other").save(tmp_path / "foreign")
+    result = subprocess.run([str(BINARY), "pairs", "--gallery", str(tmp_path / "map"), "--queries",
+                             str(tmp_path / "foreign"), "--out", str(tmp_path / "x.txt")],
+                            capture_output=True, text=True)
+    assert result.returncode != 0 and "same model" in result.stderr
+    assert not (tmp_path / "x.txt").exists()

@@ -871,6 +871,35 @@ impl GalleryIndex {
             .collect())
     }
 
+    /// [`GalleryIndex::top_k`] of every query, in parallel. With `exclude_same` query i is
+    /// gallery box i (the gallery against itself, as SfM pair selection asks) and is left
+    /// out of its own results.
+    pub fn top_k_each(
+        &self,
+        queries: &[BoxEmbedding],
+        k: usize,
+        ranking: Ranking,
+        exclude_same: bool,
+    ) -> Result<Vec<Vec<Hit>>> {
+        queries
+            .par_iter()
+            .enumerate()
+            .map(|(i, q)| {
+                let extra = usize::from(exclude_same);
+                let mut hits = self.top_k(q, k + extra, ranking, Strategy::Auto)?;
+                if exclude_same {
+                    match hits.iter().position(|h| h.index == i) {
+                        Some(at) => {
+                            hits.remove(at);
+                        }
+                        None => hits.truncate(k),
+                    }
+                }
+                Ok(hits)
+            })
+            .collect()
+    }
+
     /// Flat or filtered scan over contiguous ranges of blocks, each with its own top-k.
     fn scan(&self, q: &PreparedQuery, k: usize, ranking: Ranking, filtered: bool) -> TopK {
         let quant = filtered.then(|| self.quantized());

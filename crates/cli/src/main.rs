@@ -43,6 +43,8 @@ enum Command {
     Embed(commands::embed::EmbedArgs),
     /// Rank a gallery for a query image: enclosure, concentration, relation, scale.
     Query(commands::embed::QueryArgs),
+    /// Retrieval pairs from box galleries, as hloc or kapture pairs files (or CSV).
+    Pairs(commands::pairs::PairsArgs),
     /// The two NBOs of two images and the factors that give them the same scale.
     Scale(commands::embed::ScaleArgs),
     /// Relocalize query frames: retrieval (models, oracles, random), SIFT, PnP RANSAC, pose errors.
@@ -63,6 +65,7 @@ fn main() -> std::process::ExitCode {
         Command::Eval(args) => commands::eval::run(&args),
         Command::Embed(args) => commands::embed::embed(&args),
         Command::Query(args) => commands::embed::query(&args),
+        Command::Pairs(args) => commands::pairs::run(&args),
         Command::Scale(args) => commands::embed::scale(&args),
         Command::Localize(args) => commands::localize::run(&args),
         Command::Bench(args) => commands::bench::run(&args),

@@ -9,6 +9,7 @@ mod frame;
 pub mod ground_truth;
 pub mod pairs;
 pub mod readers;
+pub mod retrieval;
 pub mod split;
 pub mod synth;
 

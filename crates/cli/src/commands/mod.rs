@@ -4,5 +4,6 @@ pub mod embed;
 pub mod eval;
 pub mod localize;
 pub mod overlap;
+pub mod pairs;
 pub mod synth;
 pub mod train;

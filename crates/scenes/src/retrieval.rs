@@ -1,0 +1,156 @@
+//! Retrieval pairs in the files other localization and SfM tools read:
+//! - hloc's pairs file: `name0 name1` per line (names relative to the image root, no
+//!   whitespace; hloc splits lines on whitespace);
+//! - kapture's pairsfile: the `# kapture format: 1.1` header, a `# query_image, map_image,
+//!   score` comment, then `query, map, score` rows (kapture reads them with
+//!   `kapture.io.csv.table_from_file`: fields split on commas and stripped);
+//! - a CSV with a header: `query,gallery,rank,score,enclosure,concentration`.
+
+use std::io::BufRead;
+use std::path::Path;
+
+use crate::atomic::write_atomic;
+use crate::error::{Result, ScenesError};
+
+/// One retrieved gallery image for a query.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RetrievalPair {
+    pub query: String,
+    pub gallery: String,
+    /// 1 for the best.
+    pub rank: u32,
+    /// What the gallery images were ranked by.
+    pub score: f32,
+    /// NBO(query→gallery).
+    pub enclosure: f32,
+    /// NBO(gallery→query).
+    pub concentration: f32,
+}
+
+/// The formats [`write_retrieval_pairs`] writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PairsFormat {
+    Hloc,
+    Kapture,
+    Csv,
+}
+
+/// The first line of a kapture pairsfile (the kapture version this writes).
+pub const KAPTURE_HEADER: &str = "# kapture format: 1.1";
+
+/// Writes `pairs` atomically in `format`. Names with whitespace (hloc) or commas (kapture)
+/// are refused, by name: those readers would split them.
+pub fn write_retrieval_pairs(path: &Path, pairs: &[RetrievalPair], format: PairsFormat) -> Result<()> {
+    let forbidden: fn(char) -> bool = match format {
+        PairsFormat::Hloc => char::is_whitespace,
+        PairsFormat::Kapture => |c| c == ',' || c == '\n' || c == '\r',
+        PairsFormat::Csv => |c| c == '\n' || c == '\r',
+    };
+    for p in pairs {
+        for name in [&p.query, &p.gallery] {
+            if name.is_empty() || name.contains(forbidden) || name.starts_with('#') {
+                return Err(ScenesError::invalid(
+                    path,
+                    format!("image name {name:?} cannot be written in a {format:?} pairs file"),
+                ));
+            }
+        }
+    }
+    write_atomic(path, |w| {
+        match format {
+            PairsFormat::Hloc => {
+                for p in pairs {
+                    writeln!(w, "{} {}", p.query, p.gallery)?;
+                }
+            }
+            PairsFormat::Kapture => {
+                writeln!(w, "{KAPTURE_HEADER}")?;
+                writeln!(w, "# query_image, map_image, score")?;
+                for p in pairs {
+                    writeln!(w, "{}, {}, {}", p.query, p.gallery, p.score)?;
+                }
+            }
+            PairsFormat::Csv => {
+                let mut csv = csv::Writer::from_writer(w);
+                csv.write_record(["query", "gallery", "rank", "score", "enclosure", "concentration"])
+                    .map_err(std::io::Error::other)?;
+                for p in pairs {
+                    let fields = [p.rank.to_string(), p.score.to_string(), p.enclosure.to_string()];
+                    csv.write_record([
+                        &p.query,
+                        &p.gallery,
+                        &fields[0],
+                        &fields[1],
+                        &fields[2],
+                        &p.concentration.to_string(),
+                    ])
+                    .map_err(std::io::Error::other)?;
+                }
+                csv.flush()?;
+            }
+        }
+        Ok(())
+    })
+}
+
+fn lines(path: &Path) -> Result<Vec<(usize, String)>> {
+    let file = std::fs::File::open(path).map_err(|e| ScenesError::io(path, e))?;
+    std::io::BufReader::new(file)
+        .lines()
+        .enumerate()
+        .map(|(n, line)| line.map(|l| (n + 1, l)).map_err(|e| ScenesError::io(path, e)))
+        .collect()
+}
+
+/// Reads an hloc pairs file: (name0, name1) per line; blank lines and `#` comments skipped.
+pub fn read_hloc_pairs(path: &Path) -> Result<Vec<(String, String)>> {
+    let mut pairs = Vec::new();
+    for (n, line) in lines(path)? {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = line.split_whitespace().collect();
+        let [a, b] = fields[..] else {
+            return Err(ScenesError::parse(
+                path,
+                n,
+                format!("expected `name0 name1`, found {} fields", fields.len()),
+            ));
+        };
+        pairs.push((a.to_owned(), b.to_owned()));
+    }
+    Ok(pairs)
+}
+
+/// Reads a kapture pairsfile: (query, map, score) per row. The `# kapture format: X.Y`
+/// header, when present, must be version 1.x; other `#` lines are comments.
+pub fn read_kapture_pairs(path: &Path) -> Result<Vec<(String, String, f32)>> {
+    let mut pairs = Vec::new();
+    for (n, line) in lines(path)? {
+        if let Some(version) = line.strip_prefix("# kapture format:") {
+            let version = version.trim();
+            if !version.starts_with("1.") {
+                return Err(ScenesError::parse(path, n, format!("kapture format {version}: this reads 1.x")));
+            }
+            continue;
+        }
+        if line.trim().is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let [query, map, score] = fields[..] else {
+            return Err(ScenesError::parse(
+                path,
+                n,
+                format!("expected `query, map, score`, found {} fields", fields.len()),
+            ));
+        };
+        let score: f32 =
+            score.parse().ok().filter(|s: &f32| s.is_finite()).ok_or_else(|| {
+                ScenesError::parse(path, n, format!("score {score:?} is not a finite number"))
+            })?;
+        pairs.push((query.to_owned(), map.to_owned(), score));
+    }
+    Ok(pairs)
+}
