@@ -326,7 +326,12 @@ impl Gallery {
             )));
         }
         if header.count == 0 || header.names.is_empty() {
-            return Err(BoxesError::EmptyGallery);
+            // Never written so (`write` refuses an empty gallery); named, unlike `EmptyGallery`.
+            return Err(corrupt_json(format!(
+                "it holds no images (count {}, {} names)",
+                header.count,
+                header.names.len()
+            )));
         }
         if header.dim == 0 {
             return Err(corrupt_json("dimension 0".into()));

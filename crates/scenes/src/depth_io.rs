@@ -11,9 +11,27 @@ use crate::error::{Result, ScenesError};
 /// Reads a 16-bit grey PNG as metres (`value × metres_per_unit`); 0, and 65535 when
 /// `max_is_invalid`, become 0 (invalid).
 pub fn read_png16(path: &Path, metres_per_unit: f32, max_is_invalid: bool) -> Result<DepthMap> {
+    use image::ImageDecoder;
     let bytes = std::fs::read(path).map_err(|e| ScenesError::io(path, e))?;
-    let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
-        .map_err(|source| ScenesError::Image { path: path.into(), source })?;
+    let image_error = |source| ScenesError::Image { path: path.into(), source };
+    let decoder =
+        image::codecs::png::PngDecoder::with_limits(std::io::Cursor::new(&bytes), image::Limits::default())
+            .map_err(image_error)?;
+    // The pixels are deflate-compressed (at most about 1032:1): a header declaring more than
+    // the file can hold is corrupt, and must not make us allocate the declared buffer.
+    let (w, h) = decoder.dimensions();
+    let declared = decoder.total_bytes();
+    if declared > (bytes.len() as u64).saturating_mul(MAX_EXPANSION) {
+        return Err(ScenesError::invalid(
+            path,
+            format!(
+                "PNG header declares {w}×{h} pixels ({declared} bytes), more than this {}-byte file can hold \
+                 compressed (at most {MAX_EXPANSION}:1)",
+                bytes.len()
+            ),
+        ));
+    }
+    let img = image::DynamicImage::from_decoder(decoder).map_err(image_error)?;
     let image::DynamicImage::ImageLuma16(grey) = img else {
         return Err(ScenesError::invalid(
             path,
@@ -62,8 +80,9 @@ pub fn read_colmap_bin(path: &Path) -> Result<DepthMap> {
     let bytes = std::fs::read(path).map_err(|e| ScenesError::io(path, e))?;
     let (width, height, start) = parse_colmap_bin_header(path, &bytes)?;
     let data = &bytes[start..];
-    let expected = width as usize * height as usize * 4;
-    if data.len() != expected {
+    // In u128: width·height·4 overflows 64 bits for sizes a header can claim.
+    let expected = u128::from(width) * u128::from(height) * 4;
+    if data.len() as u128 != expected {
         return Err(ScenesError::invalid(
             path,
             format!(
@@ -181,18 +200,40 @@ pub(crate) fn megadepth_h5_size(path: &Path) -> Result<(u32, u32)> {
     depth_dataset(path, &file).map(|(_, w, h)| (w, h))
 }
 
+/// How many times its size a file's compressed pixels may expand: deflate (PNG's, and the
+/// gzip of MegaDepth's HDF5 files when compressed) compresses at most about 1032:1.
+const MAX_EXPANSION: u64 = 1032;
+
 fn depth_dataset(path: &Path, file: &hdf5_pure::File) -> Result<(hdf5_pure::Dataset, u32, u32)> {
     let dataset = file.dataset("depth").map_err(|e| h5_error(path, e))?;
     let shape = dataset.shape().map_err(|e| h5_error(path, e))?;
-    match shape[..] {
-        [h, w] if h > 0 && w > 0 && h <= u32::MAX as u64 && w <= u32::MAX as u64 => {
-            Ok((dataset, w as u32, h as u32))
+    let (width, height) = match shape[..] {
+        [h, w] if h > 0 && w > 0 && h <= u32::MAX as u64 && w <= u32::MAX as u64 => (w as u32, h as u32),
+        _ => {
+            return Err(ScenesError::invalid(
+                path,
+                format!("dataset /depth has shape {shape:?}, expected [height, width]"),
+            ))
         }
-        _ => Err(ScenesError::invalid(
+    };
+    // The declared size must fit in the file before anything is read: chunks that were never
+    // written read as fill values, so a few corrupt bytes could otherwise ask for gigabytes.
+    let element = dataset.element_size().map_err(|e| h5_error(path, e))?;
+    let bytes = (u64::from(width) * u64::from(height)).checked_mul(element);
+    let file_size = file.file_size();
+    let compressed = !dataset.filters().is_empty();
+    let room = file_size.saturating_mul(if compressed { MAX_EXPANSION } else { 1 });
+    if bytes.is_none_or(|b| b > room) {
+        return Err(ScenesError::invalid(
             path,
-            format!("dataset /depth has shape {shape:?}, expected [height, width]"),
-        )),
+            format!(
+                "dataset /depth declares {height}×{width} values of {element} bytes, more than this {file_size}-byte \
+                 file can hold{}",
+                if compressed { format!(" compressed (at most {MAX_EXPANSION}:1)") } else { String::new() }
+            ),
+        ));
     }
+    Ok((dataset, width, height))
 }
 
 fn h5_error(path: &Path, e: hdf5_pure::Error) -> ScenesError {

@@ -187,6 +187,19 @@ pub(crate) fn fixed_pairs(n: usize, selection: &PairSelection) -> Result<Option<
     })
 }
 
+/// How many pairs [`fixed_pairs`] lists, without listing them; `None` for sampled pairs and
+/// for a `Between` selection that [`fixed_pairs`] refuses.
+pub(crate) fn fixed_pair_count(n: usize, selection: &PairSelection) -> Option<u128> {
+    let n = n as u128;
+    match *selection {
+        PairSelection::All => Some(n * n.saturating_sub(1) / 2),
+        PairSelection::Between { first } if first > 0 && (first as u128) < n => {
+            Some(first as u128 * (n - first as u128))
+        }
+        PairSelection::Between { .. } | PairSelection::Sampled { .. } => None,
+    }
+}
+
 pub(crate) fn pairs_hash(pairs: &[(u32, u32)]) -> String {
     let h = pairs.iter().fold(FNV_OFFSET, |h, (i, j)| fnv1a(fnv1a(h, &i.to_le_bytes()), &j.to_le_bytes()));
     format!("{h:016x}")

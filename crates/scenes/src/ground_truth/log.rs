@@ -6,13 +6,15 @@
 //! to [`SHARD_PAIRS_FILE`] and then writes [`SHARD_FILE`], atomically, last: a shard folder
 //! without it is unfinished.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::job::{fixed_pairs, pairs_hash, Directed, DirectedResults, GroundTruth, JobKey, JobStats};
+use super::job::{
+    fixed_pair_count, fixed_pairs, pairs_hash, Directed, DirectedResults, GroundTruth, JobKey, JobStats,
+};
 use super::plan::Shard;
 use crate::error::{Result, ScenesError};
 
@@ -239,8 +241,11 @@ impl ShardFiles {
             return Err(ScenesError::invalid(dir, why));
         }
         let bytes = std::fs::read(&path).map_err(|e| ScenesError::io(&path, e))?;
-        serde_json::from_slice(&bytes)
-            .map_err(|e| ScenesError::invalid(&path, format!("not a shard summary ({e})")))
+        let files: Self = serde_json::from_slice(&bytes)
+            .map_err(|e| ScenesError::invalid(&path, format!("not a shard summary ({e})")))?;
+        Shard::new(files.shard.index, files.shard.count)
+            .map_err(|e| ScenesError::invalid(&path, format!("not a shard summary ({e})")))?;
+        Ok(files)
     }
 }
 
@@ -261,7 +266,8 @@ pub fn read_shards(dirs: &[PathBuf]) -> Result<MergedShards> {
     };
     let first = ShardFiles::read(first_dir)?;
     let count = first.shard.count;
-    let mut seen: Vec<Option<&Path>> = vec![None; count];
+    // By shard index; not a vector of `count`, which comes from the file.
+    let mut seen: BTreeMap<usize, &Path> = BTreeMap::new();
     let mut results = HashMap::new();
     let mut stats = Vec::new();
     let mut pairs = first.pairs.clone();
@@ -283,13 +289,12 @@ pub fn read_shards(dirs: &[PathBuf]) -> Result<MergedShards> {
                 format!("shard {} of a {count}-way split ({})", shard.shard, first_dir.display()),
             ));
         }
-        if let Some(other) = seen[shard.shard.index] {
+        if let Some(other) = seen.insert(shard.shard.index, dir) {
             return Err(ScenesError::invalid(
                 dir,
                 format!("shard {} is also {}", shard.shard, other.display()),
             ));
         }
-        seen[shard.shard.index] = Some(dir);
         let path = dir.join(SHARD_PAIRS_FILE);
         let file = std::fs::File::open(&path).map_err(|e| ScenesError::io(&path, e))?;
         let mut lines = std::io::BufReader::new(file).lines();
@@ -308,13 +313,35 @@ pub fn read_shards(dirs: &[PathBuf]) -> Result<MergedShards> {
         pairs = pairs.or(shard.pairs);
         stats.push(shard.stats);
     }
-    let missing: Vec<String> =
-        seen.iter().enumerate().filter(|(_, s)| s.is_none()).map(|(i, _)| format!("{i}/{count}")).collect();
-    if !missing.is_empty() {
+    // Every index is below `count` (checked by `ShardFiles::read`), so this is the number missing.
+    let missing = count - seen.len();
+    if missing > 0 {
+        let shown: Vec<String> =
+            (0..count).filter(|i| !seen.contains_key(i)).take(10).map(|i| format!("{i}/{count}")).collect();
+        let more = if missing > shown.len() {
+            format!(" and {} more", missing - shown.len())
+        } else {
+            String::new()
+        };
         return Err(ScenesError::invalid(
             first_dir,
-            format!("shard(s) {} of this job are missing from the merge", missing.join(", ")),
+            format!("shard(s) {}{more} of this job are missing from the merge", shown.join(", ")),
         ));
+    }
+    // The pairs that follow from the key are counted before they are listed: a corrupt key
+    // (thousands of frames) must not make us list millions of pairs the shards do not hold.
+    if let Some(expected) = fixed_pair_count(first.key.frames.len(), &first.key.config.selection) {
+        if expected * 2 != results.len() as u128 {
+            return Err(ScenesError::invalid(
+                first_dir,
+                format!(
+                    "the shards hold {} directed pairs, but the job has {} (both directions of {expected} pairs): \
+                     recompute them",
+                    results.len(),
+                    expected * 2
+                ),
+            ));
+        }
     }
     let pairs = match fixed_pairs(first.key.frames.len(), &first.key.config.selection)? {
         Some(p) => p,
