@@ -32,3 +32,13 @@ pub fn spinner(what: &str) -> ProgressBar {
     bar.enable_steady_tick(std::time::Duration::from_millis(120));
     bar
 }
+
+/// Parses `a,b,c,d` (four numbers separated by commas, spaces allowed after them): the form
+/// of `--window` and `--query-intrinsics`.
+pub fn four_numbers<T: std::str::FromStr>(text: &str) -> Result<[T; 4], String> {
+    let values: Vec<T> = text
+        .split(',')
+        .map(|v| v.trim().parse().map_err(|_| format!("{v:?} is not a number")))
+        .collect::<Result<_, _>>()?;
+    <[T; 4]>::try_from(values).map_err(|v| format!("expected four numbers `a,b,c,d`, got {}", v.len()))
+}

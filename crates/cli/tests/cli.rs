@@ -343,3 +343,40 @@ fn localizing_an_empty_folder_of_queries_names_the_folder() {
         "{err}"
     );
 }
+
+#[test]
+fn four_number_options_take_the_documented_comma_form() {
+    // Parsed: the run gets as far as the (missing) model.
+    let err = common::fails(&boxoverlap(&[
+        "query",
+        "--model",
+        "/nonexistent-model",
+        "--gallery",
+        "/nonexistent",
+        "--window",
+        "0.1,0.9,0.2,0.8",
+        "q.jpg",
+    ]));
+    assert!(err.contains("/nonexistent-model") && !err.contains("--window"), "{err}");
+    let err = common::fails(&boxoverlap(&[
+        "query",
+        "--model",
+        "/nonexistent-model",
+        "--gallery",
+        "/nonexistent",
+        "--window",
+        "0.1,0.9,0.2",
+        "q.jpg",
+    ]));
+    assert!(err.contains("--window") && err.contains("four numbers") && err.contains("got 3"), "{err}");
+    let err = common::fails(&boxoverlap(&[
+        "localize",
+        "--model",
+        "box=/nonexistent-model",
+        "--query-images",
+        "/nonexistent",
+        "--query-intrinsics",
+        "500,500,x,240",
+    ]));
+    assert!(err.contains("--query-intrinsics") && err.contains("\"x\" is not a number"), "{err}");
+}

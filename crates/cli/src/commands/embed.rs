@@ -177,8 +177,8 @@ pub struct QueryArgs {
     pub rank: RankArg,
     /// Only results with enclosure in [a, b] and concentration in [c, d]: `a,b,c,d`
     /// (ranked by the symmetric score).
-    #[arg(long, value_delimiter = ',', num_args = 4)]
-    pub window: Option<Vec<f32>>,
+    #[arg(long, value_parser = crate::ui::four_numbers::<f32>)]
+    pub window: Option<[f32; 4]>,
     /// Also write the results as JSON.
     #[arg(long)]
     pub json: Option<PathBuf>,

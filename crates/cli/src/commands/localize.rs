@@ -76,8 +76,8 @@ pub struct Args {
     pub query_images: Option<PathBuf>,
     /// Intrinsics of the --query-images, `fx,fy,cx,cy` in pixels at their size [default: the
     /// gallery's, scaled to each image's size].
-    #[arg(long, value_delimiter = ',', num_args = 4, requires = "query_images")]
-    pub query_intrinsics: Option<Vec<f64>>,
+    #[arg(long, value_parser = crate::ui::four_numbers::<f64>, requires = "query_images")]
+    pub query_intrinsics: Option<[f64; 4]>,
     /// At most this many queries, evenly spread over the split.
     #[arg(long)]
     pub queries: Option<usize>,
