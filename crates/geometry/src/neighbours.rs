@@ -558,6 +558,14 @@ impl PixelIndex {
         ])
     }
 
+    /// The (column, row) of the tile under the projected point, or of the nearest one when it
+    /// lands outside the image.
+    #[inline]
+    fn tile_of(&self, p: &Projected) -> [u32; 2] {
+        let (w, h) = (self.camera.width as i32, self.camera.height as i32);
+        [floor(p.x).clamp(0, w - 1) as u32 / TILE_SIDE, floor(p.y).clamp(0, h - 1) as u32 / TILE_SIDE]
+    }
+
     /// The tile under the projected point, if it holds points.
     #[inline]
     fn under(&self, p: &Projected) -> Option<u32> {
@@ -661,7 +669,7 @@ impl PixelIndex {
             })
         };
         let mut t = tile_window(best.0);
-        let centre = [floor(p.x).clamp(0, w - 1) / side, floor(p.y).clamp(0, h - 1) / side];
+        let centre = self.tile_of(p).map(|c| c as i32);
         let mut visit = |column: i32, row: i32, t: &mut [i32; 4]| {
             let node = tiles.nodes[(row as u32 * tiles.columns + column as u32) as usize];
             let Some(node) = self.nodes.get(node as usize) else { return };
@@ -729,8 +737,7 @@ impl NeighbourIndex for PixelIndex {
         let Some(p) = self.project(&self.to_camera(query)) else {
             return tiles.columns * tiles.rows;
         };
-        let column = floor(p.x).clamp(0, self.camera.width as i32 - 1) as u32 / TILE_SIDE;
-        let row = floor(p.y).clamp(0, self.camera.height as i32 - 1) as u32 / TILE_SIDE;
+        let [column, row] = self.tile_of(&p);
         row * tiles.columns + column
     }
 

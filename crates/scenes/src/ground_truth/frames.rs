@@ -69,7 +69,7 @@ fn fingerprint(frame: &Frame, depth: &geometry::DepthMap) -> u64 {
 }
 
 /// A frame's cloud for `sampling`, seeded per frame name (and `salt`); errors name `path`.
-pub(crate) fn cloud(
+fn cloud(
     (name, camera, path): (&str, &Camera, &Path),
     depth: &geometry::DepthMap,
     sampling: PointSampling,
@@ -92,17 +92,17 @@ pub(crate) fn cloud(
 }
 
 /// A frame's name, camera and depth path: what its clouds are made of besides the depth.
-fn parts(frame: &Frame) -> (&str, &Camera, &Path) {
+pub(crate) fn parts(frame: &Frame) -> (&str, &Camera, &Path) {
     (&frame.name, &frame.camera, frame.depth.path())
 }
 
-/// The measured points of `frame`.
+/// The measured points of a frame given by [`parts`].
 pub(crate) fn source_cloud(
-    frame: &Frame,
+    frame: (&str, &Camera, &Path),
     depth: &geometry::DepthMap,
     config: &OverlapConfig,
 ) -> Result<SurfaceCloud> {
-    cloud(parts(frame), depth, config.sampling, config.normal_support(), 0)
+    cloud(frame, depth, config.sampling, config.normal_support(), 0)
 }
 
 /// The frame's surface, searched for other frames' points.
@@ -110,7 +110,7 @@ pub fn build_target(frame: &Frame, config: &OverlapConfig) -> Result<IndexedSurf
     target_from_depth(parts(frame), &frame.load_depth()?, config)
 }
 
-/// The searched surface of a frame given by its name, camera, depth path and depth map.
+/// The searched surface of a frame given by [`parts`] and its depth map.
 pub(crate) fn target_from_depth(
     frame: (&str, &Camera, &Path),
     depth: &geometry::DepthMap,
@@ -118,7 +118,8 @@ pub(crate) fn target_from_depth(
 ) -> Result<IndexedSurface> {
     let salt = if config.target_sampling == config.sampling { 0 } else { TARGET_SALT };
     let cloud = cloud(frame, depth, config.target_sampling, config.normal_support(), salt)?;
-    Ok(IndexedSurface::new(cloud, frame.1))
+    let (_, camera, _) = frame;
+    Ok(IndexedSurface::new(cloud, camera))
 }
 
 /// Loads `frame` once and surveys it; keeps the source points when `keep_source`.
@@ -141,7 +142,7 @@ pub fn survey(
         all
     } else {
         drop(all);
-        source_cloud(frame, &depth, config)?
+        source_cloud(parts(frame), &depth, config)?
     };
     let coarse = coarse.then(|| SurfaceCloud {
         points: source.points.iter().step_by(COARSE_STRIDE).copied().collect(),

@@ -509,7 +509,7 @@ impl<'a> OverlapJob<'a> {
                             return Ok(None);
                         }
                         let depth = self.frames[x].load_depth()?;
-                        frames::source_cloud(self.frames[x], &depth, &self.config).map(Some)
+                        frames::source_cloud(frames::parts(self.frames[x]), &depth, &self.config).map(Some)
                     })
                     .collect::<Result<_>>()?
             } else {

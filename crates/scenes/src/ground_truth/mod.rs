@@ -134,7 +134,7 @@ impl FrameSurface {
             Frustum::new(*camera, 0.0, config.frustum_far).map_err(|e| ScenesError::geometry(path, e))?;
         let parts = (name, camera, path);
         Ok(Self {
-            source: frames::cloud(parts, depth, config.sampling, config.normal_support(), 0)?,
+            source: frames::source_cloud(parts, depth, config)?,
             target: frames::target_from_depth(parts, depth, config)?,
             frustum,
         })
