@@ -58,23 +58,37 @@ pub struct EmbedArgs {
 fn sources(args: &EmbedArgs) -> Result<Vec<(String, PathBuf)>> {
     if let Some(scene) = &args.scene {
         let scene = crate::data::open_scene(scene, args.format)?;
-        return Ok(scene
-            .frames
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| args.split.is_none_or(|s| scenes::Split::of_index_in(*i, args.split_block) == s))
-            .map(|(_, f)| (f.name.clone(), f.image.clone()))
-            .collect());
+        return Ok(scene_images(&scene, args.split, args.split_block));
     }
     let paths = match (&args.images, &args.list) {
         (Some(dir), _) => crate::data::image_files(dir)?,
         (None, Some(list)) => crate::data::image_folder_or_list(list)?,
         (None, None) => bail!("give the images to embed: --scene, --images or --list"),
     };
-    Ok(paths
+    Ok(named_files(paths))
+}
+
+/// (frame name, image path) of a scene's frames, of one split when given.
+pub fn scene_images(
+    scene: &scenes::Scene,
+    split: Option<scenes::Split>,
+    block: usize,
+) -> Vec<(String, PathBuf)> {
+    scene
+        .frames
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| split.is_none_or(|s| scenes::Split::of_index_in(*i, block) == s))
+        .map(|(_, f)| (f.name.clone(), f.image.clone()))
+        .collect()
+}
+
+/// (file name, path) of image files: the names a gallery of loose images holds.
+pub fn named_files(paths: Vec<PathBuf>) -> Vec<(String, PathBuf)> {
+    paths
         .into_iter()
         .map(|p| (p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(), p))
-        .collect())
+        .collect()
 }
 
 /// Loads a checkpoint for inference.
@@ -88,6 +102,38 @@ fn kind_of(net: &OverlapNet) -> EmbeddingKind {
         model::HeadKind::Box { .. } => EmbeddingKind::Box,
         model::HeadKind::Vector => EmbeddingKind::Vector,
     }
+}
+
+/// Embeds `items` (name, image path) with `net` into a new in-memory gallery stamped with the
+/// checkpoint's identity, in chunks of [`CHUNK`] images with a progress bar.
+pub fn embed_gallery(
+    net: &OverlapNet,
+    config: &checkpoint::CheckpointConfig,
+    model: &Path,
+    items: &[(String, PathBuf)],
+    batch: usize,
+) -> Result<Gallery> {
+    let mut new = Gallery::new(
+        kind_of(net),
+        net.config.dim as usize,
+        config.weights_fnv1a64.clone(),
+        model.display().to_string(),
+    )?;
+    let bar = ui::progress(items.len() as u64, "embed");
+    for chunk in items.chunks(CHUNK) {
+        let images = ImageSet::load(chunk, net.config.input, None)?;
+        let embedding = embed_images(net, &images, batch);
+        for (i, (name, _)) in chunk.iter().enumerate() {
+            let (first, second) = embedding.row(i);
+            match new.kind() {
+                EmbeddingKind::Box => new.push_box(name, &BoxEmbedding::new(first, second)?)?,
+                EmbeddingKind::Vector => new.push_vector(name, &first)?,
+            }
+        }
+        bar.inc(chunk.len() as u64);
+    }
+    bar.finish_and_clear();
+    Ok(new)
 }
 
 pub fn embed(args: &EmbedArgs) -> Result<()> {
@@ -106,26 +152,7 @@ pub fn embed(args: &EmbedArgs) -> Result<()> {
     if let Some(g) = &existing {
         items.retain(|(name, _)| !g.contains(name));
     }
-    let mut new = Gallery::new(
-        kind_of(&net),
-        net.config.dim as usize,
-        config.weights_fnv1a64.clone(),
-        args.model.display().to_string(),
-    )?;
-    let bar = ui::progress(items.len() as u64, "embed");
-    for chunk in items.chunks(CHUNK) {
-        let images = ImageSet::load(chunk, net.config.input, None)?;
-        let embedding = embed_images(&net, &images, args.batch);
-        for (i, (name, _)) in chunk.iter().enumerate() {
-            let (first, second) = embedding.row(i);
-            match new.kind() {
-                EmbeddingKind::Box => new.push_box(name, &BoxEmbedding::new(first, second)?)?,
-                EmbeddingKind::Vector => new.push_vector(name, &first)?,
-            }
-        }
-        bar.inc(chunk.len() as u64);
-    }
-    bar.finish_and_clear();
+    let new = embed_gallery(&net, &config, &args.model, &items, args.batch)?;
     let all = Gallery::append(&args.out, &new)?;
     println!(
         "{}: {} images ({} new, {} already there), {} D = {}",
