@@ -75,7 +75,8 @@ pub fn write_png16(path: &Path, depth: &DepthMap, metres_per_unit: f32) -> Resul
 /// `width&height&channels&`, then `width·height·channels` float32 little-endian values, the
 /// value of pixel (x, y, channel c) at index `x + width·(y + height·c)` (row-major for one
 /// channel). Only one-channel maps (depth, not normals) are accepted; the data must have
-/// exactly the length the header announces.
+/// exactly the length the header announces. Absurd values become 0 (invalid), see
+/// [`invalidate_absurd_depth`].
 pub fn read_colmap_bin(path: &Path) -> Result<DepthMap> {
     let bytes = std::fs::read(path).map_err(|e| ScenesError::io(path, e))?;
     let (width, height, start) = parse_colmap_bin_header(path, &bytes)?;
@@ -91,8 +92,33 @@ pub fn read_colmap_bin(path: &Path) -> Result<DepthMap> {
             ),
         ));
     }
-    let values = data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+    let mut values: Vec<f32> =
+        data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+    invalidate_absurd_depth(&mut values);
     DepthMap::new(width, height, values).map_err(|e| ScenesError::geometry(path, e))
+}
+
+/// How many times the median of a map's positive depths a value may be before it is taken
+/// for a stereo outlier.
+pub(crate) const ABSURD_DEPTH_FACTOR: f32 = 1e4;
+
+/// Sets to 0 (invalid) the depths no surface can have: non-finite, negative, or more than
+/// [`ABSURD_DEPTH_FACTOR`] times the median of the map's positive finite values. COLMAP's
+/// patch-match stereo can leave such values where it diverged, and one of them would stretch
+/// a frame's footprint (its bounding box) over the whole scene and defeat pruning.
+pub(crate) fn invalidate_absurd_depth(values: &mut [f32]) {
+    let mut positive: Vec<f32> = values.iter().copied().filter(|d| d.is_finite() && *d > 0.0).collect();
+    let limit = if positive.is_empty() {
+        f32::INFINITY
+    } else {
+        let mid = positive.len() / 2;
+        *positive.select_nth_unstable_by(mid, f32::total_cmp).1 * ABSURD_DEPTH_FACTOR
+    };
+    for d in values {
+        if !(d.is_finite() && *d >= 0.0 && *d <= limit) {
+            *d = 0.0;
+        }
+    }
 }
 
 /// Width and height of a COLMAP dense depth map, from its header only.

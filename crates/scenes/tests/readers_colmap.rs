@@ -182,13 +182,21 @@ fn camera_models_ids_names_and_parameter_counts() {
         ("RADIAL_FISHEYE", 5),
         ("THIN_PRISM_FISHEYE", 12),
         ("RAD_TAN_THIN_PRISM_FISHEYE", 16),
+        // COLMAP 4 (pycolmap.CameraModelId lists these ids).
+        ("SIMPLE_DIVISION", 4),
+        ("DIVISION", 5),
+        ("SIMPLE_FISHEYE", 3),
+        ("FISHEYE", 4),
+        ("EUCM", 6),
+        ("EQUIRECTANGULAR", 2),
     ];
+    assert_eq!(CameraModel::ALL.len(), expected.len());
     for (id, (model, (name, n))) in CameraModel::ALL.into_iter().zip(expected).enumerate() {
         assert_eq!((model.id(), model.name(), model.num_params()), (id as i32, name, n));
         assert_eq!(CameraModel::from_id(id as i32), Some(model));
         assert_eq!(CameraModel::from_name(name), Some(model));
     }
-    assert_eq!(CameraModel::from_id(12), None);
+    assert_eq!(CameraModel::from_id(18), None);
     assert_eq!(CameraModel::from_id(-1), None);
 
     // Every model parses from both formats with its count, and is refused with one fewer.
@@ -290,8 +298,43 @@ fn non_pinhole_cameras_are_refused_naming_the_model() {
     };
     assert_eq!(zero(CameraModel::OpenCv).pinhole_params(), Some([5.0; 4]));
     assert_eq!(zero(CameraModel::FullOpenCv).pinhole_params(), Some([5.0; 4]));
+    assert_eq!(zero(CameraModel::Division).pinhole_params(), Some([5.0; 4]));
     assert_eq!(zero(CameraModel::OpenCvFisheye).pinhole_params(), None);
+    assert_eq!(zero(CameraModel::Fisheye).pinhole_params(), None);
     assert_eq!(zero(CameraModel::Fov).pinhole_params(), None);
+    let simple_division = |k| camera(1, CameraModel::SimpleDivision, 10, 10, &[5.0, 1.0, 2.0, k]);
+    assert_eq!(simple_division(0.0).pinhole_params(), Some([5.0, 5.0, 1.0, 2.0]));
+    assert_eq!(simple_division(-0.1).pinhole_params(), None);
+    // EUCM is a pinhole at α = 0 whatever β is.
+    let eucm = |alpha| camera(1, CameraModel::Eucm, 10, 10, &[5.0, 6.0, 1.0, 2.0, alpha, 1.0]);
+    assert_eq!(eucm(0.0).pinhole_params(), Some([5.0, 6.0, 1.0, 2.0]));
+    assert_eq!(eucm(0.5).pinhole_params(), None);
+    assert_eq!(camera(1, CameraModel::SimpleFisheye, 10, 10, &[5.0, 1.0, 2.0]).pinhole_params(), None);
+    assert_eq!(camera(1, CameraModel::Equirectangular, 10, 10, &[10.0, 10.0]).pinhole_params(), None);
+
+    // The COLMAP 4 models that are never pinholes are refused by name, from either format.
+    for (model, params, why) in [
+        (CameraModel::SimpleFisheye, vec![500.0, 320.0, 240.0], "fisheye"),
+        (CameraModel::Fisheye, vec![500.0, 500.0, 320.0, 240.0], "fisheye"),
+        (CameraModel::Equirectangular, vec![640.0, 480.0], "spherical panorama"),
+        (CameraModel::Division, vec![500.0, 500.0, 320.0, 240.0, 1e-7], "non-zero distortion"),
+    ] {
+        let mut model_files = sample_model();
+        model_files.cameras[0] = camera(1, model, 640, 480, &params);
+        for (sub, write, file) in
+            [("text", write_text as fn(&Path, &Model), "cameras.txt"), ("bin", write_binary, "cameras.bin")]
+        {
+            let dir = dir.path().join(format!("{model}-{sub}"));
+            write(&dir, &model_files);
+            let read = read_colmap_model(&dir).unwrap();
+            assert_eq!(read.cameras[&1].model, model);
+            let err = read
+                .frames(Path::new("/images"), |_| Ok((DepthSource::ColmapBin("/d".into()), 640, 480)))
+                .unwrap_err();
+            let msg = message_naming(err, &dir.join(file), None);
+            assert!(msg.contains(&format!("camera 1 uses the {model} model")) && msg.contains(why), "{msg}");
+        }
+    }
     assert_eq!(
         camera(1, CameraModel::Radial, 10, 10, &[5.0, 1.0, 2.0, 0.0, 0.0]).pinhole_params(),
         Some([5.0, 5.0, 1.0, 2.0])
@@ -398,6 +441,37 @@ fn colmap_depth_round_trip_and_layout() {
         std::fs::write(&path, garbage).unwrap();
         message_naming(read_colmap_bin(&path).unwrap_err(), &path, None);
     }
+}
+
+#[test]
+fn absurd_colmap_depths_are_invalid() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("a.jpg.photometric.bin");
+    // The positive values sorted: 1, 2, 2, 2, 19999, 25000, 1e9; their median is 2, so the
+    // limit is 20000.
+    let values = [
+        1.0,
+        2.0,
+        f32::NAN,
+        2.0,
+        -1.5,
+        f32::INFINITY,
+        2.0,
+        0.0,
+        19_999.0, // kept
+        1e9,
+        f32::NEG_INFINITY,
+        25_000.0,
+    ];
+    write_colmap_depth(&path, 4, 3, |x, y| values[(x + 4 * y) as usize]);
+    let depth = read_colmap_bin(&path).unwrap();
+    let expected = [1.0, 2.0, 0.0, 2.0, 0.0, 0.0, 2.0, 0.0, 19_999.0, 0.0, 0.0, 0.0];
+    assert_eq!(depth.values(), expected.as_slice());
+    assert_eq!(depth.valid_count(), 5);
+
+    // A map with no positive value reads as all invalid, not as an error.
+    write_colmap_depth(&path, 2, 1, |x, _| [f32::NAN, -3.0][x as usize]);
+    assert_eq!(read_colmap_bin(&path).unwrap().values(), [0.0, 0.0].as_slice());
 }
 
 #[test]

@@ -39,11 +39,23 @@ pub enum CameraModel {
     ThinPrismFisheye = 10,
     /// fx, fy, cx, cy, k0…k5, p0, p1, s0…s3
     RadTanThinPrismFisheye = 11,
+    /// f, cx, cy, k (Fitzgibbon's one-parameter division model)
+    SimpleDivision = 12,
+    /// fx, fy, cx, cy, k
+    Division = 13,
+    /// f, cx, cy (equidistant fisheye without distortion)
+    SimpleFisheye = 14,
+    /// fx, fy, cx, cy
+    Fisheye = 15,
+    /// fx, fy, cx, cy, alpha, beta (enhanced unified camera model)
+    Eucm = 16,
+    /// w, h (a 360° × 180° spherical panorama)
+    Equirectangular = 17,
 }
 
 impl CameraModel {
-    /// Every model, in id order.
-    pub const ALL: [CameraModel; 12] = [
+    /// Every model COLMAP 4 knows, in id order.
+    pub const ALL: [CameraModel; 18] = [
         Self::SimplePinhole,
         Self::Pinhole,
         Self::SimpleRadial,
@@ -56,6 +68,12 @@ impl CameraModel {
         Self::RadialFisheye,
         Self::ThinPrismFisheye,
         Self::RadTanThinPrismFisheye,
+        Self::SimpleDivision,
+        Self::Division,
+        Self::SimpleFisheye,
+        Self::Fisheye,
+        Self::Eucm,
+        Self::Equirectangular,
     ];
 
     /// COLMAP's numeric model id (as stored in `cameras.bin`).
@@ -81,23 +99,60 @@ impl CameraModel {
         self.spec().1
     }
 
-    /// Name, parameter count, and — for the perspective models, which are pinholes when their
-    /// distortion parameters are 0 — whether they start with one focal length (f, cx, cy)
-    /// rather than two (fx, fy, cx, cy).
-    fn spec(self) -> (&'static str, usize, Option<bool>) {
+    /// Name, parameter count and projection.
+    fn spec(self) -> (&'static str, usize, Projection) {
+        use Projection::{Fisheye, Perspective, Spherical};
+        let one = |zero| Perspective { shared_focal: true, zero };
+        let two = |zero| Perspective { shared_focal: false, zero };
         match self {
-            Self::SimplePinhole => ("SIMPLE_PINHOLE", 3, Some(true)),
-            Self::Pinhole => ("PINHOLE", 4, Some(false)),
-            Self::SimpleRadial => ("SIMPLE_RADIAL", 4, Some(true)),
-            Self::Radial => ("RADIAL", 5, Some(true)),
-            Self::OpenCv => ("OPENCV", 8, Some(false)),
-            Self::OpenCvFisheye => ("OPENCV_FISHEYE", 8, None),
-            Self::FullOpenCv => ("FULL_OPENCV", 12, Some(false)),
-            Self::Fov => ("FOV", 5, None),
-            Self::SimpleRadialFisheye => ("SIMPLE_RADIAL_FISHEYE", 4, None),
-            Self::RadialFisheye => ("RADIAL_FISHEYE", 5, None),
-            Self::ThinPrismFisheye => ("THIN_PRISM_FISHEYE", 12, None),
-            Self::RadTanThinPrismFisheye => ("RAD_TAN_THIN_PRISM_FISHEYE", 16, None),
+            Self::SimplePinhole => ("SIMPLE_PINHOLE", 3, one(3..3)),
+            Self::Pinhole => ("PINHOLE", 4, two(4..4)),
+            Self::SimpleRadial => ("SIMPLE_RADIAL", 4, one(3..4)),
+            Self::Radial => ("RADIAL", 5, one(3..5)),
+            Self::OpenCv => ("OPENCV", 8, two(4..8)),
+            Self::OpenCvFisheye => ("OPENCV_FISHEYE", 8, Fisheye),
+            Self::FullOpenCv => ("FULL_OPENCV", 12, two(4..12)),
+            // FOV's distortion is a pinhole only as the limit ω → 0 (its formula is 0/0 there).
+            Self::Fov => ("FOV", 5, Projection::Fov),
+            Self::SimpleRadialFisheye => ("SIMPLE_RADIAL_FISHEYE", 4, Fisheye),
+            Self::RadialFisheye => ("RADIAL_FISHEYE", 5, Fisheye),
+            Self::ThinPrismFisheye => ("THIN_PRISM_FISHEYE", 12, Fisheye),
+            Self::RadTanThinPrismFisheye => ("RAD_TAN_THIN_PRISM_FISHEYE", 16, Fisheye),
+            // Division: x_d = f·X / (Z/2 + sqrt(Z²/4 − k·r²)) + c, the pinhole at k = 0.
+            Self::SimpleDivision => ("SIMPLE_DIVISION", 4, one(3..4)),
+            Self::Division => ("DIVISION", 5, two(4..5)),
+            // Equidistant (r = f·θ): not a pinhole at any parameters.
+            Self::SimpleFisheye => ("SIMPLE_FISHEYE", 3, Fisheye),
+            Self::Fisheye => ("FISHEYE", 4, Fisheye),
+            // EUCM divides by α·sqrt(β·(X² + Y²) + Z²) + (1 − α)·Z: the pinhole at α = 0, any β.
+            Self::Eucm => ("EUCM", 6, two(4..5)),
+            Self::Equirectangular => ("EQUIRECTANGULAR", 2, Spherical),
+        }
+    }
+}
+
+/// How a camera model maps rays to pixels, as far as telling pinholes apart needs.
+#[derive(Debug, Clone)]
+enum Projection {
+    /// x = f·X/Z + c when the parameters in `zero` are all 0; the parameters start
+    /// with one focal length (f, cx, cy) when `shared_focal`, else two (fx, fy, cx, cy).
+    Perspective { shared_focal: bool, zero: std::ops::Range<usize> },
+    /// A fisheye projection (θ-based), never a pinhole.
+    Fisheye,
+    /// COLMAP's FOV model.
+    Fov,
+    /// A spherical panorama.
+    Spherical,
+}
+
+impl Projection {
+    /// Why a camera of this projection is not a pinhole, for error messages.
+    fn why_not_pinhole(&self) -> &'static str {
+        match self {
+            Self::Perspective { .. } => "with non-zero distortion",
+            Self::Fisheye => "(a fisheye projection, not a pinhole at any parameters)",
+            Self::Fov => "(the field-of-view model, not a pinhole)",
+            Self::Spherical => "(a spherical panorama, not a pinhole)",
         }
     }
 }
@@ -120,17 +175,19 @@ pub struct ColmapCamera {
 
 impl ColmapCamera {
     /// `[fx, fy, cx, cy]` (COLMAP's, already in this crate's pixel convention) of a
-    /// `SIMPLE_PINHOLE` or `PINHOLE` camera, or of a `SIMPLE_RADIAL`, `RADIAL`, `OPENCV` or
-    /// `FULL_OPENCV` camera whose distortion parameters are all exactly 0; `None` for any
-    /// other camera (fisheye and FOV models are not pinholes even without distortion).
+    /// `SIMPLE_PINHOLE` or `PINHOLE` camera, or of a perspective camera whose distortion
+    /// parameters are all exactly 0 (`SIMPLE_RADIAL`, `RADIAL`, `OPENCV`, `FULL_OPENCV`,
+    /// `SIMPLE_DIVISION`, `DIVISION`; `EUCM` with α = 0); `None` for any other camera
+    /// (fisheye, FOV and spherical models are not pinholes even without distortion).
     pub fn pinhole_params(&self) -> Option<[f64; 4]> {
-        let (_, _, shared_focal) = self.model.spec();
-        let shared_focal = shared_focal?;
-        let (k, distortion) = self.params.split_at(if shared_focal { 3 } else { 4 });
-        if distortion.iter().any(|&d| d != 0.0) {
+        let Projection::Perspective { shared_focal, zero } = self.model.spec().2 else {
+            return None;
+        };
+        let p = &self.params;
+        if p.len() < zero.end || p[zero].iter().any(|&d| d != 0.0) {
             return None;
         }
-        Some(if shared_focal { [k[0], k[0], k[1], k[2]] } else { [k[0], k[1], k[2], k[3]] })
+        Some(if shared_focal { [p[0], p[0], p[1], p[2]] } else { [p[0], p[1], p[2], p[3]] })
     }
 }
 
@@ -275,10 +332,10 @@ impl ColmapModel {
         let [fx, fy, cx, cy] = camera.pinhole_params().ok_or_else(|| ScenesError::Unsupported {
             path: path.clone(),
             message: format!(
-                "camera {id} uses the {} model{}; only pinhole cameras can be used: undistort the images first \
+                "camera {id} uses the {} model {}; only pinhole cameras can be used: undistort the images first \
                  (COLMAP `image_undistorter`)",
                 camera.model,
-                if camera.model.spec().2.is_some() { " with non-zero distortion" } else { "" }
+                camera.model.spec().2.why_not_pinhole()
             ),
         })?;
         let k = Intrinsics::new(fx, fy, cx, cy)
