@@ -1,7 +1,7 @@
 //! Box embeddings for image overlap (Rau et al., ECCV 2020): box algebra (hard, smoothed as
 //! in the released models, Gumbel), normalized box overlap (NBO), the relation and relative
-//! scale of two images, an exact top-k gallery index, its benchmark, and the gallery file
-//! format. Pure Rust: no libtorch, no OpenCV.
+//! scale of two images, an exact top-k gallery index, top-k retrieval over box and vector
+//! galleries, its benchmark, and the gallery file format. Pure Rust: no libtorch, no OpenCV.
 
 pub mod algebra;
 pub mod bench;
@@ -9,11 +9,13 @@ pub mod error;
 pub mod gallery;
 pub mod index;
 pub mod relation;
+pub mod retrieve;
 
 pub use algebra::{hard_nbo, smooth_nbo, BoxEmbedding, GumbelParams};
 pub use error::{BoxesError, Result};
-pub use gallery::{fnv1a64, EmbeddingKind, Gallery};
+pub use gallery::{file_stamp, fnv1a64, EmbeddingKind, Gallery};
 pub use index::{GalleryIndex, Hit, Ranking, Strategy};
 pub use relation::{
     relative_scale, Relation, RelationConfusion, RelationThresholds, RelativeScale, ScalePolicy,
 };
+pub use retrieve::vector_overlap;

@@ -284,13 +284,24 @@ impl ListedPairs {
     /// The dense matrix: NSO(i→j) of listed pairs, 0 for the unlisted pairs a sparse listing
     /// implies, NaN for pairs not computed, 1 on the diagonal.
     pub fn matrix(&self) -> Result<OverlapMatrix> {
+        self.matrix_of(|r| [r.nso_ab, r.nso_ba], true)
+    }
+
+    /// The frustum overlaps of the true poses, vol(F_i ∩ F_j) / vol(F_i), as a matrix: listed
+    /// pairs only (pruned pairs of a sparse listing have NSO 0, not necessarily frustum
+    /// overlap 0), NaN elsewhere, 1 on the diagonal.
+    pub fn frustum_matrix(&self) -> Result<OverlapMatrix> {
+        self.matrix_of(|r| [r.frustum_ab, r.frustum_ba], false)
+    }
+
+    fn matrix_of(&self, value: fn(&PairRecord) -> [f64; 2], unlisted_zero: bool) -> Result<OverlapMatrix> {
         let mut m = OverlapMatrix::new(self.names.clone());
         let n = self.names.len();
         for i in 0..n {
             for j in 0..n {
                 if i == j {
                     m.set(i, i, 1.0);
-                } else if self.unlisted_is_zero(i, j) {
+                } else if unlisted_zero && self.unlisted_is_zero(i, j) {
                     m.set(i, j, 0.0);
                 }
             }
@@ -305,8 +316,9 @@ impl ListedPairs {
                     "a frame that nso.names.txt does not list",
                 ));
             };
-            m.set(a, b, r.nso_ab as f32);
-            m.set(b, a, r.nso_ba as f32);
+            let [ab, ba] = value(r);
+            m.set(a, b, ab as f32);
+            m.set(b, a, ba as f32);
         }
         Ok(m)
     }
@@ -335,6 +347,36 @@ mod tests {
         assert_eq!(s[0], [0.2, 0.6]);
         assert!(s[1].iter().chain(&s[2]).all(|v| v.is_nan()));
         assert!(m.overlaps_with("zz", &["a"]).is_none());
+    }
+
+    #[test]
+    fn frustum_matrix_holds_the_listed_pairs_only() {
+        let record = |a: &str, b: &str, nso: [f64; 2], frustum: [f64; 2]| PairRecord {
+            name_a: a.into(),
+            name_b: b.into(),
+            nso_ab: nso[0],
+            nso_ba: nso[1],
+            hits_ab: 0,
+            hits_ba: 0,
+            points_a: 1,
+            points_b: 1,
+            frustum_ab: frustum[0],
+            frustum_ba: frustum[1],
+        };
+        let listed = ListedPairs {
+            names: vec!["a".into(), "b".into(), "c".into()],
+            records: vec![record("a", "b", [0.5, 0.25], [0.75, 0.625])],
+            listed: Listed::Nonzero,
+            selection: crate::ground_truth::PairSelection::All,
+        };
+        let nso = listed.matrix().unwrap();
+        let frustum = listed.frustum_matrix().unwrap();
+        assert_eq!((nso.get(0, 1), nso.get(1, 0)), (0.5, 0.25));
+        assert_eq!((frustum.get(0, 1), frustum.get(1, 0)), (0.75, 0.625));
+        // Unlisted in a sparse listing: NSO 0, frustum overlap unknown.
+        assert_eq!(nso.get(0, 2), 0.0);
+        assert!(frustum.get(0, 2).is_nan());
+        assert_eq!(frustum.get(2, 2), 1.0);
     }
 
     #[test]

@@ -5,12 +5,16 @@
 //!   score` comment, then `query, map, score` rows (kapture reads them with
 //!   `kapture.io.csv.table_from_file`: fields split on commas and stripped);
 //! - a CSV with a header: `query,gallery,rank,score,enclosure,concentration`.
+//!
+//! And how good a retrieval is: the recall of each query's true best images (by ground-truth
+//! overlap) among the first N retrieved ([`relevant_images`], [`recall_at`]).
 
 use std::io::BufRead;
 use std::path::Path;
 
 use crate::atomic::write_atomic;
 use crate::error::{Result, ScenesError};
+use crate::pairs::OverlapMatrix;
 
 /// One retrieved gallery image for a query.
 #[derive(Debug, Clone, PartialEq)]
@@ -153,4 +157,85 @@ pub fn read_kapture_pairs(path: &Path) -> Result<Vec<(String, String, f32)>> {
         pairs.push((query.to_owned(), map.to_owned(), score));
     }
     Ok(pairs)
+}
+
+/// Recall of a retrieval at one N ([`recall_at`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Recall {
+    /// Images retrieved per query.
+    pub n: usize,
+    /// Mean over the queries that have any relevant image of the share of their relevant
+    /// images among the first N retrieved; `None` when no query has any.
+    pub recall: Option<f64>,
+    /// Queries with at least one relevant image (those averaged).
+    pub queries: usize,
+}
+
+/// For each query, the gallery positions whose overlap with it, ½(M[q→g] + M[g→q]) in
+/// `truth`, is at least `threshold`: the true best images of a recall measurement. A gallery
+/// image with the query's own name is never relevant (a gallery against itself). Errors,
+/// naming `source` and the frame, when `truth` lacks a query or gallery frame or a pair
+/// between them (NaN: not computed).
+pub fn relevant_images(
+    truth: &OverlapMatrix,
+    source: &Path,
+    queries: &[&str],
+    gallery: &[&str],
+    threshold: f32,
+) -> Result<Vec<Vec<usize>>> {
+    let position: std::collections::HashMap<&str, usize> =
+        truth.names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
+    let find = |name: &str, side: &str| {
+        position.get(name).copied().ok_or_else(|| {
+            ScenesError::invalid(source, format!("the ground truth has no frame {name:?} (a {side} image)"))
+        })
+    };
+    let gallery_at: Vec<usize> = gallery.iter().map(|g| find(g, "gallery")).collect::<Result<_>>()?;
+    queries
+        .iter()
+        .map(|&q| {
+            let qi = find(q, "query")?;
+            let mut relevant = Vec::new();
+            for (g, &gi) in gallery_at.iter().enumerate().filter(|&(g, _)| gallery[g] != q) {
+                let overlap = 0.5 * (truth.get(qi, gi) + truth.get(gi, qi));
+                if overlap.is_nan() {
+                    return Err(ScenesError::invalid(
+                        source,
+                        format!(
+                            "the ground truth lacks the pair {q} – {}; compute it with `overlap`",
+                            gallery[g]
+                        ),
+                    ));
+                }
+                if overlap >= threshold {
+                    relevant.push(g);
+                }
+            }
+            Ok(relevant)
+        })
+        .collect()
+}
+
+/// Recall at `n` of `retrieved` (per query, gallery positions best first) against
+/// `relevant` (per query, as [`relevant_images`] gives): for each query with any relevant
+/// image, the share of them among its first `n` retrieved, averaged over those queries.
+/// When a query has more than `n` relevant images its recall is below 1 even for a perfect
+/// ranking.
+///
+/// # Panics
+/// When the two lists are of different lengths (one entry per query each).
+#[must_use]
+pub fn recall_at(retrieved: &[Vec<usize>], relevant: &[Vec<usize>], n: usize) -> Recall {
+    assert_eq!(retrieved.len(), relevant.len(), "one retrieval and one relevant set per query");
+    let shares: Vec<f64> = retrieved
+        .iter()
+        .zip(relevant)
+        .filter(|(_, rel)| !rel.is_empty())
+        .map(|(ret, rel)| {
+            let top = &ret[..n.min(ret.len())];
+            rel.iter().filter(|g| top.contains(g)).count() as f64 / rel.len() as f64
+        })
+        .collect();
+    let recall = (!shares.is_empty()).then(|| shares.iter().sum::<f64>() / shares.len() as f64);
+    Recall { n, recall, queries: shares.len() }
 }
