@@ -7,9 +7,10 @@ use scenes::readers;
 use scenes::Scene;
 
 /// The layouts `--format` accepts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum SceneFormat {
     /// Guess from the files present.
+    #[default]
     Auto,
     /// `frame-NNNNNN.{color.png|jpg, depth.png, pose.txt}` + `camera-intrinsics.txt`
     /// (the redkitchen folder, the synthetic scenes).
@@ -37,16 +38,58 @@ impl From<SceneFormat> for readers::SceneFormat {
     }
 }
 
+/// Which dense depth maps of a COLMAP workspace `--depth-maps` reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum DepthMaps {
+    /// `stereo/depth_maps/<image>.geometric.bin`: filtered for multi-view consistency.
+    #[default]
+    Geometric,
+    /// `stereo/depth_maps/<image>.photometric.bin`: unfiltered, denser and noisier.
+    Photometric,
+}
+
+/// How the subcommands that read depth open their scene (flattened into their arguments).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct SceneOptions {
+    /// Layout of the scene folder.
+    #[arg(long, value_enum, default_value_t = SceneFormat::Auto)]
+    pub format: SceneFormat,
+    /// Which dense depth maps of a COLMAP workspace to read (other layouts have one kind).
+    #[arg(long, value_enum, default_value_t = DepthMaps::Geometric)]
+    pub depth_maps: DepthMaps,
+}
+
+impl SceneOptions {
+    /// The defaults with the layout given.
+    pub fn with_format(format: SceneFormat) -> Self {
+        Self { format, ..Self::default() }
+    }
+
+    fn reader_options(&self) -> readers::OpenOptions {
+        readers::OpenOptions {
+            colmap_depth: match self.depth_maps {
+                DepthMaps::Geometric => readers::ColmapDepthKind::Geometric,
+                DepthMaps::Photometric => readers::ColmapDepthKind::Photometric,
+            },
+        }
+    }
+}
+
 /// Opens `path` as a scene in `format` ([`readers::open_scene`]).
 pub fn open_scene(path: &Path, format: SceneFormat) -> Result<Scene> {
-    Ok(readers::open_scene(path, format.into())?)
+    open_scene_with(path, &SceneOptions::with_format(format))
+}
+
+/// Opens `path` as `options` say ([`readers::open_scene_with`]).
+pub fn open_scene_with(path: &Path, options: &SceneOptions) -> Result<Scene> {
+    Ok(readers::open_scene_with(path, options.format.into(), &options.reader_options())?)
 }
 
 /// Opens `path`, or the built-in redkitchen scene when none is given.
-pub fn open_scene_or_default(path: Option<&Path>, format: SceneFormat) -> Result<Scene> {
+pub fn open_scene_or_default(path: Option<&Path>, options: &SceneOptions) -> Result<Scene> {
     match path {
-        Some(p) => open_scene(p, format),
-        None => open_scene(&redkitchen()?, format),
+        Some(p) => open_scene_with(p, options),
+        None => open_scene_with(&redkitchen()?, options),
     }
 }
 

@@ -9,7 +9,7 @@ use geometry::{
     PointSampling, SurfaceCloud, VoxelGrid,
 };
 
-use crate::data::{open_scene, SceneFormat};
+use crate::data::{open_scene_with, SceneOptions};
 use crate::ui;
 
 #[derive(Debug, Clone, clap::Args)]
@@ -82,8 +82,8 @@ pub struct QueryArgs {
 pub struct OverlapArgs {
     /// Scene folder [default: ../shared/data/7scenes-redkitchen].
     pub scene: Option<PathBuf>,
-    #[arg(long, value_enum, default_value_t = SceneFormat::Auto)]
-    pub format: SceneFormat,
+    #[command(flatten)]
+    pub scene_options: SceneOptions,
     /// Frame pairs to time (frames i and i + 7, spread over the sequence).
     #[arg(long, default_value_t = 8)]
     pub pairs: usize,
@@ -277,7 +277,7 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         Some(p) => p.clone(),
         None => crate::data::redkitchen()?,
     };
-    let scene = open_scene(&path, args.format)?;
+    let scene = open_scene_with(&path, &args.scene_options)?;
     let n = scene.frames.len();
     let step = (n / args.pairs.max(1)).max(1);
     let pair_idx: Vec<(usize, usize)> =

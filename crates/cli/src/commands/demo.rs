@@ -51,7 +51,7 @@ pub fn run(args: &Args) -> Result<()> {
     println!("\n2/5 ground-truth overlap of every pair");
     let overlap_args = overlap::Args {
         scene: Some(scene_dir.clone()),
-        format: crate::data::SceneFormat::Folder,
+        scene_options: crate::data::SceneOptions::with_format(crate::data::SceneFormat::Folder),
         split: None,
         against: None,
         split_block: DEMO_BLOCK,
@@ -284,7 +284,7 @@ fn localize_test_views(args: &Args, scene_dir: &Path, overlap_dir: &Path, learne
     println!("\n5/5 localizing the test views against the training frames (SIFT, PnP RANSAC)");
     localize::run(&localize::Args {
         scene: Some(scene_dir.to_owned()),
-        format: crate::data::SceneFormat::Folder,
+        scene_options: crate::data::SceneOptions::with_format(crate::data::SceneFormat::Folder),
         gallery_split: scenes::Split::Train,
         query_split: scenes::Split::Test,
         split_block: DEMO_BLOCK,

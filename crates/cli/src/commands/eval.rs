@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use crate::commands::embed::load_model;
 use crate::commands::train::{load_images, read_targets};
-use crate::data::SceneFormat;
+use crate::data::SceneOptions;
 use crate::ui;
 
 #[derive(Debug, Clone, clap::Args)]
@@ -55,8 +55,8 @@ pub struct Args {
     pub seed: u64,
     /// Scene with the images [default: ../shared/data/7scenes-redkitchen].
     pub scene: Option<PathBuf>,
-    #[arg(long, value_enum, default_value_t = SceneFormat::Auto)]
-    pub format: SceneFormat,
+    #[command(flatten)]
+    pub scene_options: SceneOptions,
     /// Also write the table as JSON.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -136,7 +136,7 @@ fn evaluate(args: &Args) -> Result<(Vec<Row>, Option<Vec<ScaleRow>>)> {
         .iter()
         .map(|m| Ok((m.display().to_string(), load_model(m)?.0)))
         .collect::<Result<Vec<_>>>()?;
-    let scene = crate::data::open_scene_or_default(args.scene.as_deref(), args.format)?;
+    let scene = crate::data::open_scene_or_default(args.scene.as_deref(), &args.scene_options)?;
     let train = args.train_gt.as_ref().map(|t| read_targets(t)).transpose()?;
     let mean = match &train {
         Some(t) => (mean_overlap(t), "train mean"),

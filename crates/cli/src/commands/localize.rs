@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use scenes::{Frame, Scene, Split};
 use serde::Serialize;
 
-use crate::data::SceneFormat;
+use crate::data::SceneOptions;
 use crate::{plot, ui};
 
 #[derive(Debug, Clone, clap::Args)]
@@ -57,8 +57,8 @@ use crate::{plot, ui};
 pub struct Args {
     /// Scene folder [default: ../shared/data/7scenes-redkitchen].
     pub scene: Option<PathBuf>,
-    #[arg(long, value_enum, default_value_t = SceneFormat::Auto)]
-    pub format: SceneFormat,
+    #[command(flatten)]
+    pub scene_options: SceneOptions,
     /// Split whose frames form the gallery (with depth and poses).
     #[arg(long, default_value = "train")]
     pub gallery_split: Split,
@@ -339,7 +339,7 @@ pub fn run(args: &Args) -> Result<()> {
     if args.queries == Some(0) {
         bail!("--queries must be at least 1");
     }
-    let scene = crate::data::open_scene_or_default(args.scene.as_deref(), args.format)?;
+    let scene = crate::data::open_scene_or_default(args.scene.as_deref(), &args.scene_options)?;
     let frames = select_frames(&scene, args)?;
     let colour = match args.colour_focal {
         Some(f) if f.is_finite() && f > 0.0 => ColourIntrinsics::Focal(f),

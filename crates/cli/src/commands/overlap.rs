@@ -13,7 +13,7 @@ use scenes::pairs::{write_names, write_pair_csv, write_pair_list, Listed};
 use scenes::{Frame, Split, Units};
 use serde::{Deserialize, Serialize};
 
-use crate::data::{open_scene, SceneFormat};
+use crate::data::{open_scene_with, SceneOptions};
 use crate::{plot, ui};
 
 #[derive(Debug, Clone, clap::Args)]
@@ -44,9 +44,8 @@ use crate::{plot, ui};
 pub struct Args {
     /// Scene folder [default: ../shared/data/7scenes-redkitchen].
     pub scene: Option<PathBuf>,
-    /// Layout of the scene folder.
-    #[arg(long, value_enum, default_value_t = SceneFormat::Auto)]
-    pub format: SceneFormat,
+    #[command(flatten)]
+    pub scene_options: SceneOptions,
     /// Only the frames of this split (frame i is in block i/50: test if block%5==4, val if
     /// block%5==2, else train). All frames if omitted.
     #[arg(long)]
@@ -341,7 +340,7 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
     if args.points == 0 {
         bail!("--points must be positive");
     }
-    let scene = open_scene(&scene_path, args.format)?;
+    let scene = open_scene_with(&scene_path, &args.scene_options)?;
     let (mut config, radius_note) = args.config(scene.units)?;
     config.nso.validate().context("--radius")?;
     let mut frames: Vec<&Frame> = match args.split {

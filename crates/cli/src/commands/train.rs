@@ -9,7 +9,7 @@ use model::optim::AdamConfig;
 use model::train::{self, EvalSet, Progress, Selection, Start, TrainConfig, TrainSet};
 use model::{BackboneKind, BoxVolume, OverlapTargets, Target};
 
-use crate::data::{open_scene_or_default, SceneFormat};
+use crate::data::{open_scene_or_default, SceneOptions};
 use crate::{plot, ui};
 
 #[derive(Debug, Clone, clap::Args)]
@@ -30,9 +30,8 @@ use crate::{plot, ui};
 pub struct Args {
     /// Scene the ground truth was computed on (its images are read) [default: ../shared/data/7scenes-redkitchen].
     pub scene: Option<PathBuf>,
-    /// Layout of the scene folder.
-    #[arg(long, value_enum, default_value_t = SceneFormat::Auto)]
-    pub format: SceneFormat,
+    #[command(flatten)]
+    pub scene_options: SceneOptions,
     /// Training ground truth: an `overlap` output folder (its pairs.csv) or a pairs.csv.
     #[arg(long)]
     pub train_gt: PathBuf,
@@ -285,7 +284,7 @@ pub fn run(args: &Args) -> Result<()> {
     };
     config.net.check()?;
     // Everything is read and checked before the first step.
-    let scene = open_scene_or_default(args.scene.as_deref(), args.format)?;
+    let scene = open_scene_or_default(args.scene.as_deref(), &args.scene_options)?;
     let train_targets = read_targets(&args.train_gt)
         .with_context(|| format!("training ground truth {}", args.train_gt.display()))?;
     let cache = args.out.join("cache");

@@ -105,10 +105,22 @@ impl std::str::FromStr for SceneFormat {
     }
 }
 
-/// Opens `path` as a scene in `format` (7-Scenes: train and test frames together; COLMAP:
-/// geometric depth maps). Refuses a missing path, an undetectable layout and a scene
-/// without frames, by name.
+/// The choices some layouts offer when opened by [`open_scene_with`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct OpenOptions {
+    /// Which dense depth maps of a COLMAP workspace to read.
+    pub colmap_depth: ColmapDepthKind,
+}
+
+/// Opens `path` as a scene in `format` with the default [`OpenOptions`] (7-Scenes: train and
+/// test frames together; COLMAP: geometric depth maps). Refuses a missing path, an
+/// undetectable layout and a scene without frames, by name.
 pub fn open_scene(path: &Path, format: SceneFormat) -> Result<crate::Scene> {
+    open_scene_with(path, format, &OpenOptions::default())
+}
+
+/// [`open_scene`] with the layouts' choices made in `options`.
+pub fn open_scene_with(path: &Path, format: SceneFormat, options: &OpenOptions) -> Result<crate::Scene> {
     if !path.exists() {
         return Err(ScenesError::io(
             path,
@@ -125,7 +137,7 @@ pub fn open_scene(path: &Path, format: SceneFormat) -> Result<crate::Scene> {
             all
         }
         SceneFormat::Tum => read_tum(path, &TumOptions::default())?,
-        SceneFormat::Colmap => read_colmap_workspace(path, ColmapDepthKind::Geometric)?,
+        SceneFormat::Colmap => read_colmap_workspace(path, options.colmap_depth)?,
         SceneFormat::Megadepth => read_megadepth(path)?,
     };
     if scene.frames.is_empty() {
