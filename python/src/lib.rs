@@ -27,7 +27,7 @@ fn value_error(e: impl std::fmt::Display) -> PyErr {
 
 fn scenes_error(e: scenes::ScenesError) -> PyErr {
     match &e {
-        scenes::ScenesError::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+        scenes::ScenesError::Io { error, .. } if error.kind() == std::io::ErrorKind::NotFound => {
             PyFileNotFoundError::new_err(e.to_string())
         }
         scenes::ScenesError::Io { .. } => PyOSError::new_err(e.to_string()),

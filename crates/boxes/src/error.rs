@@ -28,17 +28,14 @@ pub enum BoxesError {
     DuplicateName(String),
     #[error("gallery holds {found} embeddings, not {expected}")]
     WrongKind { expected: String, found: String },
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    /// The OS error is part of the message, not a `source`, so a printed chain says it once.
+    #[error("{path}: {error}")]
+    Io { path: PathBuf, error: std::io::Error },
 }
 
 impl BoxesError {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        BoxesError::Io { path: path.into(), source }
+        BoxesError::Io { path: path.into(), error: source }
     }
 
     pub(crate) fn corrupt(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {

@@ -3,22 +3,22 @@
 //!
 //! A gallery is a directory holding
 //! - `gallery.json`: format name and version, kind (`box` or `vector`), dimension D, count
-//!   N, checkpoint identity, `created_by`, the image names (in row order), and the name and
-//!   FNV-1a 64 hash of the tensor file;
+//!   N, checkpoint identity, `created_by`, the image names (in row order), optionally a
+//!   source stamp per image (what the image file was when it was embedded, so that a
+//!   changed file is embedded again), and the name and FNV-1a 64 hash of the tensor file;
 //! - `embeddings-<hash>.safetensors`: f32 tensors of shape [N, D] — `lower` and `upper`
 //!   for boxes, `vectors` for vectors — with the checkpoint identity in its metadata.
 //!
 //! Writes are atomic and `gallery.json` is the commit point: the tensor file gets a new,
 //! content-derived name and is renamed into place first, then `gallery.json` is replaced
 //! by a rename, then the superseded tensor file is removed. A reader therefore sees either
-//! the old gallery or the new one, never a mix; an interrupted write leaves at most a stray
-//! file.
+//! the old gallery or the new one, never a mix. An interrupted write leaves at most a stray
+//! file, which the next write removes (tensor files that `gallery.json` does not name, and
+//! temporary files of writers that no longer run). One writer per gallery at a time.
 
-use std::collections::HashSet;
+use std::collections::HashMap;
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
@@ -67,6 +67,9 @@ struct Header {
     tensors: String,
     tensors_fnv1a64: String,
     names: Vec<String>,
+    /// One per name when present ("" where unknown); absent in galleries written before.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    sources: Vec<String>,
 }
 
 /// Embeddings of named images, made by one checkpoint.
@@ -77,7 +80,10 @@ pub struct Gallery {
     checkpoint: String,
     created_by: String,
     names: Vec<String>,
-    known: HashSet<String>,
+    /// Row of each name.
+    rows: HashMap<String, usize>,
+    /// Source stamp of each row ("" where unknown).
+    sources: Vec<String>,
     /// Row-major N×D: lower corners (boxes) or the vectors.
     first: Vec<f32>,
     /// Row-major N×D upper corners (boxes only).
@@ -101,7 +107,8 @@ impl Gallery {
             checkpoint: checkpoint.into(),
             created_by: created_by.into(),
             names: Vec::new(),
-            known: HashSet::new(),
+            rows: HashMap::new(),
+            sources: Vec::new(),
             first: Vec::new(),
             second: Vec::new(),
         })
@@ -152,7 +159,25 @@ impl Gallery {
     /// Whether an image of this name is in the gallery (to skip it when appending).
     #[must_use]
     pub fn contains(&self, name: &str) -> bool {
-        self.known.contains(name)
+        self.rows.contains_key(name)
+    }
+
+    /// The source stamp recorded for image `name` (see [`Gallery::set_source`]); `None` when
+    /// the image is not here or was stored without one.
+    #[must_use]
+    pub fn source(&self, name: &str) -> Option<&str> {
+        self.rows.get(name).map(|&i| self.sources[i].as_str()).filter(|s| !s.is_empty())
+    }
+
+    /// Records what image `name` was made from — any text that changes when the image
+    /// does, e.g. [`file_stamp`] — so that a later embed can tell a changed file.
+    pub fn set_source(&mut self, name: &str, stamp: impl Into<String>) -> Result<()> {
+        let &i = self
+            .rows
+            .get(name)
+            .ok_or_else(|| BoxesError::InvalidParameter(format!("no image {name:?} in the gallery")))?;
+        self.sources[i] = stamp.into();
+        Ok(())
     }
 
     fn check_kind(&self, kind: EmbeddingKind) -> Result<()> {
@@ -169,10 +194,12 @@ impl Gallery {
         if name.is_empty() {
             return Err(BoxesError::InvalidParameter("image names must not be empty".into()));
         }
-        if !self.known.insert(name.to_owned()) {
+        if self.rows.contains_key(name) {
             return Err(BoxesError::DuplicateName(name.to_owned()));
         }
+        self.rows.insert(name.to_owned(), self.names.len());
         self.names.push(name.to_owned());
+        self.sources.push(String::new());
         Ok(())
     }
 
@@ -237,6 +264,16 @@ impl Gallery {
     /// Adds every image of `other`; it must be of the same checkpoint, kind and dimension,
     /// and hold no name that is already here. Nothing is added when any check fails.
     pub fn extend(&mut self, other: &Gallery) -> Result<()> {
+        self.merge(other, false)
+    }
+
+    /// Like [`Gallery::extend`], but an image of `other` whose name is here replaces that
+    /// row (in place, keeping the order) instead of being refused.
+    pub fn replace_or_extend(&mut self, other: &Gallery) -> Result<()> {
+        self.merge(other, true)
+    }
+
+    fn merge(&mut self, other: &Gallery, replace: bool) -> Result<()> {
         if other.checkpoint != self.checkpoint {
             return Err(BoxesError::CheckpointMismatch {
                 path: PathBuf::from("(in memory)"),
@@ -248,15 +285,34 @@ impl Gallery {
         if other.dim != self.dim {
             return Err(BoxesError::DimensionMismatch { expected: self.dim, got: other.dim });
         }
-        if let Some(dup) = other.names.iter().find(|n| self.known.contains(*n)) {
-            return Err(BoxesError::DuplicateName(dup.clone()));
+        if !replace {
+            if let Some(dup) = other.names.iter().find(|n| self.rows.contains_key(*n)) {
+                return Err(BoxesError::DuplicateName(dup.clone()));
+            }
         }
-        for n in &other.names {
-            self.known.insert(n.clone());
+        let d = self.dim;
+        let boxes = self.kind == EmbeddingKind::Box;
+        for (j, name) in other.names.iter().enumerate() {
+            let row = |v: &[f32]| v[j * d..(j + 1) * d].to_vec();
+            match self.rows.get(name) {
+                Some(&i) => {
+                    self.first[i * d..(i + 1) * d].copy_from_slice(&other.first[j * d..(j + 1) * d]);
+                    if boxes {
+                        self.second[i * d..(i + 1) * d].copy_from_slice(&other.second[j * d..(j + 1) * d]);
+                    }
+                    self.sources[i].clone_from(&other.sources[j]);
+                }
+                None => {
+                    self.rows.insert(name.clone(), self.names.len());
+                    self.names.push(name.clone());
+                    self.sources.push(other.sources[j].clone());
+                    self.first.extend(row(&other.first));
+                    if boxes {
+                        self.second.extend(row(&other.second));
+                    }
+                }
+            }
         }
-        self.names.extend_from_slice(&other.names);
-        self.first.extend_from_slice(&other.first);
-        self.second.extend_from_slice(&other.second);
         Ok(())
     }
 
@@ -291,7 +347,7 @@ impl Gallery {
         let bytes = safetensors::serialize(views, Some(metadata)).map_err(to_err)?;
         let hash = format!("{:016x}", fnv1a64(&bytes));
         let tensors = format!("embeddings-{hash}.safetensors");
-        let previous = read_header(dir).ok().map(|(h, _)| h.tensors);
+        let started = std::time::SystemTime::now();
         write_atomic(&dir.join(&tensors), &bytes)?;
         let header = Header {
             format: FORMAT_NAME.into(),
@@ -304,14 +360,14 @@ impl Gallery {
             tensors: tensors.clone(),
             tensors_fnv1a64: hash,
             names: self.names.clone(),
+            sources: if self.sources.iter().all(String::is_empty) { Vec::new() } else { self.sources.clone() },
         };
         let json = serde_json::to_vec_pretty(&header)
             .map_err(|e| BoxesError::corrupt(dir.join(GALLERY_JSON), format!("cannot serialise: {e}")))?;
         write_atomic(&dir.join(GALLERY_JSON), &json)?;
-        if let Some(old) = previous.filter(|old| *old != tensors && is_plain_file_name(old)) {
-            // Best effort: a stray old tensor file is harmless, gallery.json no longer names it.
-            let _ = fs::remove_file(dir.join(old));
-        }
+        remove_unnamed_tensor_files(dir, &tensors, started);
+        // Gallery writes are rare: sweep on each, not only on this process's first.
+        let _ = atomic::sweep_stale(dir);
         Ok(())
     }
 
@@ -338,6 +394,9 @@ impl Gallery {
         }
         if header.names.len() != header.count {
             return Err(corrupt_json(format!("{} names for {} images", header.names.len(), header.count)));
+        }
+        if !header.sources.is_empty() && header.sources.len() != header.count {
+            return Err(corrupt_json(format!("{} source stamps for {} images", header.sources.len(), header.count)));
         }
         if !is_plain_file_name(&header.tensors) {
             return Err(corrupt_json(format!(
@@ -390,17 +449,21 @@ impl Gallery {
             }
             EmbeddingKind::Vector => (load("vectors")?, Vec::new()),
         };
-        let mut known = HashSet::with_capacity(header.count);
-        if let Some(dup) = header.names.iter().find(|n| !known.insert((*n).clone())) {
-            return Err(corrupt_json(format!("image name {dup:?} appears twice")));
+        let mut rows = HashMap::with_capacity(header.count);
+        for (i, name) in header.names.iter().enumerate() {
+            if rows.insert(name.clone(), i).is_some() {
+                return Err(corrupt_json(format!("image name {name:?} appears twice")));
+            }
         }
+        let sources = if header.sources.is_empty() { vec![String::new(); header.count] } else { header.sources };
         Ok(Gallery {
             kind: header.kind,
             dim: header.dim,
             checkpoint: header.checkpoint,
             created_by: header.created_by,
             names: header.names,
-            known,
+            rows,
+            sources,
             first,
             second,
         })
@@ -425,6 +488,17 @@ impl Gallery {
     /// or already holds one of the names; callers skip known names with
     /// [`Gallery::contains`] first, so old images are never embedded again.
     pub fn append(dir: &Path, new: &Gallery) -> Result<Gallery> {
+        Self::write_merged(dir, new, false)
+    }
+
+    /// Like [`Gallery::append`], but images of `new` that the gallery holds replace their
+    /// rows: for images whose file changed since they were embedded (see
+    /// [`Gallery::source`]).
+    pub fn update(dir: &Path, new: &Gallery) -> Result<Gallery> {
+        Self::write_merged(dir, new, true)
+    }
+
+    fn write_merged(dir: &Path, new: &Gallery, replace: bool) -> Result<Gallery> {
         if !dir.join(GALLERY_JSON).exists() {
             new.write(dir)?;
             return Ok(new.clone());
@@ -433,9 +507,32 @@ impl Gallery {
         if new.is_empty() {
             return Ok(g);
         }
-        g.extend(new)?;
+        g.merge(new, replace)?;
         g.write(dir)?;
         Ok(g)
+    }
+}
+
+/// A source stamp of the file at `path`: its size and the FNV-1a hash of its bytes, which
+/// change when the file does (a copy keeps them, unlike a modification time).
+pub fn file_stamp(path: &Path) -> Result<String> {
+    let bytes = fs::read(path).map_err(|e| BoxesError::io(path, e))?;
+    Ok(format!("{}:{:016x}", bytes.len(), fnv1a64(&bytes)))
+}
+
+/// After `gallery.json` names `current`: removes the other tensor files in `dir` from
+/// before `started` — superseded by this write, or orphaned by a write that was killed
+/// before its commit. Best effort: a stray file is harmless, as nothing names it.
+fn remove_unnamed_tensor_files(dir: &Path, current: &str, started: std::time::SystemTime) {
+    let Ok(entries) = fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(name) = name.to_str() else { continue };
+        let ours = name.starts_with("embeddings-") && name.ends_with(".safetensors") && name != current;
+        let older = entry.metadata().and_then(|m| m.modified()).is_ok_and(|t| t < started);
+        if ours && older {
+            let _ = fs::remove_file(entry.path());
+        }
     }
 }
 
@@ -462,27 +559,6 @@ pub fn fnv1a64(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same directory (so the
-/// rename never crosses file systems), flushed to disk, then renamed over `path`.
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp =
-        dir.join(format!(".{name}.{}.{}.tmp", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed)));
-    let result = (|| {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = fs::remove_file(&tmp);
-        return Err(BoxesError::io(path, e));
-    }
-    // Persist the rename itself; not every platform can open a directory, so best effort.
-    if let Ok(d) = fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
+    atomic::write_bytes(path, bytes).map_err(|e| BoxesError::io(path, e))
 }

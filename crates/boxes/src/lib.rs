@@ -13,7 +13,7 @@ pub mod retrieve;
 
 pub use algebra::{hard_nbo, smooth_nbo, BoxEmbedding, GumbelParams};
 pub use error::{BoxesError, Result};
-pub use gallery::{fnv1a64, EmbeddingKind, Gallery};
+pub use gallery::{file_stamp, fnv1a64, EmbeddingKind, Gallery};
 pub use index::{GalleryIndex, Hit, Ranking, Strategy};
 pub use relation::{
     relative_scale, Relation, RelationConfusion, RelationThresholds, RelativeScale, ScalePolicy,

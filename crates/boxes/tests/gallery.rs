@@ -71,6 +71,72 @@ fn append_adds_new_images_and_keeps_one_tensor_file() {
 }
 
 #[test]
+fn update_replaces_changed_images_in_place_and_keeps_their_source_stamps() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut g = boxes_gallery("ckpt", &["a", "b"]);
+    g.set_source("a", "10:aaaa").unwrap();
+    g.set_source("b", "12:bbbb").unwrap();
+    assert!(g.set_source("zz", "1:00").is_err(), "only images of the gallery get stamps");
+    Gallery::append(dir.path(), &g).unwrap();
+    let r = Gallery::read(dir.path()).unwrap();
+    assert_eq!((r.source("a"), r.source("b"), r.source("c")), (Some("10:aaaa"), Some("12:bbbb"), None));
+
+    // "b" changed and "c" is new: b's row is replaced where it was, c appended.
+    let mut new = Gallery::new(EmbeddingKind::Box, 3, "ckpt", "test 0.1").unwrap();
+    let b2 = BoxEmbedding::new(vec![-5.0; 3], vec![5.0; 3]).unwrap();
+    let c = BoxEmbedding::new(vec![0.0; 3], vec![2.0; 3]).unwrap();
+    new.push_box("b", &b2).unwrap();
+    new.set_source("b", "13:b2b2").unwrap();
+    new.push_box("c", &c).unwrap();
+    assert!(Gallery::append(dir.path(), &new).is_err(), "append refuses a held name");
+    let all = Gallery::update(dir.path(), &new).unwrap();
+    let r = Gallery::read(dir.path()).unwrap();
+    assert_eq!(r.names(), &["a", "b", "c"]);
+    assert_eq!(all.names(), r.names());
+    assert_eq!(r.box_at(0).unwrap(), g.box_at(0).unwrap());
+    assert_eq!((r.box_at(1).unwrap(), r.box_at(2).unwrap()), (b2, c));
+    assert_eq!((r.source("a"), r.source("b"), r.source("c")), (Some("10:aaaa"), Some("13:b2b2"), None));
+    assert_eq!(tensor_files(dir.path()).len(), 1);
+}
+
+#[test]
+fn a_gallery_without_source_stamps_still_reads() {
+    let dir = tempfile::tempdir().unwrap();
+    boxes_gallery("ckpt", &["a"]).write(dir.path()).unwrap();
+    let json = fs::read_to_string(dir.path().join(GALLERY_JSON)).unwrap();
+    assert!(!json.contains("sources"), "no stamps, no field (as earlier versions wrote): {json}");
+    let r = Gallery::read(dir.path()).unwrap();
+    assert_eq!(r.source("a"), None);
+    // A stamp list of the wrong length is named.
+    let with = json.replace("\"names\"", "\"sources\": [\"1:00\", \"2:00\"],\n  \"names\"");
+    fs::write(dir.path().join(GALLERY_JSON), with).unwrap();
+    let msg = Gallery::read(dir.path()).unwrap_err().to_string();
+    assert!(msg.contains("2 source stamps for 1 images"), "{msg}");
+}
+
+#[test]
+fn the_next_write_removes_what_a_killed_write_left() {
+    let dir = tempfile::tempdir().unwrap();
+    boxes_gallery("ckpt", &["a"]).write(dir.path()).unwrap();
+    // A write killed after its tensor file and before gallery.json; and one killed while
+    // writing gallery.json's temporary file (its process, pid 1 << 22 + 1, no longer runs).
+    let orphan = dir.path().join("embeddings-00000000deadbeef.safetensors");
+    fs::write(&orphan, b"orphan").unwrap();
+    let stray = dir.path().join(format!(".boxoverlap-{}-Ab12Cd.tmp", (1u32 << 22) + 1));
+    fs::write(&stray, b"half").unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    let mut more = Gallery::new(EmbeddingKind::Box, 3, "ckpt", "test 0.1").unwrap();
+    more.push_box("b", &BoxEmbedding::new(vec![0.0; 3], vec![1.0; 3]).unwrap()).unwrap();
+    Gallery::append(dir.path(), &more).unwrap();
+    assert!(!orphan.exists(), "orphan tensor file removed");
+    if std::path::Path::new("/proc/self").exists() {
+        assert!(!stray.exists(), "a dead writer's temporary file removed");
+    }
+    assert_eq!(tensor_files(dir.path()).len(), 1, "{:?}", tensor_files(dir.path()));
+    assert_eq!(Gallery::read(dir.path()).unwrap().names(), &["a", "b"]);
+}
+
+#[test]
 fn appending_from_another_checkpoint_fails_and_changes_nothing() {
     let dir = tempfile::tempdir().unwrap();
     boxes_gallery("ckpt-a", &["a"]).write(dir.path()).unwrap();

@@ -103,7 +103,21 @@ fn train_eval_embed_query_scale() {
     };
     ok(&embed(&[]));
     let again = ok(&embed(&[]));
-    assert!(again.contains("12 images (0 new, 12 already there)"), "{again}");
+    assert!(again.contains("12 images (0 new, 0 changed and embedded again, 12 unchanged)"), "{again}");
+    // A changed image file is embedded again (its stamp differs), then the restored one too.
+    let five = scene.join("data/frame-000005.color.png");
+    let original = std::fs::read(&five).unwrap();
+    std::fs::copy(scene.join("data/frame-000006.color.png"), &five).unwrap();
+    let changed = ok(&embed(&[]));
+    assert!(changed.contains("12 images (0 new, 1 changed and embedded again, 11 unchanged)"), "{changed}");
+    let held = boxes::Gallery::read(&gallery).unwrap();
+    let row = |name: &str| held.names().iter().position(|n| n == name).unwrap();
+    let (five_box, six_box) = (held.box_at(row("frame-000005")).unwrap(), held.box_at(row("frame-000006")).unwrap());
+    let corners = |b: &boxes::BoxEmbedding| [b.lower(), b.upper()].concat();
+    let gap = corners(&five_box).iter().zip(corners(&six_box)).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(gap < 1e-4, "frame 5 now holds frame 6's pixels, so its box: {gap}");
+    std::fs::write(&five, original).unwrap();
+    assert!(ok(&embed(&[])).contains("1 changed and embedded again"));
     let image = scene.join("data/frame-000003.color.png");
     let query = |model: &Path, extra: &[&str]| {
         let base = ["query", s(&image), "--model", s(model), "--gallery", s(&gallery)];

@@ -3,19 +3,16 @@ use std::path::PathBuf;
 /// Everything that can go wrong while localizing one query.
 #[derive(Debug, thiserror::Error)]
 pub enum LocalizeError {
-    /// An OpenCV call failed.
+    /// An OpenCV call failed (its text is the message, not a `source`, so a printed chain
+    /// says it once).
     #[error("OpenCV: {0}")]
-    OpenCv(#[from] opencv::Error),
+    OpenCv(opencv::Error),
     /// An image could not be read (missing, unreadable or empty).
     #[error("cannot read image {path}: {message}")]
     Image { path: PathBuf, message: String },
     /// A frame's depth could not be loaded.
-    #[error("depth of {frame}: {source}")]
-    Depth {
-        frame: String,
-        #[source]
-        source: scenes::ScenesError,
-    },
+    #[error("depth of {frame}: {error}")]
+    Depth { frame: String, error: scenes::ScenesError },
     /// Not enough correspondences for PnP (or for the ratio test).
     #[error("too few matches: {0}")]
     TooFewMatches(usize),
@@ -28,6 +25,12 @@ pub enum LocalizeError {
     /// A geometric value (intrinsics, pose) was invalid.
     #[error(transparent)]
     Geometry(#[from] geometry::GeometryError),
+}
+
+impl From<opencv::Error> for LocalizeError {
+    fn from(e: opencv::Error) -> Self {
+        LocalizeError::OpenCv(e)
+    }
 }
 
 /// This crate's result type.

@@ -121,7 +121,7 @@ impl GalleryCache {
 fn build_gallery(frame: &Frame, cfg: &LocalizeConfig) -> Result<GalleryPoints> {
     let features = detect(&frame.image, &frame.camera, cfg.gallery_scale, cfg.colour)?;
     let depth =
-        frame.load_depth().map_err(|source| LocalizeError::Depth { frame: frame.name.clone(), source })?;
+        frame.load_depth().map_err(|error| LocalizeError::Depth { frame: frame.name.clone(), error })?;
     Ok(lift_gallery(frame, features, &depth))
 }
 

@@ -42,7 +42,10 @@ pub fn save(
     let tmp = sibling(dir, "tmp");
     std::fs::create_dir_all(&tmp).map_err(|e| ModelError::file(&tmp, e))?;
     let weights = tmp.join(MODEL_FILE);
-    net.vs.save(&weights).map_err(|e| ModelError::file(&weights, e))?;
+    let variables = net.vs.variables();
+    let mut named: Vec<(String, &Tensor)> = variables.iter().map(|(k, t)| (k.clone(), t)).collect();
+    named.sort_by(|a, b| a.0.cmp(&b.0));
+    crate::tensors::write(&weights, &named)?;
     let bytes = std::fs::read(&weights).map_err(|e| ModelError::file(&weights, e))?;
     let config = CheckpointConfig {
         net: net.config.clone(),
@@ -136,7 +139,7 @@ pub fn load(dir: &Path, device: Device) -> Result<(OverlapNet, CheckpointConfig)
         ));
     }
     let mut net = OverlapNet::new(config.net.clone(), device)?;
-    let report = load_weights(&mut net, &weights)?;
+    let report = apply_state_dict(&mut net, crate::tensors::parse(&weights, &bytes)?);
     if !report.missing.is_empty() || !report.mismatched.is_empty() {
         return Err(ModelError::file(&weights, format!("does not fit its config.json: {report}")));
     }
@@ -195,8 +198,11 @@ pub fn read_state_dict(path: &Path) -> Result<Vec<(String, Tensor)>> {
         return Err(ModelError::file(path, "no such weights file"));
     }
     let is_safetensors = path.extension().is_some_and(|e| e == "safetensors");
-    if is_safetensors { Tensor::read_safetensors(path) } else { Tensor::loadz_multi(path) }
-        .map_err(|e| ModelError::file(path, format!("cannot read the weights: {e}")))
+    if is_safetensors {
+        crate::tensors::read(path)
+    } else {
+        Tensor::loadz_multi(path).map_err(|e| ModelError::file(path, format!("cannot read the weights: {e}")))
+    }
 }
 
 /// The name a state-dict key has in this crate's networks: without a `module.` prefix
@@ -220,7 +226,11 @@ fn canonical_key(key: &str) -> String {
 /// they are, then with an `encoder.` prefix (torchvision checkpoints name the backbone's
 /// tensors bare), after [`canonical_key`]. Everything that did not match is reported.
 pub fn load_weights(net: &mut OverlapNet, path: &Path) -> Result<WeightReport> {
-    let tensors = read_state_dict(path)?;
+    Ok(apply_state_dict(net, read_state_dict(path)?))
+}
+
+/// Copies the tensors whose names match (see [`load_weights`]) into `net`'s variables.
+fn apply_state_dict(net: &mut OverlapNet, tensors: Vec<(String, Tensor)>) -> WeightReport {
     let mut vars = net.vs.variables();
     let mut report = WeightReport::default();
     let mut seen = BTreeMap::new();
@@ -248,7 +258,7 @@ pub fn load_weights(net: &mut OverlapNet, path: &Path) -> Result<WeightReport> {
     report.missing = vars.keys().filter(|k| !seen.contains_key(*k)).cloned().collect();
     report.missing.sort();
     report.unexpected.sort();
-    Ok(report)
+    report
 }
 
 #[cfg(test)]

@@ -4,9 +4,10 @@ use std::path::{Path, PathBuf};
 /// Everything that can go wrong while building, training, loading or evaluating a model.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
-    /// libtorch reported an error.
+    /// libtorch reported an error (its text is the message, not a `source`, so a printed
+    /// chain says it once).
     #[error("libtorch: {0}")]
-    Torch(#[from] tch::TchError),
+    Torch(tch::TchError),
     /// A file could not be read or written, or its content is wrong.
     #[error("{}: {message}", path.display())]
     File { path: PathBuf, message: String },
@@ -22,6 +23,12 @@ pub enum ModelError {
     /// A scene file could not be read.
     #[error(transparent)]
     Scenes(#[from] scenes::ScenesError),
+}
+
+impl From<tch::TchError> for ModelError {
+    fn from(e: tch::TchError) -> Self {
+        ModelError::Torch(e)
+    }
 }
 
 impl ModelError {

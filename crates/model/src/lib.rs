@@ -16,6 +16,7 @@ pub mod metrics;
 pub mod net;
 pub mod optim;
 pub mod targets;
+pub mod tensors;
 pub mod train;
 
 pub use algebra::BoxVolume;

@@ -93,13 +93,13 @@ impl Adam {
             named.push((format!("m.{name}"), m));
             named.push((format!("v.{name}"), v));
         }
-        Tensor::write_safetensors(&named, path).map_err(|e| ModelError::file(path, e))
+        crate::tensors::write(path, &named)
     }
 
     /// Reads what [`Adam::save`] wrote; every moment must be there with the right shape.
     pub fn load(&mut self, path: &Path, steps: i64) -> Result<()> {
         let stored: BTreeMap<String, Tensor> =
-            Tensor::read_safetensors(path).map_err(|e| ModelError::file(path, e))?.into_iter().collect();
+            crate::tensors::read(path)?.into_iter().collect();
         tch::no_grad(|| {
             for (name, (p, m, v)) in &mut self.params {
                 for (prefix, dst) in [("m", &mut *m), ("v", &mut *v)] {

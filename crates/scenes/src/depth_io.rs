@@ -13,7 +13,7 @@ use crate::error::{Result, ScenesError};
 pub fn read_png16(path: &Path, metres_per_unit: f32, max_is_invalid: bool) -> Result<DepthMap> {
     use image::ImageDecoder;
     let bytes = std::fs::read(path).map_err(|e| ScenesError::io(path, e))?;
-    let image_error = |source| ScenesError::Image { path: path.into(), source };
+    let image_error = |error| ScenesError::Image { path: path.into(), error };
     let decoder =
         image::codecs::png::PngDecoder::with_limits(std::io::Cursor::new(&bytes), image::Limits::default())
             .map_err(image_error)?;

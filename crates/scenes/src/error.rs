@@ -2,17 +2,19 @@ use std::path::PathBuf;
 
 use thiserror::Error;
 
-/// Errors of the scenes crate. Every variant names the file it is about.
+/// Errors of the scenes crate. Every variant names the file it is about. The underlying
+/// error is part of the message and deliberately not a `source`, so that a printed chain
+/// (`{:#}`) says it once.
 #[derive(Debug, Error)]
 pub enum ScenesError {
-    #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {error}")]
+    Io { path: PathBuf, error: std::io::Error },
     #[error("{path}:{line}: {message}")]
     Parse { path: PathBuf, line: usize, message: String },
-    #[error("{path}: cannot decode image: {source}")]
-    Image { path: PathBuf, source: image::ImageError },
-    #[error("{path}: {source}")]
-    Geometry { path: PathBuf, source: geometry::GeometryError },
+    #[error("{path}: cannot decode image: {error}")]
+    Image { path: PathBuf, error: image::ImageError },
+    #[error("{path}: {error}")]
+    Geometry { path: PathBuf, error: geometry::GeometryError },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
     #[error("{path}: unsupported: {message}")]
@@ -21,7 +23,7 @@ pub enum ScenesError {
 
 impl ScenesError {
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Self::Io { path: path.into(), source }
+        Self::Io { path: path.into(), error: source }
     }
 
     pub fn parse(path: impl Into<PathBuf>, line: usize, message: impl Into<String>) -> Self {
@@ -33,7 +35,7 @@ impl ScenesError {
     }
 
     pub fn geometry(path: impl Into<PathBuf>, source: geometry::GeometryError) -> Self {
-        Self::Geometry { path: path.into(), source }
+        Self::Geometry { path: path.into(), error: source }
     }
 }
 

@@ -22,7 +22,8 @@ const CHUNK: usize = 256;
     one --split), a folder of .jpg/.png images (--images), or a text file with one image path per line (--list). \
     Names in the gallery are the scene's frame names or the file names.\n\n\
     The gallery (gallery.json + gallery.safetensors, see the README) records the checkpoint's identity; \
-    embedding into an existing gallery appends the images it does not hold yet and refuses a gallery \
+    embedding into an existing gallery appends the images it does not hold yet, embeds again those whose \
+    file changed since (the gallery records each file's size and content hash), and refuses a gallery \
     made by another checkpoint.\n\n\
     Example:\n  boxoverlap embed --model runs/box/best --scene ../shared/data/7scenes-redkitchen --split train --out runs/gallery"
 )]
@@ -123,12 +124,13 @@ pub fn embed_gallery(
     for chunk in items.chunks(CHUNK) {
         let images = ImageSet::load(chunk, net.config.input, None)?;
         let embedding = embed_images(net, &images, batch);
-        for (i, (name, _)) in chunk.iter().enumerate() {
+        for (i, (name, path)) in chunk.iter().enumerate() {
             let (first, second) = embedding.row(i);
             match new.kind() {
                 EmbeddingKind::Box => new.push_box(name, &BoxEmbedding::new(first, second)?)?,
                 EmbeddingKind::Vector => new.push_vector(name, &first)?,
             }
+            new.set_source(name, boxes::file_stamp(path)?)?;
         }
         bar.inc(chunk.len() as u64);
     }
@@ -149,16 +151,36 @@ pub fn embed(args: &EmbedArgs) -> Result<()> {
         None
     };
     let before = items.len();
+    let (mut changed, mut unstamped) = (0usize, 0usize);
     if let Some(g) = &existing {
-        items.retain(|(name, _)| !g.contains(name));
+        items.retain(|(name, path)| {
+            if !g.contains(name) {
+                return true;
+            }
+            let Some(stamp) = g.source(name) else {
+                unstamped += 1;
+                return false;
+            };
+            // An unreadable file is embedded again, which then names the problem.
+            let differs = boxes::file_stamp(path).map_or(true, |now| now != stamp);
+            changed += usize::from(differs);
+            differs
+        });
+    }
+    if unstamped > 0 {
+        eprintln!(
+            "note: {unstamped} images of {} carry no source stamp (an earlier version wrote them); they are \
+             kept without checking whether their files changed",
+            args.out.display()
+        );
     }
     let new = embed_gallery(&net, &config, &args.model, &items, args.batch)?;
-    let all = Gallery::append(&args.out, &new)?;
+    let all = Gallery::update(&args.out, &new)?;
     println!(
-        "{}: {} images ({} new, {} already there), {} D = {}",
+        "{}: {} images ({} new, {changed} changed and embedded again, {} unchanged), {} D = {}",
         args.out.display(),
         all.len(),
-        new.len(),
+        new.len() - changed,
         before - items.len(),
         match all.kind() {
             EmbeddingKind::Box => "boxes",

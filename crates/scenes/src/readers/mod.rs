@@ -43,7 +43,7 @@ fn image_size(path: &Path) -> Result<(u32, u32)> {
     image::ImageReader::open(path)
         .map_err(|e| ScenesError::io(path, e))?
         .into_dimensions()
-        .map_err(|source| ScenesError::Image { path: path.into(), source })
+        .map_err(|error| ScenesError::Image { path: path.into(), error })
 }
 
 /// Errors naming `path` unless it is an existing file.

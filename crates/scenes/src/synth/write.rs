@@ -177,7 +177,7 @@ fn write_frame(
     let colour_path = data.join(format!("{name}.color.png"));
     let mut png = std::io::Cursor::new(Vec::new());
     rgb.write_to(&mut png, image::ImageFormat::Png)
-        .map_err(|source| ScenesError::Image { path: colour_path.clone(), source })?;
+        .map_err(|error| ScenesError::Image { path: colour_path.clone(), error })?;
     write_bytes_atomic(&colour_path, png.get_ref())?;
     write_png16(&data.join(format!("{name}.depth.png")), &depth, 0.001)?;
     let mut pose = camera.camera.world_from_camera.to_matrix4();
