@@ -171,20 +171,18 @@ pub struct Recall {
     pub queries: usize,
 }
 
-/// For each query, the gallery positions whose overlap with it, ½(M[q→g] + M[g→q]) in
-/// `truth`, is at least `threshold`: the true best images of a recall measurement. A gallery
-/// image with the query's own name is never relevant (a gallery against itself). Errors,
-/// naming `source` and the frame, when `truth` lacks a query or gallery frame or a pair
-/// between them (NaN: not computed).
-pub fn relevant_images(
-    truth: &OverlapMatrix,
+/// The symmetric overlaps ½(M[q→g] + M[g→q]) of each query with each gallery frame in
+/// `matrix` (NSO, or the frustum overlap of [`crate::pairs::ListedPairs::frustum_matrix`]),
+/// one row per query, NaN where the matrix holds no value. Errors, naming `source` and the
+/// frame, when `matrix` lacks a query or gallery frame.
+pub fn symmetric_overlaps(
+    matrix: &OverlapMatrix,
     source: &Path,
     queries: &[&str],
     gallery: &[&str],
-    threshold: f32,
-) -> Result<Vec<Vec<usize>>> {
+) -> Result<Vec<Vec<f32>>> {
     let position: std::collections::HashMap<&str, usize> =
-        truth.names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
+        matrix.names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
     let find = |name: &str, side: &str| {
         position.get(name).copied().ok_or_else(|| {
             ScenesError::invalid(source, format!("the ground truth has no frame {name:?} (a {side} image)"))
@@ -195,9 +193,30 @@ pub fn relevant_images(
         .iter()
         .map(|&q| {
             let qi = find(q, "query")?;
+            Ok(gallery_at.iter().map(|&gi| 0.5 * (matrix.get(qi, gi) + matrix.get(gi, qi))).collect())
+        })
+        .collect()
+}
+
+/// For each query, the gallery positions whose symmetric overlap with it
+/// ([`symmetric_overlaps`] of `truth`) is at least `threshold`: the true best images of a
+/// recall measurement. A gallery image with the query's own name is never relevant (a
+/// gallery against itself). Errors, naming `source` and the frame, when `truth` lacks a
+/// query or gallery frame or a pair between them (NaN: not computed).
+pub fn relevant_images(
+    truth: &OverlapMatrix,
+    source: &Path,
+    queries: &[&str],
+    gallery: &[&str],
+    threshold: f32,
+) -> Result<Vec<Vec<usize>>> {
+    let overlaps = symmetric_overlaps(truth, source, queries, gallery)?;
+    queries
+        .iter()
+        .zip(overlaps)
+        .map(|(&q, row)| {
             let mut relevant = Vec::new();
-            for (g, &gi) in gallery_at.iter().enumerate().filter(|&(g, _)| gallery[g] != q) {
-                let overlap = 0.5 * (truth.get(qi, gi) + truth.get(gi, qi));
+            for (g, overlap) in row.into_iter().enumerate().filter(|&(g, _)| gallery[g] != q) {
                 if overlap.is_nan() {
                     return Err(ScenesError::invalid(
                         source,

@@ -111,9 +111,14 @@ fn hand_truth() -> scenes::pairs::OverlapMatrix {
 
 #[test]
 fn recall_counts_the_true_best_frames_among_the_first_n() {
-    use scenes::retrieval::{recall_at, relevant_images};
+    use scenes::retrieval::{recall_at, relevant_images, symmetric_overlaps};
     let truth = hand_truth();
     let source = std::path::Path::new("gt");
+    let rows = symmetric_overlaps(&truth, source, &["q0", "q1"], &["g0", "g1", "g2", "g3"]).unwrap();
+    let expected = [[0.7, 0.125, 0.25, 0.0], [0.1, 0.5, 0.3, 0.4]];
+    for (row, want) in rows.iter().zip(expected) {
+        assert!(row.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-6), "{row:?} vs {want:?}");
+    }
     let relevant =
         relevant_images(&truth, source, &["q0", "q1", "q2"], &["g0", "g1", "g2", "g3"], 0.25).unwrap();
     assert_eq!(relevant, [vec![0, 2], vec![1, 2, 3], vec![]]);
