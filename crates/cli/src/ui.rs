@@ -17,8 +17,8 @@ pub fn progress(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
-/// A table with a header row.
-pub fn table<const N: usize>(header: [&str; N]) -> Table {
+/// A table with a header row (an array of column names, or a list built at run time).
+pub fn table(header: impl Into<comfy_table::Row>) -> Table {
     let mut table = Table::new();
     table.load_preset(UTF8_FULL_CONDENSED).set_content_arrangement(ContentArrangement::Dynamic);
     table.set_header(header);
@@ -41,4 +41,14 @@ pub fn four_numbers<T: std::str::FromStr>(text: &str) -> Result<[T; 4], String> 
         .map(|v| v.trim().parse().map_err(|_| format!("{v:?} is not a number")))
         .collect::<Result<_, _>>()?;
     <[T; 4]>::try_from(values).map_err(|v| format!("expected four numbers `a,b,c,d`, got {}", v.len()))
+}
+
+/// Parses a finite number above 0 (lengths and depths, whose 0 or negative values would be
+/// accepted by a plain `f64` and fail later, blamed on a file).
+pub fn positive_number(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(v) => Err(format!("must be a positive number, got {v}")),
+        Err(_) => Err(format!("{text:?} is not a number")),
+    }
 }

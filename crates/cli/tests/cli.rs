@@ -1,4 +1,4 @@
-//! The binary end to end: outputs, and clear errors that leave nothing half-written.
+//! The binary end to end: outputs, resumes and shards (bad inputs: `bad_input.rs`).
 
 mod common;
 
@@ -44,55 +44,6 @@ fn synth_then_overlap_writes_consistent_outputs() {
         boxoverlap(&["overlap", scene.to_str().unwrap(), "--pairs", "8", "--out", gt.to_str().unwrap()]);
     assert!(again.status.success());
     assert_eq!(scenes::pairs::read_pair_csv(&gt.join("pairs.csv")).unwrap(), csv, "deterministic");
-}
-
-#[test]
-fn missing_scene_is_a_clear_error() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = boxoverlap(&["overlap", "/no/such/scene", "--out", tmp.path().join("o").to_str().unwrap()]);
-    assert!(!out.status.success());
-    assert!(stderr(&out).contains("/no/such/scene"), "{}", stderr(&out));
-}
-
-fn assert_fails_naming(scene: &Path, file: &str, what: &str) {
-    let out_dir = scene.parent().unwrap().join("gt");
-    let out = boxoverlap(&["overlap", scene.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
-    assert!(!out.status.success(), "must fail");
-    let err = stderr(&out);
-    assert!(err.contains(file) && err.contains(what), "message should name {file} and say {what:?}: {err}");
-    assert!(!out_dir.join("pairs.txt").exists() && !out_dir.join("nso.npy").exists(), "no partial outputs");
-}
-
-#[test]
-fn corrupt_depth_is_an_error_naming_the_file() {
-    let tmp = tempfile::tempdir().unwrap();
-    let scene = tmp.path().join("scene");
-    synth(&scene, 6);
-    std::fs::write(scene.join("data/frame-000003.depth.png"), b"\x89PNG\r\n\x1a\n not really").unwrap();
-    assert_fails_naming(&scene, "frame-000003.depth.png", "");
-}
-
-#[test]
-fn nan_pose_is_an_error_naming_file_and_line() {
-    let tmp = tempfile::tempdir().unwrap();
-    let scene = tmp.path().join("scene");
-    synth(&scene, 6);
-    let pose = scene.join("data/frame-000002.pose.txt");
-    let text = std::fs::read_to_string(&pose).unwrap();
-    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
-    lines[1] = "0 nan 0 0".into();
-    std::fs::write(&pose, lines.join("\n")).unwrap();
-    assert_fails_naming(&scene, "frame-000002.pose.txt", "");
-}
-
-#[test]
-fn depth_of_the_wrong_size_is_an_error_naming_the_file() {
-    let tmp = tempfile::tempdir().unwrap();
-    let scene = tmp.path().join("scene");
-    synth(&scene, 6);
-    let small = geometry::DepthMap::new(32, 24, vec![1.0; 32 * 24]).unwrap();
-    scenes::write_png16(&scene.join("data/frame-000004.depth.png"), &small, 0.001).unwrap();
-    assert_fails_naming(&scene, "frame-000004.depth.png", "32");
 }
 
 #[test]
@@ -187,30 +138,16 @@ fn shards_merge_byte_for_byte_into_a_single_run() {
 }
 
 #[test]
-fn bad_numbers_are_refused_by_name_and_an_empty_frame_is_skipped() {
+fn a_frame_without_valid_depth_is_skipped_with_a_warning() {
     let tmp = tempfile::tempdir().unwrap();
     let scene = tmp.path().join("scene");
     synth(&scene, 6);
     let out = tmp.path().join("gt");
-    let overlap = |extra: &[&str]| {
-        let mut args = vec!["overlap", common::s(&scene), "--out", common::s(&out)];
-        args.extend(extra);
-        boxoverlap(&args)
-    };
-    let err = common::fails(&overlap(&["--radius", "-1"]));
-    assert!(err.contains("--radius") && err.contains("positive") && !err.contains("-- -1"), "{err}");
-    let err = common::fails(&overlap(&["--frustum-far", "0"]));
-    assert!(err.contains("--frustum-far") && !err.contains("depth.png"), "{err}");
-    assert_eq!(err.matches("positive").count(), 1, "said once: {err}");
-    let err = common::fails(&overlap(&["--memory", "lots"]));
-    assert!(err.contains("--memory") && err.contains("2G"), "{err}");
-    let err = common::fails(&overlap(&["--shard", "3/3"]));
-    assert!(err.contains("--shard"), "{err}");
     // A frame whose depth is all invalid: a warning, and its overlaps are 0.
     let depth = scene.join("data/frame-000004.depth.png");
     let invalid = geometry::DepthMap::new(64, 48, vec![0.0; 64 * 48]).unwrap();
     scenes::write_png16(&depth, &invalid, 0.001).unwrap();
-    let run = overlap(&[]);
+    let run = boxoverlap(&["overlap", common::s(&scene), "--out", common::s(&out)]);
     assert!(run.status.success(), "{}", stderr(&run));
     assert!(
         stderr(&run).contains("frame-000004") && stderr(&run).contains("no valid depth"),
@@ -289,62 +226,6 @@ fn sparse_outputs_list_only_overlapping_pairs_and_read_back_as_the_dense_ones() 
 }
 
 #[test]
-fn batch_and_thread_counts_that_would_panic_are_refused_by_name() {
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("o");
-    for (args, option) in [
-        (vec!["train", "--batch", "0"], "--batch"),
-        (vec!["train", "--batch", "1"], "--batch"),
-        (vec!["train", "--threads", "0"], "--threads"),
-        (vec!["train", "--threads=-1"], "--threads"),
-        (vec!["embed", "--batch", "0"], "--batch"),
-        (vec!["train", "--steps", "0"], "--steps"),
-        (vec!["train", "--minutes", "0"], "--minutes"),
-    ] {
-        let mut argv = args.clone();
-        argv.extend(["--out", common::s(&out)]);
-        let run = boxoverlap(&argv);
-        assert_eq!(run.status.code(), Some(2), "{args:?}: a usage error, not a panic: {}", stderr(&run));
-        assert!(stderr(&run).contains(option) && !stderr(&run).contains("panicked"), "{}", stderr(&run));
-    }
-}
-
-#[test]
-fn intrinsics_written_for_another_resolution_are_refused() {
-    let tmp = tempfile::tempdir().unwrap();
-    let scene = tmp.path().join("scene");
-    synth(&scene, 6);
-    // A 640×480 K (principal point at its centre) beside 64×48 depth maps.
-    let k = "5.85e+02 0 3.195e+02\n0 5.85e+02 2.395e+02\n0 0 1\n";
-    std::fs::write(scene.join("data/camera-intrinsics.txt"), k).unwrap();
-    assert_fails_naming(&scene, "camera-intrinsics.txt", "principal point");
-}
-
-#[test]
-fn localizing_an_empty_folder_of_queries_names_the_folder() {
-    let tmp = tempfile::tempdir().unwrap();
-    let scene = tmp.path().join("scene");
-    synth(&scene, 10);
-    let empty = tmp.path().join("no-queries-here");
-    std::fs::create_dir_all(&empty).unwrap();
-    let out = tmp.path().join("loc");
-    let err = common::fails(&boxoverlap(&[
-        "localize",
-        common::s(&scene),
-        "--split-block",
-        "5",
-        "--query-images",
-        common::s(&empty),
-        "--out",
-        common::s(&out),
-    ]));
-    assert!(
-        err.contains("no-queries-here") && err.contains("no query images") && !err.contains("split is empty"),
-        "{err}"
-    );
-}
-
-#[test]
 fn four_number_options_take_the_documented_comma_form() {
     // Parsed: the run gets as far as the (missing) model.
     let err = common::fails(&boxoverlap(&[
@@ -358,25 +239,4 @@ fn four_number_options_take_the_documented_comma_form() {
         "q.jpg",
     ]));
     assert!(err.contains("/nonexistent-model") && !err.contains("--window"), "{err}");
-    let err = common::fails(&boxoverlap(&[
-        "query",
-        "--model",
-        "/nonexistent-model",
-        "--gallery",
-        "/nonexistent",
-        "--window",
-        "0.1,0.9,0.2",
-        "q.jpg",
-    ]));
-    assert!(err.contains("--window") && err.contains("four numbers") && err.contains("got 3"), "{err}");
-    let err = common::fails(&boxoverlap(&[
-        "localize",
-        "--model",
-        "box=/nonexistent-model",
-        "--query-images",
-        "/nonexistent",
-        "--query-intrinsics",
-        "500,500,x,240",
-    ]));
-    assert!(err.contains("--query-intrinsics") && err.contains("\"x\" is not a number"), "{err}");
 }

@@ -140,7 +140,8 @@ pub fn load(dir: &Path, device: Device) -> Result<(OverlapNet, CheckpointConfig)
     }
     let mut net = OverlapNet::new(config.net.clone(), device)?;
     let report = apply_state_dict(&mut net, crate::tensors::parse(&weights, &bytes)?);
-    if !report.missing.is_empty() || !report.mismatched.is_empty() {
+    // Exactly the model's tensors: a box head's `fc2` under a vector config.json is refused too.
+    if !report.missing.is_empty() || !report.mismatched.is_empty() || !report.unexpected.is_empty() {
         return Err(ModelError::file(&weights, format!("does not fit its config.json: {report}")));
     }
     Ok((net, config))

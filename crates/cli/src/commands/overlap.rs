@@ -102,7 +102,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Depth at which frustums are truncated for the frustum-overlap baseline.
-    #[arg(long, default_value_t = 4.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 4.0, allow_negative_numbers = true, value_parser = crate::ui::positive_number)]
     pub frustum_far: f64,
     /// Output folder.
     #[arg(long, short)]
@@ -334,9 +334,6 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
         Some(p) => p.clone(),
         None => crate::data::redkitchen()?,
     };
-    if !(args.frustum_far.is_finite() && args.frustum_far > 0.0) {
-        bail!("--frustum-far must be a positive depth, got {}", args.frustum_far);
-    }
     if args.points == 0 {
         bail!("--points must be positive");
     }
