@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds the `boxoverlap` Python package (python/: maturin + PyO3 over the geometry, scenes
 # and boxes crates, an abi3 wheel) and installs it into .venv with what its tests use
-# (NumPy, SciPy, Pillow, and kapture to read the pairs files back). The same as README's
+# (NumPy, SciPy, Pillow, kapture to read the pairs files back, and pycolmap to write COLMAP
+# models for the round trips). The same as README's
 # `pip install ./python`; CARGO_TARGET_DIR keeps the Rust build between runs.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -10,6 +11,6 @@ if [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"
 fi
 pip=("$venv/bin/python" -m pip install --disable-pip-version-check --no-warn-conflicts --no-input --quiet)
-"${pip[@]}" "numpy>=1.21" "scipy>=1.10" "pillow>=10" "kapture==1.1.12" "pytest==9.2.0"
+"${pip[@]}" "numpy>=1.21" "scipy>=1.10" "pillow>=10" "kapture==1.1.12" "pycolmap==4.2.1" "pytest==9.2.0"
 CARGO_TARGET_DIR="$PWD/target-python" "${pip[@]}" --force-reinstall --no-deps ./python
 "$venv/bin/python" -c 'import boxoverlap; print("boxoverlap", boxoverlap.__version__, "installed in .venv")'

@@ -29,12 +29,14 @@ import numpy as np
 
 from . import _boxoverlap
 from ._boxoverlap import Frame, Gallery, Scene, __version__
+from .scene_info import SceneInfo, read_scene_info, surface_scales, write_scene_info
 
 __all__ = [
     "Frame",
     "Gallery",
     "K_from_opencv",
     "Scene",
+    "SceneInfo",
     "__version__",
     "cloud",
     "frustum_overlap",
@@ -43,8 +45,11 @@ __all__ = [
     "nso",
     "open_scene",
     "overlap_matrix",
+    "read_scene_info",
     "relation",
     "relative_scale",
+    "surface_scales",
+    "write_scene_info",
 ]
 
 Radius = Union[float, str]
@@ -194,13 +199,14 @@ def normals(
     return _boxoverlap._normals(_depth(depth, "depth"), _matrix(K, (3, 3), "K"), normal_support)
 
 
-def open_scene(path: str, format: str = "auto") -> Scene:
+def open_scene(path: str, format: str = "auto", depth_maps: str = "geometric") -> Scene:
     """Opens a posed RGB-D scene: ``"folder"`` (7-Scenes-style frame files, the synthetic
     scenes), ``"seven-scenes"``, ``"tum"``, ``"colmap"`` (a dense workspace),
-    ``"megadepth"``, or ``"auto"`` to tell from the files. ``scene[i]`` or
-    ``scene["frame-000010"]`` is a :class:`Frame` with ``K``, ``pose``, ``size`` and
-    ``depth()``."""
-    return _boxoverlap._open_scene(str(path), format)
+    ``"megadepth"``, or ``"auto"`` to tell from the files. ``depth_maps`` picks a COLMAP
+    workspace's ``"geometric"`` or ``"photometric"`` depth maps (as the CLI's
+    ``--depth-maps``). ``scene[i]`` or ``scene["frame-000010"]`` is a :class:`Frame` with
+    ``K``, ``pose``, ``size`` and ``depth()``."""
+    return _boxoverlap._open_scene(str(path), format, depth_maps)
 
 
 def overlap_matrix(

@@ -365,10 +365,58 @@ impl Scene {
 }
 
 #[pyfunction]
-fn _open_scene(py: Python<'_>, path: PathBuf, format: &str) -> PyResult<Scene> {
+fn _open_scene(py: Python<'_>, path: PathBuf, format: &str, depth_maps: &str) -> PyResult<Scene> {
     let format: scenes::readers::SceneFormat = format.parse().map_err(value_error)?;
-    let inner = py.detach(|| scenes::readers::open_scene(&path, format)).map_err(scenes_error)?;
+    let options = scenes::readers::OpenOptions { colmap_depth: depth_maps.parse().map_err(value_error)? };
+    let inner =
+        py.detach(|| scenes::readers::open_scene_with(&path, format, &options)).map_err(scenes_error)?;
     Ok(Scene { inner })
+}
+
+/// `radius`, or the default for the scene's units (0.05 metric, 2.5% of depth otherwise).
+fn radius_or_default(radius: Option<&Bound<'_, PyAny>>, scene: &scenes::Scene) -> PyResult<Radius> {
+    Ok(match radius {
+        Some(r) => parse_radius(r)?,
+        None if scene.units == scenes::Units::Metric => Radius::Metric(Radius::METRIC_DEFAULT),
+        None => Radius::Relative(Radius::RELATIVE_DEFAULT),
+    })
+}
+
+fn frame_named<'a>(scene: &'a scenes::Scene, name: &str) -> PyResult<&'a scenes::Frame> {
+    scene.frame(name).ok_or_else(|| value_error(format!("{name} is not a frame of {}", scene.name)))
+}
+
+/// The geometric relative scale of each (x, y) pair of frame names
+/// ([`scenes::ground_truth::pair_scales`]), NaN where x shares no point with y.
+#[pyfunction]
+fn _surface_scales<'py>(
+    py: Python<'py>,
+    scene: &Scene,
+    pairs: Vec<(String, String)>,
+    radius: Option<&Bound<'_, PyAny>>,
+    points: Option<usize>,
+    target_points: Option<usize>,
+    seed: u64,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let scene = &scene.inner;
+    let config =
+        overlap_config(radius_or_default(radius, scene)?, "cos01", points, target_points, None, 4.0, seed)?;
+    let mut frames: Vec<&scenes::Frame> = Vec::new();
+    let mut index = std::collections::HashMap::new();
+    let mut slot = |name: &str| -> PyResult<usize> {
+        if let Some(&i) = index.get(name) {
+            return Ok(i);
+        }
+        frames.push(frame_named(scene, name)?);
+        index.insert(name.to_owned(), frames.len() - 1);
+        Ok(frames.len() - 1)
+    };
+    let by_index: Vec<(usize, usize)> =
+        pairs.iter().map(|(x, y)| Ok((slot(x)?, slot(y)?))).collect::<PyResult<_>>()?;
+    let scales = py
+        .detach(|| scenes::ground_truth::pair_scales(&frames, &by_index, &config, &|| ()))
+        .map_err(scenes_error)?;
+    Ok(scales.into_iter().map(|s| s.map_or(f64::NAN, |s| s.scale)).collect::<Vec<_>>().into_pyarray(py))
 }
 
 /// The overlap job of `boxoverlap overlap` on a scene: (names, NSO n×n, frustum n×n).
@@ -389,20 +437,11 @@ fn _overlap_matrix<'py>(
     progress: bool,
 ) -> PyResult<(Vec<String>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>)> {
     let scene = &scene.inner;
-    let radius = match radius {
-        Some(r) => parse_radius(r)?,
-        None if scene.units == scenes::Units::Metric => Radius::Metric(Radius::METRIC_DEFAULT),
-        None => Radius::Relative(Radius::RELATIVE_DEFAULT),
-    };
+    let radius = radius_or_default(radius, scene)?;
     let config = overlap_config(radius, weighting, points, target_points, normal_support, frustum_far, seed)?;
     let chosen: Vec<&scenes::Frame> = match &frames {
         None => scene.frames.iter().collect(),
-        Some(names) => names
-            .iter()
-            .map(|n| {
-                scene.frame(n).ok_or_else(|| value_error(format!("{n} is not a frame of {}", scene.name)))
-            })
-            .collect::<PyResult<_>>()?,
+        Some(names) => names.iter().map(|n| frame_named(scene, n)).collect::<PyResult<_>>()?,
     };
     let memory = match memory {
         Some(text) => MemoryBudget::parse(text).map_err(value_error)?,
@@ -669,6 +708,7 @@ fn _boxoverlap(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_normals, m)?)?;
     m.add_function(wrap_pyfunction!(_open_scene, m)?)?;
     m.add_function(wrap_pyfunction!(_overlap_matrix, m)?)?;
+    m.add_function(wrap_pyfunction!(_surface_scales, m)?)?;
     m.add_function(wrap_pyfunction!(_nbo, m)?)?;
     m.add_function(wrap_pyfunction!(_relation, m)?)?;
     m.add_function(wrap_pyfunction!(_relative_scale, m)?)?;

@@ -266,15 +266,14 @@ pub fn frames_of_pairs(
     (used, slot)
 }
 
-/// The geometric scale ([`scenes::ground_truth::FrameSurface::surface_scale`]) of each pair
-/// whose NSO is at least `min_overlap` both ways (None otherwise), from the frames' depth.
+/// The geometric scale ([`scenes::ground_truth::pair_scales`]) of each pair whose NSO is at
+/// least `min_overlap` both ways (None otherwise), from the frames' depth.
 pub fn geometric_scales(
     scene: &scenes::Scene,
     names: &[String],
     pairs: &[(usize, usize, [f32; 2])],
     min_overlap: f32,
 ) -> Result<Vec<Option<f64>>> {
-    use rayon::prelude::*;
     let by_name: std::collections::HashMap<&str, &scenes::Frame> =
         scene.frames.iter().map(|f| (f.name.as_str(), f)).collect();
     let kept = |p: &(usize, usize, [f32; 2])| p.2[0] >= min_overlap && p.2[1] >= min_overlap;
@@ -294,16 +293,16 @@ pub fn geometric_scales(
     // take ~10 MB each).
     let defaults = scenes::ground_truth::OverlapConfig::default();
     let config = scenes::ground_truth::OverlapConfig { target_sampling: defaults.sampling, ..defaults };
+    let by_slot: Vec<(usize, usize)> = kept_pairs.iter().map(|p| (slot[&p.0], slot[&p.1])).collect();
     let bar = ui::progress(frames.len() as u64, "surfaces");
-    let surfaces = scenes::ground_truth::build_surfaces(&frames, &config, &|| bar.inc(1))?;
+    let scales = scenes::ground_truth::pair_scales(&frames, &by_slot, &config, &|| bar.inc(1))?;
     bar.finish_and_clear();
+    let mut scales = scales.into_iter();
     Ok(pairs
-        .par_iter()
-        .map(|p| {
-            kept(p)
-                .then(|| surfaces[slot[&p.0]].surface_scale(&surfaces[slot[&p.1]], config.nso.radius))?
-                .map(|s| s.scale)
-        })
+        .iter()
+        .map(
+            |p| if kept(p) { scales.next().expect("one scale per kept pair").map(|s| s.scale) } else { None },
+        )
         .collect())
 }
 

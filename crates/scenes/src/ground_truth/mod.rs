@@ -166,6 +166,32 @@ pub fn build_surfaces(
         .collect()
 }
 
+/// The geometric relative scale ([`FrameSurface::surface_scale`], with `config`'s radius) of
+/// each pair `(x, y)` of indices into `frames`, `None` where x shares no point with y. Only
+/// the frames some pair uses are built, all at once and in parallel (a sampled
+/// `config.target_sampling` keeps them small); `tick` is called once per frame built.
+///
+/// # Panics
+/// If an index is not below `frames.len()`.
+pub fn pair_scales(
+    frames: &[&Frame],
+    pairs: &[(usize, usize)],
+    config: &OverlapConfig,
+    tick: &(dyn Fn() + Sync),
+) -> Result<Vec<Option<SurfaceScale>>> {
+    use rayon::prelude::*;
+    let mut used: Vec<usize> = pairs.iter().flat_map(|&(x, y)| [x, y]).collect();
+    used.sort_unstable();
+    used.dedup();
+    let chosen: Vec<&Frame> = used.iter().map(|&i| frames[i]).collect();
+    let surfaces = build_surfaces(&chosen, config, tick)?;
+    let slot = |i: usize| used.binary_search(&i).expect("every index of a pair is used");
+    Ok(pairs
+        .par_iter()
+        .map(|&(x, y)| surfaces[slot(x)].surface_scale(&surfaces[slot(y)], config.nso.radius))
+        .collect())
+}
+
 /// One pair's record from two surfaces.
 pub fn compute_pair(
     names: (&str, &str),

@@ -360,6 +360,28 @@ pub enum ColmapDepthKind {
     Photometric,
 }
 
+impl ColmapDepthKind {
+    /// The name in the depth maps' file names (`geometric`, `photometric`), which
+    /// [`std::str::FromStr`] reads.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Geometric => "geometric",
+            Self::Photometric => "photometric",
+        }
+    }
+}
+
+impl std::str::FromStr for ColmapDepthKind {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        [Self::Geometric, Self::Photometric]
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("unknown COLMAP depth maps {s:?}; expected geometric or photometric"))
+    }
+}
+
 /// Reads a COLMAP dense workspace (the output of `image_undistorter` + `patch_match_stereo`):
 /// the sparse model in `sparse/` (or `sparse/0/`), images in `images/`, depth maps
 /// `stereo/depth_maps/<image name>.{geometric,photometric}.bin`. Every image needs its depth
@@ -367,10 +389,7 @@ pub enum ColmapDepthKind {
 /// rescaled when the map is smaller than the image.
 pub fn read_colmap_workspace(workspace: &Path, kind: ColmapDepthKind) -> Result<Scene> {
     let model = read_colmap_model(&find_model_dir(workspace)?)?;
-    let suffix = match kind {
-        ColmapDepthKind::Geometric => "geometric",
-        ColmapDepthKind::Photometric => "photometric",
-    };
+    let suffix = kind.name();
     let depth_dir = workspace.join("stereo").join("depth_maps");
     let frames = model.frames(&workspace.join("images"), |image| {
         let path = depth_dir.join(format!("{}.{suffix}.bin", image.name));

@@ -1,0 +1,307 @@
+"""LoFTR / D2-Net MegaDepth scene-info files, written from boxoverlap's ground truth and read back.
+
+D2-Net's ``megadepth_utils/preprocess_scene.py`` defines the keys: ``image_paths`` and
+``depth_paths`` (relative to the data root, ``None`` for unusable images), ``intrinsics``
+(3×3 K), ``poses`` (4×4 camera_from_world, COLMAP's world→camera), ``overlap_matrix``
+(``[i, j]`` = the share of image i's 3D points that image j sees, −1 where not computed and
+on the diagonal) and ``scale_ratio_matrix`` (symmetric, ≥ 1, −1 where undefined). LoFTR's
+index files add ``pair_infos``, a list of ``((i, j), overlap_score, central_matches)`` with
+``central_matches`` = ``[x_i, y_i, x_j, y_j]`` in pixels; LoFTR loads them with
+``np.load(path, allow_pickle=True)`` and then deletes ``pair_infos`` from the result, which
+works only on a dict: its files are pickled dicts, not zip archives, and so are the ones
+written here (D2-Net's reader takes either).
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _boxoverlap
+from ._boxoverlap import Scene
+
+#: Depth agreement, as a share of the depth, for a central match (the default relative
+#: NSO radius).
+CENTRAL_MATCH_TOLERANCE = 0.025
+
+PairInfo = Tuple[Tuple[int, int], float, np.ndarray]
+Overlap = Union[str, os.PathLike, Tuple[Sequence[str], np.ndarray], Tuple[Sequence[str], np.ndarray, np.ndarray]]
+
+
+@dataclass
+class SceneInfo:
+    """The contents of a scene-info file. Entries are ``None`` where the file has none
+    (images D2-Net skipped; ``pair_infos`` in D2-Net's own files; the matrices in LoFTR's)."""
+
+    image_paths: List[Optional[str]]
+    depth_paths: List[Optional[str]]
+    intrinsics: List[Optional[np.ndarray]]
+    #: camera_from_world 4×4, as in the file.
+    poses: List[Optional[np.ndarray]]
+    pair_infos: Optional[List[PairInfo]]
+    overlap_matrix: Optional[np.ndarray]
+    scale_ratio_matrix: Optional[np.ndarray]
+
+    def __len__(self) -> int:
+        return len(self.image_paths)
+
+    def world_from_camera(self, i: int) -> np.ndarray:
+        """Image i's pose in boxoverlap's convention (the inverse of ``poses[i]``)."""
+        pose = self.poses[i]
+        if pose is None:
+            raise ValueError(f"image {i} has no pose")
+        return np.linalg.inv(pose)
+
+
+def _read_overlap(overlap: Overlap) -> Tuple[List[str], np.ndarray]:
+    """(names, NSO matrix) from an ``overlap`` output folder or ``overlap_matrix``'s result."""
+    if isinstance(overlap, (str, os.PathLike)):
+        folder = Path(overlap)
+        matrix, names_file = folder / "nso.npy", folder / "nso.names.txt"
+        if not matrix.is_file() or not names_file.is_file():
+            raise FileNotFoundError(
+                f"{folder}: an `overlap` output folder with nso.npy and nso.names.txt is needed "
+                "(sparse outputs have no matrix: run overlap with --outputs dense)"
+            )
+        names = [line for line in names_file.read_text().splitlines() if line]
+        nso = np.load(matrix)
+        where = str(matrix)
+    else:
+        names, nso = list(overlap[0]), np.asarray(overlap[1])
+        where = "overlap"
+    if nso.shape != (len(names), len(names)):
+        raise ValueError(f"{where}: the matrix is {nso.shape} for {len(names)} names")
+    return names, nso.astype(np.float64)
+
+
+def _object_array(values: Sequence[Any]) -> np.ndarray:
+    """A 1-D object array (NumPy would stack equal-shaped matrices into one 3-D array)."""
+    out = np.empty(len(values), dtype=object)
+    for i, v in enumerate(values):
+        out[i] = v
+    return out
+
+
+def _pixels_by_centre(depth: np.ndarray) -> np.ndarray:
+    """Row-major indices of the valid pixels, nearest to the image centre first."""
+    h, w = depth.shape
+    v, u = np.mgrid[0:h, 0:w]
+    valid = np.flatnonzero((np.isfinite(depth) & (depth > 0)).ravel())
+    distance = (u.ravel()[valid] + 0.5 - w / 2) ** 2 + (v.ravel()[valid] + 0.5 - h / 2) ** 2
+    return valid[np.argsort(distance, kind="stable")]
+
+
+def central_match(depth_i, K_i, pose_i, depth_j, K_j, pose_j, chunk: int = 4096) -> np.ndarray:
+    """``[x_i, y_i, x_j, y_j]``: the valid pixel of i nearest its image centre whose point lands
+    inside j on j's surface (j's depth there within ``CENTRAL_MATCH_TOLERANCE`` of the point's
+    depth in j), and where it lands; pixel coordinates with pixel centres at +0.5. NaN when
+    no pixel of i does."""
+    h, w = depth_i.shape
+    hj, wj = depth_j.shape
+    order = _pixels_by_centre(depth_i)
+    j_from_i = np.linalg.inv(pose_j) @ pose_i
+    for start in range(0, len(order), chunk):
+        idx = order[start:start + chunk]
+        u, v = idx % w + 0.5, idx // w + 0.5
+        z = depth_i.ravel()[idx].astype(np.float64)
+        cam_i = np.stack([(u - K_i[0, 2]) / K_i[0, 0] * z, (v - K_i[1, 2]) / K_i[1, 1] * z, z], axis=1)
+        cam_j = cam_i @ j_from_i[:3, :3].T + j_from_i[:3, 3]
+        zj = cam_j[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xj = K_j[0, 0] * cam_j[:, 0] / zj + K_j[0, 2]
+            yj = K_j[1, 1] * cam_j[:, 1] / zj + K_j[1, 2]
+        inside = (zj > 0) & (xj >= 0) & (xj < wj) & (yj >= 0) & (yj < hj)
+        found = np.zeros(len(idx), dtype=bool)
+        cols, rows = np.floor(xj[inside]).astype(np.int64), np.floor(yj[inside]).astype(np.int64)
+        seen = depth_j[rows, cols].astype(np.float64)
+        found[inside] = np.isfinite(seen) & (np.abs(seen - zj[inside]) <= CENTRAL_MATCH_TOLERANCE * zj[inside])
+        if found.any():
+            k = int(np.argmax(found))
+            return np.array([u[k], v[k], xj[k], yj[k]])
+    return np.full(4, np.nan)
+
+
+def write_scene_info(
+    path: Union[str, os.PathLike],
+    scene: Scene,
+    overlap: Overlap,
+    root: Optional[Union[str, os.PathLike]] = None,
+    min_overlap: float = 0.1,
+    max_overlap: float = 1.0,
+    scale_radius: Optional[Union[float, str]] = None,
+    scale_points: Optional[int] = 5000,
+    central_matches: bool = True,
+) -> SceneInfo:
+    """Writes a LoFTR / D2-Net scene-info file for the frames of ``overlap`` (an ``overlap``
+    output folder, or ``(names, nso, ...)`` from :func:`overlap_matrix`), in its order.
+
+    - ``image_paths`` / ``depth_paths``: the frames' files relative to ``root`` (default the
+      scene's folder; LoFTR joins them to its ``root_dir``);
+    - ``intrinsics``: K of the depth image (pixel centres at +0.5, COLMAP's as D2-Net's);
+    - ``poses``: camera_from_world, the inverse of boxoverlap's world_from_camera;
+    - ``overlap_matrix[i, j]`` = NSO(i→j), the share of i's surface that j sees — D2-Net's
+      direction (its share of i's 3D points seen in j) —, −1 on the diagonal and where not
+      computed;
+    - ``scale_ratio_matrix[i, j]`` = ``[j, i]`` = max(s, 1/s) for the geometric relative
+      scale s of i to j (:func:`surface_scales`, the median magnification over the shared
+      surface; D2-Net took the smallest ratio over shared SfM points), for every pair with
+      NSO > 0 both ways, −1 elsewhere;
+    - ``pair_infos``: each pair i < j once, scored min(NSO(i→j), NSO(j→i)) (both images see
+      at least that share of each other), kept when ``min_overlap ≤ score ≤ max_overlap``,
+      with its :func:`central_match` (NaN if skipped with ``central_matches=False``).
+
+    Written atomically (a temporary file renamed over ``path``). Returns what it wrote."""
+    names, nso = _read_overlap(overlap)
+    if not 0.0 <= min_overlap <= max_overlap:
+        raise ValueError(f"need 0 ≤ min_overlap ≤ max_overlap, got {min_overlap}, {max_overlap}")
+    frames = [scene[name] for name in names]
+    root = Path(scene.root if root is None else root)
+    n = len(frames)
+    poses = [np.linalg.inv(f.pose) for f in frames]
+
+    overlap_matrix = np.where(np.isfinite(nso), nso, -1.0)
+    np.fill_diagonal(overlap_matrix, -1.0)
+    both = np.minimum(overlap_matrix, overlap_matrix.T)
+    upper = np.triu(np.ones((n, n), dtype=bool), k=1)
+
+    scale_ratio_matrix = np.full((n, n), -1.0)
+    shared = np.argwhere(upper & (both > 0))
+    if len(shared):
+        scales = surface_scales(scene, [(names[i], names[j]) for i, j in shared], radius=scale_radius,
+                                points=scale_points, target_points=scale_points)
+        ratio = np.where(np.isfinite(scales), np.maximum(scales, 1.0 / scales), -1.0)
+        scale_ratio_matrix[shared[:, 0], shared[:, 1]] = ratio
+        scale_ratio_matrix[shared[:, 1], shared[:, 0]] = ratio
+
+    listed = np.argwhere(upper & (both >= min_overlap) & (both <= max_overlap))
+    depths: Dict[int, np.ndarray] = {}
+
+    def depth(i: int) -> np.ndarray:
+        if i not in depths:
+            if len(depths) > 64:
+                depths.clear()
+            depths[i] = frames[i].depth()
+        return depths[i]
+
+    pair_infos: List[PairInfo] = []
+    for i, j in listed:
+        i, j = int(i), int(j)
+        centre = (central_match(depth(i), frames[i].K, frames[i].pose, depth(j), frames[j].K, frames[j].pose)
+                  if central_matches else np.full(4, np.nan))
+        pair_infos.append((np.array([i, j]), float(both[i, j]), centre))
+
+    info = {
+        "image_paths": _object_array([os.path.relpath(f.image, root) for f in frames]),
+        "depth_paths": _object_array([os.path.relpath(f.depth_path, root) for f in frames]),
+        "intrinsics": _object_array([f.K for f in frames]),
+        "poses": _object_array(poses),
+        "overlap_matrix": overlap_matrix,
+        "scale_ratio_matrix": scale_ratio_matrix,
+        "pair_infos": pair_infos,
+    }
+    path = Path(path)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "wb") as f:
+            pickle.dump(info, f, protocol=4)
+        os.replace(temporary, path)
+    except BaseException:
+        os.unlink(temporary)
+        raise
+    return _scene_info(info, str(path))
+
+
+def _scene_info(raw: Dict[str, Any], where: str) -> SceneInfo:
+    """Checks and converts the loaded keys."""
+    missing = [k for k in ("image_paths", "depth_paths", "intrinsics", "poses") if k not in raw]
+    if missing:
+        raise ValueError(f"{where}: not a scene-info file: no {', '.join(missing)}")
+    n = len(raw["image_paths"])
+
+    def entries(key: str, shape: Optional[Tuple[int, int]]) -> list:
+        values = list(raw[key])
+        if len(values) != n:
+            raise ValueError(f"{where}: {key} has {len(values)} entries for {n} images")
+        out = []
+        for i, v in enumerate(values):
+            if v is None:
+                out.append(None)
+            elif shape is None:
+                out.append(str(v))
+            else:
+                array = np.asarray(v, dtype=np.float64)
+                if array.size != shape[0] * shape[1] or not np.all(np.isfinite(array)):
+                    raise ValueError(f"{where}: {key}[{i}] is not a finite {shape[0]}×{shape[1]} matrix")
+                out.append(array.reshape(shape))
+        return out
+
+    matrices = {}
+    for key in ("overlap_matrix", "scale_ratio_matrix"):
+        m = raw.get(key)
+        if m is not None:
+            m = np.asarray(m, dtype=np.float64)
+            if m.shape != (n, n):
+                raise ValueError(f"{where}: {key} is {m.shape} for {n} images")
+        matrices[key] = m
+    pair_infos = None
+    if raw.get("pair_infos") is not None:
+        pair_infos = []
+        for k, entry in enumerate(raw["pair_infos"]):
+            try:
+                (i, j), score, centre = entry
+                i, j, score = int(i), int(j), float(score)
+            except (TypeError, ValueError):
+                raise ValueError(f"{where}: pair_infos[{k}] is not ((i, j), overlap_score, central_matches)") from None
+            if not (0 <= i < n and 0 <= j < n):
+                raise ValueError(f"{where}: pair_infos[{k}] names image {max(i, j)} of {n}")
+            pair_infos.append(((i, j), score, np.asarray(centre, dtype=np.float64)))
+    return SceneInfo(
+        image_paths=entries("image_paths", None),
+        depth_paths=entries("depth_paths", None),
+        intrinsics=entries("intrinsics", (3, 3)),
+        poses=entries("poses", (4, 4)),
+        pair_infos=pair_infos,
+        overlap_matrix=matrices["overlap_matrix"],
+        scale_ratio_matrix=matrices["scale_ratio_matrix"],
+    )
+
+
+def read_scene_info(path: Union[str, os.PathLike]) -> SceneInfo:
+    """Reads a scene-info file as LoFTR does (``np.load(path, allow_pickle=True)``): LoFTR's
+    pickled dicts and D2-Net's ``np.savez`` archives alike. Only load files you trust (they
+    are pickles). Refuses, naming the file and the key, missing keys, lists of unequal
+    length, malformed K or poses and pair indices out of range."""
+    path = Path(path)
+    loaded = np.load(path, allow_pickle=True)
+    if isinstance(loaded, np.lib.npyio.NpzFile):
+        with loaded:
+            raw = {k: loaded[k] for k in loaded.files}
+    elif isinstance(loaded, dict):
+        raw = loaded
+    else:
+        raise ValueError(f"{path}: not a scene-info file (a {type(loaded).__name__}, not a dict of arrays)")
+    return _scene_info(raw, str(path))
+
+
+def surface_scales(
+    scene: Scene,
+    pairs: Sequence[Tuple[str, str]],
+    radius: Optional[Union[float, str]] = None,
+    points: Optional[int] = 5000,
+    target_points: Optional[int] = 5000,
+    seed: int = 0,
+) -> np.ndarray:
+    """The geometric relative scale of each pair ``(x, y)`` of frame names: the median
+    magnification from x's image to y's over x's points that have a point of y's surface
+    within ``radius`` and lie inside y's image (> 1 when the shared surface appears larger in
+    y; NaN where none is shared) — the ground truth of ``boxoverlap eval --scale``, which
+    samples ``points`` of x and ``target_points`` of y as here. ``radius`` defaults as in
+    :func:`overlap_matrix`."""
+    return _boxoverlap._surface_scales(scene, [(str(x), str(y)) for x, y in pairs], radius, points,
+                                       target_points, seed)
