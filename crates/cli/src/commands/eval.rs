@@ -339,8 +339,7 @@ pub fn print_confusion(name: &str, c: &RelationConfusion) {
     let mut header = vec!["true \\ predicted".to_owned()];
     header.extend(Relation::ALL.iter().map(|r| r.name().to_owned()));
     header.push("recall".into());
-    let mut table = ui::table::<0>([]);
-    table.set_header(header);
+    let mut table = ui::table(header);
     let share = |v: Option<f64>| v.map_or("–".into(), |v| format!("{:.0}%", 100.0 * v));
     for r in Relation::ALL {
         let mut line = vec![r.name().to_owned()];

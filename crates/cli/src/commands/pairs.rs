@@ -1,13 +1,19 @@
-//! `boxoverlap pairs`: retrieval pairs from box galleries, in the files hloc and kapture read.
+//! `boxoverlap pairs`: retrieval pairs from box or vector galleries (read, or embedded on the
+//! fly), in the files hloc and kapture read, and their recall against ground truth.
 
-use std::path::PathBuf;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Result};
-use boxes::{Gallery, Ranking};
-use scenes::retrieval::{write_retrieval_pairs, PairsFormat, RetrievalPair};
+use anyhow::{bail, Context, Result};
+use boxes::{EmbeddingKind, Gallery, Hit, Ranking};
+use scenes::retrieval::{
+    recall_at, relevant_images, symmetric_overlaps, write_retrieval_pairs, PairsFormat, Recall, RetrievalPair,
+};
+use scenes::{Scene, Split};
 
-use crate::commands::embed::RankArg;
+use crate::commands::embed::{self, RankArg};
 use crate::data::SceneFormat;
+use crate::ui;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum FormatArg {
@@ -19,85 +25,204 @@ pub enum FormatArg {
     Csv,
 }
 
+/// Seed of the `random` row of the recall table.
+const RANDOM_SEED: u64 = 0;
+
 #[derive(Debug, Clone, clap::Args)]
 #[command(
-    after_long_help = "For each query image, the K gallery images with the highest box score, best first: \
-    `symmetric` = ½(enclosure + concentration) (retrieval for localization), `enclosure` = NBO(q→g), \
-    `concentration` = NBO(g→q). Without --queries every gallery image is a query against the others \
-    (pairs for structure from motion). Scores are hard-box NBOs from the exact top-k index.\n\n\
-    Names are the gallery's (file names for `embed --images`, frame names for `embed --scene`); with \
-    --scene, frame names become their image paths relative to the scene folder, which is the image root \
-    hloc is then given.\n\n\
-    Example:\n  boxoverlap embed --model runs/box/best --scene ../shared/data/7scenes-redkitchen --split train --out runs/gallery-train\n  \
+    after_long_help = "For each query image, the K gallery images with the highest predicted overlap, best \
+    first. Box models: `symmetric` = ½(enclosure + concentration) (retrieval for localization), `enclosure` = \
+    NBO(q→g), `concentration` = NBO(g→q), hard-box NBOs from the exact top-k index. Vector models have one \
+    symmetric score, max(0, 1 − ‖f_q − f_g‖), so only `--by symmetric` applies to them. Without queries every \
+    gallery image is a query against the others (pairs for structure from motion), itself left out.\n\n\
+    Embeddings come from galleries (`--gallery`, `--queries`: folders `boxoverlap embed` wrote) or are made \
+    on the fly by `--model` (nothing is written but the pairs): the gallery is the frames of `--scene` (one \
+    `--split`) or the images of `--images`; the queries the frames of `--query-split` of the same scene, the \
+    images of `--query-images`, or a `--queries` gallery of the same checkpoint.\n\n\
+    Names are the gallery's (file names for images, frame names for scenes); with --scene, frame names are \
+    written as their image paths relative to the scene folder, which is the image root hloc is then given.\n\n\
+    Recall (--recall-gt, an `overlap` output folder holding every query–gallery pair, e.g. `overlap --split \
+    test --against train`): each query's true best images are the gallery images with NSO_sym = ½(NSO(q→g) + \
+    NSO(g→q)) ≥ --recall-threshold; recall at N is the share of them among the first N retrieved, averaged \
+    over the queries that have any. The table puts this retrieval beside references measured on the same \
+    queries: the frustum overlap of the true poses (from the ground truth's pairs.csv, a geometric oracle), \
+    the nearest frames in capture order (with --scene; an oracle on video), a random order (seed 0), and the \
+    ground truth itself (the ceiling: below 1 where a query has more than N true best images).\n\n\
+    Examples:\n  \
+    boxoverlap pairs --model runs/box/best --scene ../shared/data/7scenes-redkitchen --split train \\\n      \
+    --query-split test --k 10 --format hloc --out runs/pairs-boxoverlap-10.txt\n  \
+    boxoverlap pairs --model runs/box/best --scene ../shared/data/7scenes-redkitchen --split train \\\n      \
+    --query-split test --k 20 --format csv --out runs/pairs-box.csv --recall-gt runs/gt-test-train\n  \
+    boxoverlap embed --model runs/box/best --scene ../shared/data/7scenes-redkitchen --split train --out runs/gallery-train\n  \
     boxoverlap embed --model runs/box/best --scene ../shared/data/7scenes-redkitchen --split test --out runs/gallery-test\n  \
-    boxoverlap pairs --gallery runs/gallery-train --queries runs/gallery-test --k 10 \\\n      --scene ../shared/data/7scenes-redkitchen --format hloc --out runs/pairs-boxoverlap-10.txt"
+    boxoverlap pairs --gallery runs/gallery-train --queries runs/gallery-test --k 10 \\\n      \
+    --scene ../shared/data/7scenes-redkitchen --format hloc --out runs/pairs-boxoverlap-10.txt"
 )]
 pub struct PairsArgs {
-    /// Gallery folder to retrieve from (`boxoverlap embed` with a box model).
+    /// Gallery folder to retrieve from (`boxoverlap embed`, box or vector model).
+    #[arg(long, conflicts_with = "model", required_unless_present = "model")]
+    pub gallery: Option<PathBuf>,
+    /// Checkpoint folder: embed the gallery (the frames of --scene, or --images) and the
+    /// queries now instead of reading galleries.
     #[arg(long)]
-    pub gallery: PathBuf,
+    pub model: Option<PathBuf>,
+    /// With --model: the gallery is this folder of .jpg/.png images, or the images listed in
+    /// this text file (one path per line).
+    #[arg(long, requires = "model", conflicts_with = "scene")]
+    pub images: Option<PathBuf>,
+    /// With --model --scene: only the frames of this split form the gallery.
+    #[arg(long, requires_all = ["model", "scene"])]
+    pub split: Option<Split>,
     /// Gallery folder of the query images, embedded by the same model [default: the gallery
     /// against itself].
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["query_split", "query_images"])]
     pub queries: Option<PathBuf>,
+    /// With --model --scene: the frames of this split are the queries.
+    #[arg(long, requires_all = ["model", "scene"], conflicts_with = "query_images")]
+    pub query_split: Option<Split>,
+    /// With --model: the queries are this folder of images, or the images listed in this file.
+    #[arg(long, requires = "model")]
+    pub query_images: Option<PathBuf>,
+    /// Frames per split block (see `overlap --help`).
+    #[arg(long, default_value_t = scenes::split::BLOCK)]
+    pub split_block: usize,
     /// Gallery images per query.
     #[arg(long, short, default_value_t = 10, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     pub k: usize,
-    /// What to rank by.
+    /// What to rank by (vector models: symmetric only).
     #[arg(long, value_enum, default_value_t = RankArg::Symmetric)]
     pub by: RankArg,
     #[arg(long, value_enum, default_value_t = FormatArg::Hloc)]
     pub format: FormatArg,
-    /// Write each frame name of this scene as its image path relative to the scene folder.
+    /// The scene of the frames: their names are written as image paths relative to its
+    /// folder; with --model its frames are the images embedded.
     #[arg(long)]
     pub scene: Option<PathBuf>,
     #[arg(long = "scene-format", value_enum, default_value_t = SceneFormat::Auto)]
     pub scene_format: SceneFormat,
+    /// Images per forward pass (with --model).
+    #[arg(long, default_value_t = 32, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    pub batch: usize,
     /// The pairs file to write.
     #[arg(long, short)]
     pub out: PathBuf,
+    /// Measure recall against this ground truth (an `overlap` output folder, or its nso.npy)
+    /// and print the table with the reference rows.
+    #[arg(long)]
+    pub recall_gt: Option<PathBuf>,
+    /// Retrieved images per query at which recall is measured.
+    #[arg(long, value_delimiter = ',', default_value = "5,10,20", requires = "recall_gt",
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    pub recall_at: Vec<usize>,
+    /// A query's true best images: NSO_sym at least this.
+    #[arg(long, default_value_t = 0.3, requires = "recall_gt", value_parser = unit_interval)]
+    pub recall_threshold: f32,
+    /// Also write the recall table as JSON.
+    #[arg(long, requires = "recall_gt")]
+    pub recall_json: Option<PathBuf>,
 }
 
-pub fn run(args: &PairsArgs) -> Result<()> {
-    let gallery = Gallery::read(&args.gallery)?;
-    let separate = args.queries.as_deref().map(Gallery::read).transpose()?;
-    let queries = separate.as_ref().unwrap_or(&gallery);
-    if queries.checkpoint() != gallery.checkpoint() {
-        bail!(
-            "{} was embedded by checkpoint {} and {} by {}: embed both with the same model",
-            args.queries.as_ref().map_or(args.gallery.display(), |p| p.display()),
-            queries.checkpoint(),
-            args.gallery.display(),
-            gallery.checkpoint()
-        );
+fn unit_interval(text: &str) -> Result<f32, String> {
+    let v: f32 = text.parse().map_err(|_| format!("{text:?} is not a number"))?;
+    if (0.0..=1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} is outside [0, 1]"))
     }
-    let ranking = match args.by {
+}
+
+/// The gallery and query embeddings, the scene they come from, and whether the queries are
+/// the gallery itself.
+struct Embedded {
+    gallery: Gallery,
+    queries: Option<Gallery>,
+    scene: Option<Scene>,
+}
+
+fn embeddings(args: &PairsArgs) -> Result<Embedded> {
+    let scene = args.scene.as_deref().map(|p| crate::data::open_scene(p, args.scene_format)).transpose()?;
+    let read_queries = || args.queries.as_deref().map(Gallery::read).transpose();
+    let Some(model) = &args.model else {
+        let gallery = args.gallery.as_deref().context("give --gallery or --model")?;
+        return Ok(Embedded { gallery: Gallery::read(gallery)?, queries: read_queries()?, scene });
+    };
+    let (net, config) = embed::load_model(model)?;
+    let gallery_items = match (&scene, &args.images) {
+        (Some(scene), _) => embed::scene_images(scene, args.split, args.split_block),
+        (None, Some(images)) => embed::named_files(crate::data::image_folder_or_list(images)?),
+        (None, None) => bail!("--model embeds the frames of --scene or the images of --images: give one"),
+    };
+    if gallery_items.is_empty() {
+        bail!("no gallery images to embed");
+    }
+    let query_items = match (&scene, args.query_split, &args.query_images) {
+        (Some(scene), Some(split), _) => Some(embed::scene_images(scene, Some(split), args.split_block)),
+        (_, _, Some(images)) => Some(embed::named_files(crate::data::image_folder_or_list(images)?)),
+        _ => None,
+    };
+    if query_items.as_ref().is_some_and(Vec::is_empty) {
+        bail!("no query images to embed");
+    }
+    let gallery = embed::embed_gallery(&net, &config, model, &gallery_items, args.batch)?;
+    let queries = match query_items {
+        Some(items) => Some(embed::embed_gallery(&net, &config, model, &items, args.batch)?),
+        None => read_queries()?,
+    };
+    Ok(Embedded { gallery, queries, scene })
+}
+
+/// The option's spelling of a ranking, for messages.
+fn by_name(by: RankArg) -> String {
+    clap::ValueEnum::to_possible_value(&by).map_or_else(|| format!("{by:?}"), |v| v.get_name().to_owned())
+}
+
+fn ranking(by: RankArg) -> Ranking {
+    match by {
         RankArg::Enclosure => Ranking::Enclosure,
         RankArg::Concentration => Ranking::Concentration,
         RankArg::Symmetric => Ranking::Symmetric,
-    };
-    let boxes: Vec<_> = (0..queries.len()).map(|i| queries.box_at(i)).collect::<boxes::Result<_>>()?;
-    let hits = gallery.index()?.top_k_each(&boxes, args.k, ranking, args.queries.is_none())?;
-    let renamed: Option<std::collections::HashMap<String, String>> = match &args.scene {
-        Some(path) => {
-            let scene = crate::data::open_scene(path, args.scene_format)?;
-            Some(
-                scene
-                    .frames
-                    .iter()
-                    .map(|f| {
-                        let relative = f.image.strip_prefix(&scene.root).unwrap_or(&f.image);
-                        (f.name.clone(), relative.to_string_lossy().into_owned())
-                    })
-                    .collect(),
-            )
-        }
-        None => None,
-    };
+    }
+}
+
+pub fn run(args: &PairsArgs) -> Result<()> {
+    let Embedded { gallery, queries: separate, scene } = embeddings(args)?;
+    let queries = separate.as_ref().unwrap_or(&gallery);
+    let query_source =
+        || args.queries.as_ref().map_or_else(|| "the queries".to_owned(), |p| p.display().to_string());
+    if queries.checkpoint() != gallery.checkpoint() {
+        bail!(
+            "{} were embedded by checkpoint {} and the gallery by {}: embed both with the same model",
+            query_source(),
+            queries.checkpoint(),
+            gallery.checkpoint()
+        );
+    }
+    if gallery.kind() == EmbeddingKind::Vector && args.by != RankArg::Symmetric {
+        bail!(
+            "--by {}: a vector model has one symmetric score, max(0, 1 − ‖f_q − f_g‖); enclosure and \
+             concentration need a box model (use --by symmetric)",
+            by_name(args.by)
+        );
+    }
+    let exclude_same = separate.is_none();
+    // Recall may look deeper than the pairs written.
+    let depth =
+        args.k.max(args.recall_gt.as_ref().map_or(0, |_| args.recall_at.iter().copied().max().unwrap_or(0)));
+    let hits = gallery.top_k_each(queries, depth, ranking(args.by), exclude_same)?;
+    let renamed: Option<HashMap<String, String>> = scene.as_ref().map(|scene| {
+        scene
+            .frames
+            .iter()
+            .map(|f| {
+                let relative = f.image.strip_prefix(&scene.root).unwrap_or(&f.image);
+                (f.name.clone(), relative.to_string_lossy().into_owned())
+            })
+            .collect()
+    });
     let name = |n: &str| renamed.as_ref().and_then(|m| m.get(n).cloned()).unwrap_or_else(|| n.to_owned());
     let mut pairs = Vec::new();
     for (q, hits) in hits.iter().enumerate() {
-        for (rank, h) in hits.iter().enumerate() {
+        for (rank, h) in hits.iter().take(args.k).enumerate() {
             pairs.push(RetrievalPair {
                 query: name(&queries.names()[q]),
                 gallery: name(&gallery.names()[h.index]),
@@ -108,6 +233,24 @@ pub fn run(args: &PairsArgs) -> Result<()> {
             });
         }
     }
+    // Recall is measured (and the ground truth checked) before anything is written.
+    let recall = match &args.recall_gt {
+        Some(gt) => {
+            let label = format!(
+                "{} model ({}), by {}",
+                kind_name(gallery.kind()),
+                args.model
+                    .as_ref()
+                    .map_or_else(|| gallery.created_by().to_owned(), |m| m.display().to_string()),
+                by_name(args.by)
+            );
+            let retrieved: Vec<Vec<usize>> =
+                hits.iter().map(|h| h.iter().map(|h: &Hit| h.index).collect()).collect();
+            let sets = RecallSets { gallery: &gallery, queries, exclude_same, scene: scene.as_ref() };
+            Some(RecallTable::measure(args, gt, &sets, &label, retrieved)?)
+        }
+        None => None,
+    };
     let format = match args.format {
         FormatArg::Hloc => PairsFormat::Hloc,
         FormatArg::Kapture => PairsFormat::Kapture,
@@ -115,13 +258,181 @@ pub fn run(args: &PairsArgs) -> Result<()> {
     };
     write_retrieval_pairs(&args.out, &pairs, format)?;
     println!(
-        "{}: {} pairs ({} queries × up to {} of {} gallery images, by {:?})",
+        "{}: {} pairs ({} queries × up to {} of {} gallery images, {} model, by {})",
         args.out.display(),
         pairs.len(),
         queries.len(),
         args.k,
         gallery.len(),
-        args.by
+        kind_name(gallery.kind()),
+        by_name(args.by)
     );
+    if let Some(table) = recall {
+        table.print(args)?;
+    }
     Ok(())
+}
+
+/// The images a recall is measured on.
+struct RecallSets<'a> {
+    gallery: &'a Gallery,
+    queries: &'a Gallery,
+    exclude_same: bool,
+    scene: Option<&'a Scene>,
+}
+
+/// One row of the recall table.
+#[derive(Debug, serde::Serialize)]
+struct RecallRow {
+    method: String,
+    /// (N, recall at N) for each --recall-at.
+    recall: Vec<(usize, Option<f64>)>,
+}
+
+/// The recall of a retrieval and of the reference rankings on the same queries.
+struct RecallTable {
+    truth: PathBuf,
+    queries: usize,
+    gallery: usize,
+    /// True best images per query.
+    relevant: Vec<usize>,
+    rows: Vec<RecallRow>,
+}
+
+impl RecallTable {
+    fn measure(
+        args: &PairsArgs,
+        gt: &Path,
+        sets: &RecallSets<'_>,
+        label: &str,
+        retrieved: Vec<Vec<usize>>,
+    ) -> Result<Self> {
+        let (truth, npy) = crate::data::read_overlap_matrix(gt)?;
+        let query_names: Vec<&str> = sets.queries.names().iter().map(String::as_str).collect();
+        let gallery_names: Vec<&str> = sets.gallery.names().iter().map(String::as_str).collect();
+        let relevant = relevant_images(&truth, &npy, &query_names, &gallery_names, args.recall_threshold)?;
+        // Every reference ranks the whole gallery; a gallery against itself leaves the query out.
+        let without_self = |q: usize, order: Vec<usize>| -> Vec<usize> {
+            order.into_iter().filter(|&g| !(sets.exclude_same && g == q)).collect()
+        };
+        let by_scores = |rows: Vec<Vec<f32>>| -> Vec<Vec<usize>> {
+            rows.iter()
+                .enumerate()
+                .map(|(q, row)| without_self(q, localize::retrieval::ranked_by_score(row)))
+                .collect()
+        };
+        let mut rankings: Vec<(String, Vec<Vec<usize>>)> = vec![(label.to_owned(), retrieved)];
+        let listed = gt.join("pairs.csv");
+        if gt.is_dir() && listed.exists() {
+            let frustum = scenes::pairs::ListedPairs::read(gt)
+                .and_then(|l| l.frustum_matrix())
+                .with_context(|| format!("frustum overlaps of {}", listed.display()))?;
+            let overlaps = symmetric_overlaps(&frustum, &listed, &query_names, &gallery_names)?;
+            rankings.push(("frustum overlap of the true poses (oracle)".into(), by_scores(overlaps)));
+        } else {
+            eprintln!("note: {} has no pairs.csv: no frustum-overlap row", gt.display());
+        }
+        match sets.scene.map(|s| capture_order(s, &query_names, &gallery_names)) {
+            Some(Some((query_at, gallery_at))) => rankings.push((
+                "nearest in capture order (time oracle)".into(),
+                query_at
+                    .iter()
+                    .enumerate()
+                    .map(|(q, &at)| without_self(q, localize::retrieval::ranked_by_time(at, &gallery_at)))
+                    .collect(),
+            )),
+            Some(None) => eprintln!("note: not every image is a frame of --scene: no capture-order row"),
+            None => eprintln!("note: no --scene: no capture-order row"),
+        }
+        rankings.push((
+            format!("random (seed {RANDOM_SEED})"),
+            (0..query_names.len())
+                .map(|q| {
+                    without_self(
+                        q,
+                        localize::retrieval::random_order(gallery_names.len(), RANDOM_SEED, q as u64),
+                    )
+                })
+                .collect(),
+        ));
+        let truth_rows = symmetric_overlaps(&truth, &npy, &query_names, &gallery_names)?;
+        rankings.push(("NSO_sym itself (the ceiling)".into(), by_scores(truth_rows)));
+        let rows = rankings
+            .into_iter()
+            .map(|(method, ranked)| RecallRow {
+                method,
+                recall: args
+                    .recall_at
+                    .iter()
+                    .map(|&n| {
+                        let r: Recall = recall_at(&ranked, &relevant, n);
+                        (r.n, r.recall)
+                    })
+                    .collect(),
+            })
+            .collect();
+        Ok(Self {
+            truth: npy,
+            queries: query_names.len(),
+            gallery: gallery_names.len(),
+            relevant: relevant.iter().map(Vec::len).collect(),
+            rows,
+        })
+    }
+
+    /// Prints the table (and with --recall-json writes it).
+    fn print(&self, args: &PairsArgs) -> Result<()> {
+        let mut counts: Vec<usize> = self.relevant.iter().copied().filter(|&n| n > 0).collect();
+        counts.sort_unstable();
+        println!(
+            "recall of each query's true best images (NSO_sym ≥ {} in {}): {} of {} queries have any, median \
+             {} of {} gallery images",
+            args.recall_threshold,
+            self.truth.display(),
+            counts.len(),
+            self.queries,
+            counts.get(counts.len() / 2).copied().unwrap_or(0),
+            self.gallery
+        );
+        let mut header = vec!["retrieval".to_owned()];
+        header.extend(args.recall_at.iter().map(|n| format!("recall@{n}")));
+        let mut table = ui::table(header);
+        for row in &self.rows {
+            let mut cells = vec![row.method.clone()];
+            cells.extend(
+                row.recall.iter().map(|(_, r)| r.map_or("–".into(), |v| format!("{:.1}%", 100.0 * v))),
+            );
+            table.add_row(cells);
+        }
+        println!("{table}");
+        if let Some(path) = &args.recall_json {
+            let json = serde_json::json!({
+                "ground_truth": self.truth,
+                "threshold": args.recall_threshold,
+                "queries": self.queries,
+                "queries_with_true_best": counts.len(),
+                "gallery": self.gallery,
+                "true_best_per_query": self.relevant,
+                "rows": self.rows,
+            });
+            scenes::atomic::write_bytes_atomic(path, &serde_json::to_vec_pretty(&json)?)?;
+        }
+        Ok(())
+    }
+}
+
+fn kind_name(kind: EmbeddingKind) -> &'static str {
+    match kind {
+        EmbeddingKind::Box => "box",
+        EmbeddingKind::Vector => "vector",
+    }
+}
+
+/// The capture-order positions (index in the scene) of the queries and the gallery images,
+/// or None when one is not a frame of the scene.
+fn capture_order(scene: &Scene, queries: &[&str], gallery: &[&str]) -> Option<(Vec<usize>, Vec<usize>)> {
+    let at: HashMap<&str, usize> =
+        scene.frames.iter().enumerate().map(|(i, f)| (f.name.as_str(), i)).collect();
+    let positions = |names: &[&str]| names.iter().map(|n| at.get(n).copied()).collect::<Option<Vec<_>>>();
+    Some((positions(queries)?, positions(gallery)?))
 }
