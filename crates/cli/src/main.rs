@@ -43,7 +43,7 @@ enum Command {
     Embed(commands::embed::EmbedArgs),
     /// Rank a gallery for a query image: enclosure, concentration, relation, scale.
     Query(commands::embed::QueryArgs),
-    /// Retrieval pairs from box galleries, as hloc or kapture pairs files (or CSV).
+    /// Retrieval pairs (box or vector model) as hloc or kapture pairs files (or CSV), and their recall.
     Pairs(commands::pairs::PairsArgs),
     /// The two NBOs of two images and the factors that give them the same scale.
     Scale(commands::embed::ScaleArgs),
