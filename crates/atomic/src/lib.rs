@@ -6,6 +6,8 @@
 //! so the first atomic write into a folder also removes the temporary files there whose
 //! writer no longer runs ([`sweep_stale`]); a running writer's files are never touched.
 //! Errors are `std::io::Error`s; callers attach the path they were writing.
+// User-controlled values never reach an unwrap; the few invariants that do are marked.
+#![warn(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::HashSet;
 use std::io::{BufWriter, Write};

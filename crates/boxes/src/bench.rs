@@ -97,6 +97,7 @@ impl BoxDistribution {
         let size: Vec<f32> = (0..dim)
             .map(|_| (self.side * (g + self.dim_log_sd * rng.normal()).exp()).max(1e-3) as f32)
             .collect();
+        #[allow(clippy::expect_used, reason = "generated sides are positive")]
         BoxEmbedding::from_center_size(&centre, &size).expect("positive sides")
     }
 

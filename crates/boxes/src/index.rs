@@ -216,7 +216,9 @@ impl Blocks {
         let mut conc = [1f32; LANES];
         let base = b * self.dim * LANES;
         for d in 0..self.dim {
+            #[allow(clippy::expect_used, reason = "a slice of LANES values is an array of LANES")]
             let lo: &[f32; LANES] = self.lower[base + d * LANES..][..LANES].try_into().expect("lanes");
+            #[allow(clippy::expect_used, reason = "a slice of LANES values is an array of LANES")]
             let hi: &[f32; LANES] = self.upper[base + d * LANES..][..LANES].try_into().expect("lanes");
             let (qm, qx, ql) = (q.lower[d], q.upper[d], q.len[d]);
             for l in 0..LANES {
@@ -1009,6 +1011,7 @@ impl GalleryIndex {
             // Stage k: the exact-bound product of groups < k times the volume ratio of the
             // rest (see the proof above); checked before reading group k's codes.
             let inv_q = inv_volume_up(q.log_rest[k]);
+            #[allow(clippy::expect_used, reason = "a slice of LANES values is an array of LANES")]
             let rest: &[f32; LANES] =
                 qz.rest_volume[(b * n_groups + k) * LANES..][..LANES].try_into().expect("lanes");
             let mut bound = [0f32; LANES];
@@ -1024,7 +1027,9 @@ impl GalleryIndex {
                 let d = g.start + j;
                 let (base, step) = (qz.base[d], qz.step[d]);
                 let (qm, qx, qi) = (q.lower[d], q.upper[d], q.inv_len[d]);
+                #[allow(clippy::expect_used, reason = "a slice of LANES values is an array of LANES")]
                 let lo: &[u8; LANES] = lo_codes[j * LANES..][..LANES].try_into().expect("lanes");
+                #[allow(clippy::expect_used, reason = "a slice of LANES values is an array of LANES")]
                 let hi: &[u8; LANES] = hi_codes[j * LANES..][..LANES].try_into().expect("lanes");
                 for l in 0..LANES {
                     let m = dequant(base, step, lo[l]);

@@ -2,6 +2,8 @@
 //! in the released models, Gumbel), normalized box overlap (NBO), the relation and relative
 //! scale of two images, an exact top-k gallery index, top-k retrieval over box and vector
 //! galleries, its benchmark, and the gallery file format. Pure Rust: no libtorch, no OpenCV.
+// User-controlled values never reach an unwrap; the few invariants that do are marked.
+#![warn(clippy::unwrap_used, clippy::expect_used)]
 
 pub mod algebra;
 pub mod bench;

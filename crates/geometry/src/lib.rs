@@ -8,6 +8,8 @@
 //!   so the centre of pixel (u, v) is at (u + 0.5, v + 0.5). Readers of data sets whose
 //!   intrinsics put pixel centres at integers (OpenCV, TUM, 7-Scenes) shift cx, cy by +0.5;
 //! - depth is z-depth in metres (or the data set's units); 0 or non-finite is invalid.
+// User-controlled values never reach an unwrap; the few invariants that do are marked.
+#![warn(clippy::unwrap_used, clippy::expect_used)]
 
 mod camera;
 mod cloud;

@@ -602,6 +602,7 @@ impl PixelIndex {
         // Ties go to the lowest point index (a tile's lanes are in index order), as in
         // `BruteForce`, so the answer does not depend on the order tiles are visited in.
         if nearest <= best.0 {
+            #[allow(clippy::expect_used, reason = "the minimum of the lanes is one of them")]
             let k = d.iter().position(|&x| x == nearest).expect("the minimum is one of the lanes");
             let lane = tile * TILE_PIXELS as u32 + k as u32;
             if nearest < best.0

@@ -37,7 +37,8 @@ pub struct SurfaceScale {
 /// mean, it does not depend on whether one averages m, 1/m or log m.
 ///
 /// # Panics
-/// If `radius` is not positive and finite.
+/// If `radius` is not positive and finite, or relative while `x_points` carry no depths
+/// (clouds built from depth maps do).
 pub fn surface_scale(
     x_points: &SurfaceCloud,
     x_camera: &Camera,
@@ -46,6 +47,7 @@ pub fn surface_scale(
     radius: Radius,
 ) -> Option<SurfaceScale> {
     assert!(radius.validate().is_ok(), "surface scale radius must be positive, got {radius}");
+    #[allow(clippy::expect_used, reason = "documented panic: clouds from depth maps carry depths")]
     let radii = Radii::of(radius, x_points).expect("a relative radius needs the points' depths");
     let x_from_world = x_camera.world_from_camera.inverse();
     let y_from_world = y_camera.world_from_camera.inverse();
@@ -69,6 +71,7 @@ pub fn surface_scale(
     let scale = if shared_points % 2 == 1 {
         upper
     } else {
+        #[allow(clippy::expect_used, reason = "an even count of at least 2 has a lower half")]
         let lower = below.iter().copied().max_by(f64::total_cmp).expect("an even count ≥ 2 has a lower half");
         0.5 * (lower + upper)
     };

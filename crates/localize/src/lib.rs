@@ -9,6 +9,8 @@
 //! (COLMAP); OpenCV puts them at integers. Keypoint coordinates returned by OpenCV are
 //! shifted by +0.5 before they become rays, and the K handed to OpenCV has cx, cy shifted by
 //! −0.5.
+// User-controlled values never reach an unwrap; the few invariants that do are marked.
+#![warn(clippy::unwrap_used, clippy::expect_used)]
 
 mod error;
 mod features;

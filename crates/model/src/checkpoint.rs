@@ -55,6 +55,7 @@ pub fn save(
     };
     extra(&tmp)?;
     // config.json last: a folder that has it is complete (see `recover`).
+    #[allow(clippy::expect_used, reason = "a derived Serialize of plain fields cannot fail")]
     let json = serde_json::to_vec_pretty(&config).expect("config serialises");
     std::fs::write(tmp.join(CONFIG_FILE), json).map_err(|e| ModelError::file(&tmp.join(CONFIG_FILE), e))?;
     promote(dir)?;
@@ -242,9 +243,8 @@ fn apply_state_dict(net: &mut OverlapNet, tensors: Vec<(String, Tensor)>) -> Wei
         }
         let bare = canonical_key(&key);
         let target = [bare.clone(), format!("encoder.{bare}")].into_iter().find(|k| vars.contains_key(k));
-        match target {
-            Some(name) => {
-                let dst = vars.get_mut(&name).expect("checked");
+        match target.and_then(|name| vars.get_mut(&name).map(|dst| (name, dst))) {
+            Some((name, dst)) => {
                 if dst.size() != src.size() {
                     report.mismatched.push(format!("{key} {:?} vs {:?}", src.size(), dst.size()));
                 } else {

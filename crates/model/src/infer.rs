@@ -77,7 +77,9 @@ pub fn predict_pairs(embedding: &Embedding, head: &HeadKind, pairs: &[(usize, us
         }
         (Embedding::Box { .. }, HeadKind::Vector) => unreachable!("a vector head makes vectors"),
     });
+    #[allow(clippy::expect_used, reason = "1-D float tensors made above")]
     let ab = Vec::<f32>::try_from(ab.to_kind(Kind::Float)).expect("a float vector");
+    #[allow(clippy::expect_used, reason = "1-D float tensors made above")]
     let ba = Vec::<f32>::try_from(ba.to_kind(Kind::Float)).expect("a float vector");
     ab.into_iter().zip(ba).map(|(x, y)| [x, y]).collect()
 }

@@ -4,6 +4,8 @@
 //!
 //! The box algebra here mirrors the pure-Rust [`boxes`] crate (hard, smoothed, Gumbel), which
 //! is what galleries and queries use; `tests/algebra.rs` checks that both give the same numbers.
+// User-controlled values never reach an unwrap; the few invariants that do are marked.
+#![warn(clippy::unwrap_used, clippy::expect_used)]
 
 pub mod algebra;
 pub mod backbone;

@@ -130,6 +130,7 @@ impl Embedding {
     /// Row `i`: the box (lower, upper corners), or the vector as `lower` with an empty `upper`.
     #[must_use]
     pub fn row(&self, i: usize) -> (Vec<f32>, Vec<f32>) {
+        #[allow(clippy::expect_used, reason = "a row of a 2-D embedding tensor is 1-D")]
         let take = |t: &Tensor| {
             Vec::<f32>::try_from(t.get(i as i64).to_kind(tch::Kind::Float)).expect("a float row")
         };

@@ -391,6 +391,7 @@ pub fn train(
             state.curves.push(point);
             let summary = serde_json::json!({ "config": config, "data_hash": data_hash, "step": state.step });
             let metrics_json = metrics.map(|m| {
+                #[allow(clippy::expect_used, reason = "a derived Serialize of numbers cannot fail")]
                 let mut json = serde_json::to_value(m).expect("metrics serialise");
                 json["top1"] = serde_json::json!(retrieval);
                 json
@@ -406,6 +407,7 @@ pub fn train(
                     checkpoint::save(&best, &net, Some(summary.clone()), metrics_json.clone(), &|_| Ok(()))?;
                 }
             }
+            #[allow(clippy::expect_used, reason = "a derived Serialize of plain fields cannot fail")]
             let state_json = serde_json::to_vec_pretty(&state).expect("state serialises");
             checkpoint::save(&last, &net, Some(summary), metrics_json, &|dir| {
                 adam.save(&dir.join(OPTIMIZER_FILE))?;

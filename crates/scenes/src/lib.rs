@@ -1,6 +1,8 @@
 //! Posed RGB-D data sets in and out: readers for 7-Scenes-style folders, original 7-Scenes,
 //! TUM RGB-D, COLMAP sparse models and dense depth, MegaDepth; the synthetic scene renderer;
 //! splits and pair lists.
+// User-controlled values never reach an unwrap; the few invariants that do are marked.
+#![warn(clippy::unwrap_used, clippy::expect_used)]
 
 pub mod atomic;
 mod depth_io;

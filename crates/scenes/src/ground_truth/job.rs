@@ -518,6 +518,7 @@ impl<'a> OverlapJob<'a> {
             let source = |x: u32| -> &SurfaceCloud {
                 match self.surveys[x as usize].source.as_ref() {
                     Some(s) => s,
+                    #[allow(clippy::expect_used, reason = "a block builds the sources it lacks first")]
                     None => built[x as usize].as_ref().expect("the block's sources were built"),
                 }
             };
@@ -631,6 +632,7 @@ impl<'a> OverlapJob<'a> {
                 let clouds: Vec<&SurfaceCloud> = xs
                     .iter()
                     .map(|&x| {
+                        #[allow(clippy::expect_used, reason = "sampled jobs survey coarse clouds")]
                         self.surveys[x as usize]
                             .coarse
                             .as_ref()

@@ -185,6 +185,7 @@ pub fn pair_scales(
     used.dedup();
     let chosen: Vec<&Frame> = used.iter().map(|&i| frames[i]).collect();
     let surfaces = build_surfaces(&chosen, config, tick)?;
+    #[allow(clippy::expect_used, reason = "`used` holds every index of the pairs")]
     let slot = |i: usize| used.binary_search(&i).expect("every index of a pair is used");
     Ok(pairs
         .par_iter()

@@ -125,6 +125,7 @@ impl Deriver<'_> {
         poses: &[Option<Pose>],
         rng: &mut ChaCha8Rng,
     ) -> (Pose, FrameKind) {
+        #[allow(clippy::expect_used, reason = "parents are trajectory frames, which are posed first")]
         let parent_pose = |p: usize| poses[p].expect("parents are trajectory frames, posed first");
         for _ in 0..ATTEMPTS {
             let parent = parents[rng.random_range(0..parents.len())];

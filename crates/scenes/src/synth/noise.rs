@@ -80,6 +80,8 @@ impl DepthNoise {
                 quantised.max(0.0)
             })
             .collect();
-        DepthMap::new(w as u32, h as u32, values).expect("the same size as the exact map")
+        #[allow(clippy::expect_used, reason = "one value per pixel of the exact map")]
+        let noisy = DepthMap::new(w as u32, h as u32, values).expect("the same size as the exact map");
+        noisy
     }
 }

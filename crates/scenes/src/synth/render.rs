@@ -113,7 +113,9 @@ impl SyntheticScene {
                 }
             },
         );
+        #[allow(clippy::expect_used, reason = "the buffers were made width × height")]
         let image = RgbImage::from_raw(w as u32, h as u32, rgb).expect("buffer is width × height × 3");
+        #[allow(clippy::expect_used, reason = "the buffers were made width × height")]
         let depth = DepthMap::new(w as u32, h as u32, depth).expect("buffer is width × height");
         (image, depth)
     }

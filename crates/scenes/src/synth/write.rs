@@ -200,6 +200,7 @@ fn matrix_text(rows: &[Vec<f64>]) -> String {
 }
 
 /// `%.18e`: Rust writes `1.5e0`, NumPy `1.500000000000000000e+00`.
+#[allow(clippy::expect_used, reason = "Rust's `{:e}` always writes an integer exponent")]
 fn scientific(x: f64) -> String {
     // Adding 0.0 turns −0 into 0, so matrices do not show "-0.000…".
     let text = format!("{:.18e}", x + 0.0);

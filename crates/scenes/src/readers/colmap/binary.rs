@@ -38,7 +38,9 @@ impl<'a> Reader<'a> {
             self.error(format!("truncated file ({} bytes) while reading {what}", self.bytes.len()))
         })?;
         self.pos += N;
-        Ok(bytes.try_into().expect("slice of length N"))
+        let mut array = [0; N];
+        array.copy_from_slice(bytes);
+        Ok(array)
     }
 
     fn u8(&mut self, what: &str) -> Result<u8> {
