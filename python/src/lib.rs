@@ -367,7 +367,10 @@ impl Scene {
 #[pyfunction]
 fn _open_scene(py: Python<'_>, path: PathBuf, format: &str, depth_maps: &str) -> PyResult<Scene> {
     let format: scenes::readers::SceneFormat = format.parse().map_err(value_error)?;
-    let options = scenes::readers::OpenOptions { colmap_depth: depth_maps.parse().map_err(value_error)? };
+    let options = scenes::readers::OpenOptions {
+        colmap_depth: depth_maps.parse().map_err(value_error)?,
+        ..Default::default()
+    };
     let inner =
         py.detach(|| scenes::readers::open_scene_with(&path, format, &options)).map_err(scenes_error)?;
     Ok(Scene { inner })

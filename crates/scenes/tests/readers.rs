@@ -137,6 +137,46 @@ fn folder_frames_are_sorted_by_number_and_use_the_default_or_file_intrinsics() {
 }
 
 #[test]
+fn folder_options_give_intrinsics_and_depth_units_and_other_layouts_refuse_them() {
+    use scenes::readers::{open_scene_with, read_frame_folder_with, FolderOptions, OpenOptions, SceneFormat};
+    // Depth in 1/5000 m and no camera-intrinsics.txt: the options supply both.
+    let dir = tempfile::tempdir().unwrap();
+    for i in 0..2 {
+        write_colour(&dir.path().join(format!("frame-{i:06}.color.png")));
+        write_depth_png(&dir.path().join(format!("frame-{i:06}.depth.png")), 640, 480, 1.0 / 5000.0);
+        write(&dir.path().join(format!("frame-{i:06}.pose.txt")), &pose_text(&test_pose(i)));
+    }
+    let k = Intrinsics::from_integer_centred(500.0, 501.0, 319.0, 239.0).unwrap();
+    let options = FolderOptions { intrinsics: Some(k), depth_units_per_metre: Some(5000.0) };
+    let scene = read_frame_folder_with(dir.path(), None, &options).unwrap();
+    assert_eq!(scene.frames[1].camera.intrinsics, k);
+    let depth = scene.frames[1].load_depth().unwrap();
+    assert!((depth.values()[1] - 0.75).abs() < 1e-6, "{}", depth.values()[1]);
+    // Read as millimetres the same file is 5 times deeper.
+    let mm = FolderOptions { depth_units_per_metre: None, ..options };
+    let deeper = read_frame_folder_with(dir.path(), None, &mm).unwrap().frames[1].load_depth().unwrap();
+    assert!((deeper.values()[1] - 3.75).abs() < 1e-5, "{}", deeper.values()[1]);
+    // Given intrinsics replace a file's.
+    write(&dir.path().join("camera-intrinsics.txt"), "585 0 320\n0 585 240\n0 0 1\n");
+    assert_eq!(read_frame_folder_with(dir.path(), None, &options).unwrap().frames[0].camera.intrinsics, k);
+    for bad in [0.0, -1000.0, f64::NAN, f64::INFINITY] {
+        let wrong = FolderOptions { depth_units_per_metre: Some(bad), ..options };
+        let msg = read_frame_folder_with(dir.path(), None, &wrong).unwrap_err().to_string();
+        assert!(msg.contains("depth scale"), "{msg}");
+    }
+    // A principal point past the depth images' edge (K written for another resolution): said so.
+    let small = Intrinsics::from_integer_centred(500.0, 500.0, 700.0, 239.0).unwrap();
+    let wrong = FolderOptions { intrinsics: Some(small), ..options };
+    let msg = read_frame_folder_with(dir.path(), None, &wrong).unwrap_err().to_string();
+    assert!(msg.contains("principal point") && msg.contains("intrinsics given"), "{msg}");
+    // Layouts whose files give both refuse the options, naming the layout.
+    let tum = tum_folder(&["1.000000"], "1.0 0 0 0 0 0 0 1\n");
+    let open = OpenOptions { folder: options, ..OpenOptions::default() };
+    let msg = open_scene_with(tum.path(), SceneFormat::Auto, &open).unwrap_err().to_string();
+    assert!(msg.contains("tum") && msg.contains("folders of frame-NNNNNN"), "{msg}");
+}
+
+#[test]
 fn folder_accepts_the_parent_of_data() {
     let parent = tempfile::tempdir().unwrap();
     let data = parent.path().join("data");

@@ -33,6 +33,38 @@ const INTRINSICS_FILE: &str = "camera-intrinsics.txt";
 /// size comes from its depth PNG's header (the pixels are not decoded); all frames must share
 /// one size. A missing depth or pose file is an error naming it.
 pub fn read_frame_folder(dir: &Path, default_k: Option<Intrinsics>) -> Result<Scene> {
+    read_frame_folder_with(dir, default_k, &FolderOptions::default())
+}
+
+/// Millimetres: the unit of 7-Scenes-style 16-bit depth PNGs, as depth units per metre.
+pub const MILLIMETRES_PER_METRE: f64 = 1000.0;
+
+/// What a folder of frames laid out by hand may need besides its files.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FolderOptions {
+    /// Intrinsics of every frame, in this crate's convention, used instead of
+    /// `camera-intrinsics.txt` (which need not exist).
+    pub intrinsics: Option<Intrinsics>,
+    /// Depth units per metre of the 16-bit PNGs (5000 for TUM-style files); `None`:
+    /// [`MILLIMETRES_PER_METRE`].
+    pub depth_units_per_metre: Option<f64>,
+}
+
+/// [`read_frame_folder`] with `options`: intrinsics given instead of the file's, and depth
+/// PNGs in other units than millimetres. A depth scale that is not a positive finite number
+/// is refused.
+pub fn read_frame_folder_with(
+    dir: &Path,
+    default_k: Option<Intrinsics>,
+    options: &FolderOptions,
+) -> Result<Scene> {
+    let units_per_metre = options.depth_units_per_metre.unwrap_or(MILLIMETRES_PER_METRE);
+    if !(units_per_metre.is_finite() && units_per_metre > 0.0) {
+        return Err(ScenesError::invalid(
+            dir,
+            format!("depth scale {units_per_metre} is not a positive number of depth units per metre"),
+        ));
+    }
     let mut frames_dir = dir.to_path_buf();
     let mut colour = colour_images(&frames_dir)?;
     if colour.is_empty() && dir.join("data").is_dir() {
@@ -43,11 +75,15 @@ pub fn read_frame_folder(dir: &Path, default_k: Option<Intrinsics>) -> Result<Sc
         return Err(ScenesError::invalid(dir, "no frame-NNNNNN.color.png or .color.jpg files"));
     }
     let k_path = frames_dir.join(INTRINSICS_FILE);
-    let intrinsics = if k_path.exists() {
-        read_intrinsics(&k_path)?
+    // Named in the principal-point check below: the file, or the folder when K was given.
+    let (intrinsics, k_source) = if let Some(k) = options.intrinsics {
+        (k, frames_dir.clone())
+    } else if k_path.exists() {
+        (read_intrinsics(&k_path)?, k_path.clone())
     } else {
-        default_k
-            .ok_or_else(|| ScenesError::invalid(&k_path, "not found, and no default intrinsics were given"))?
+        let k = default_k
+            .ok_or_else(|| ScenesError::invalid(&k_path, "not found, and no intrinsics were given"))?;
+        (k, k_path.clone())
     };
     let frames = par_try_map(&colour, |(stem, image)| {
         let depth = frames_dir.join(format!("{stem}.depth.png"));
@@ -56,7 +92,11 @@ pub fn read_frame_folder(dir: &Path, default_k: Option<Intrinsics>) -> Result<Sc
         Ok(Frame {
             name: stem.clone(),
             image: image.clone(),
-            depth: DepthSource::Png16 { path: depth, metres_per_unit: 0.001, max_is_invalid: true },
+            depth: DepthSource::Png16 {
+                path: depth,
+                metres_per_unit: (1.0 / units_per_metre) as f32,
+                max_is_invalid: true,
+            },
             camera: Camera { intrinsics, width, height, world_from_camera },
         })
     })?;
@@ -76,10 +116,11 @@ pub fn read_frame_folder(dir: &Path, default_k: Option<Intrinsics>) -> Result<Sc
     // edge (e.g. 640×480 intrinsics with 320×240 depth): every overlap would be near 0.
     let (cx, cy) = (intrinsics.cx, intrinsics.cy);
     if !(cx > 0.0 && cx < first.width as f64 && cy > 0.0 && cy < first.height as f64) {
+        let whose = if options.intrinsics.is_some() { "of the intrinsics given " } else { "" };
         return Err(ScenesError::invalid(
-            &k_path,
+            &k_source,
             format!(
-                "the principal point ({cx}, {cy}) lies outside the {}×{} depth images: were these \
+                "the principal point ({cx}, {cy}) {whose}lies outside the {}×{} depth images: were these \
                  intrinsics written for another resolution?",
                 first.width, first.height
             ),
@@ -119,8 +160,9 @@ pub(crate) fn read_pose(path: &Path) -> Result<Pose> {
         .map_err(|e| ScenesError::parse(path, line, e.to_string()))
 }
 
-/// Reads a 3×3 K with pixel centres at integers (no skew) into this crate's convention.
-fn read_intrinsics(path: &Path) -> Result<Intrinsics> {
+/// Reads a 3×3 K with pixel centres at integers (no skew), the form of
+/// `camera-intrinsics.txt`, into this crate's convention.
+pub fn read_intrinsics(path: &Path) -> Result<Intrinsics> {
     let (k, line) = read_numbers::<9>(path, "a 3×3 intrinsic matrix")?;
     if k[1] != 0.0 || k[3] != 0.0 || k[6] != 0.0 || k[7] != 0.0 || k[8] != 1.0 {
         return Err(ScenesError::parse(

@@ -23,7 +23,10 @@ pub use colmap::{
     read_colmap_model, read_colmap_workspace, CameraModel, ColmapCamera, ColmapDepthKind, ColmapImage,
     ColmapModel, ColmapPoint3D, ModelFormat, Point2D, TrackElement,
 };
-pub use folder::{read_frame_folder, read_seven_scenes, SevenScenes, SEVEN_SCENES_INTRINSICS};
+pub use folder::{
+    read_frame_folder, read_frame_folder_with, read_intrinsics, read_seven_scenes, FolderOptions,
+    SevenScenes, MILLIMETRES_PER_METRE, SEVEN_SCENES_INTRINSICS,
+};
 pub use megadepth::{read_megadepth, read_megadepth_scene};
 pub use tum::{read_tum, tum_intrinsics, TumOptions, TUM_MAX_TIME_DIFFERENCE};
 
@@ -110,6 +113,8 @@ impl std::str::FromStr for SceneFormat {
 pub struct OpenOptions {
     /// Which dense depth maps of a COLMAP workspace to read.
     pub colmap_depth: ColmapDepthKind,
+    /// Intrinsics and depth units of a folder of frames (other layouts refuse them).
+    pub folder: FolderOptions,
 }
 
 /// Opens `path` as a scene in `format` with the default [`OpenOptions`] (7-Scenes: train and
@@ -128,8 +133,20 @@ pub fn open_scene_with(path: &Path, format: SceneFormat, options: &OpenOptions) 
         ));
     }
     let format = if format == SceneFormat::Auto { detect_format(path)? } else { format };
+    if !matches!(format, SceneFormat::Auto | SceneFormat::Folder)
+        && options.folder != FolderOptions::default()
+    {
+        let name = SceneFormat::NAMES.iter().find(|(_, f)| *f == format).map_or("other", |(n, _)| *n);
+        return Err(ScenesError::invalid(
+            path,
+            format!(
+                "intrinsics and a depth scale apply to folders of frame-NNNNNN files; this is a {name} \
+                 scene, whose files give both"
+            ),
+        ));
+    }
     let scene = match format {
-        SceneFormat::Auto | SceneFormat::Folder => read_frame_folder(path, None)?,
+        SceneFormat::Auto | SceneFormat::Folder => read_frame_folder_with(path, None, &options.folder)?,
         SceneFormat::SevenScenes => {
             let s = read_seven_scenes(path, None)?;
             let mut all = s.train;
