@@ -19,7 +19,8 @@ pub enum Target {
     Frustum,
 }
 
-/// Directed overlaps between named frames; `value(i, j)` is overlap(i→j).
+/// Directed overlaps between named frames; `value(i, j)` is overlap(i→j). Frames read from
+/// one ground truth are sorted by name; [`OverlapTargets::combine`] keeps its parts' order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OverlapTargets {
     pub names: Vec<String>,
@@ -96,6 +97,47 @@ impl OverlapTargets {
             nso[b * n + a] = r.nso_ba as f32;
             frustum[a * n + b] = r.frustum_ab as f32;
             frustum[b * n + a] = r.frustum_ba as f32;
+        }
+        Ok(OverlapTargets { names, nso, frustum })
+    }
+
+    /// One target set from several, for training on several scenes at once: the frames of
+    /// each part in order, named `prefix + name`. Between parts of different `place`s (other
+    /// scenes, which share no surface) both overlaps are exactly 0 — negatives the model
+    /// learns from; between parts of the same place they are unknown (NaN), since those
+    /// frames may overlap. A name that occurs twice is an error.
+    pub fn combine(parts: &[(&OverlapTargets, &str, usize)]) -> Result<Self> {
+        let names: Vec<String> =
+            parts.iter().flat_map(|(t, prefix, _)| t.names.iter().map(move |n| format!("{prefix}{n}"))).collect();
+        let mut seen = std::collections::HashSet::new();
+        if let Some(dup) = names.iter().find(|n| !seen.insert(n.as_str())) {
+            return Err(ModelError::Data(format!("frame {dup:?} is in two training sets; give them other prefixes")));
+        }
+        let total = names.len();
+        let (mut nso, mut frustum) = (vec![f32::NAN; total * total], vec![f32::NAN; total * total]);
+        let starts: Vec<usize> = parts
+            .iter()
+            .scan(0, |start, (t, _, _)| {
+                let here = *start;
+                *start += t.len();
+                Some(here)
+            })
+            .collect();
+        for (a, &(ta, _, place_a)) in parts.iter().enumerate() {
+            for (b, &(tb, _, place_b)) in parts.iter().enumerate() {
+                for i in 0..ta.len() {
+                    for j in 0..tb.len() {
+                        let at = (starts[a] + i) * total + starts[b] + j;
+                        if a == b {
+                            nso[at] = ta.value(Target::Nso, i, j);
+                            frustum[at] = ta.value(Target::Frustum, i, j);
+                        } else if place_a != place_b {
+                            nso[at] = 0.0;
+                            frustum[at] = 0.0;
+                        }
+                    }
+                }
+            }
         }
         Ok(OverlapTargets { names, nso, frustum })
     }
@@ -183,5 +225,56 @@ impl OverlapTargets {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
         boxes::fnv1a64(&bytes)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pair(a: &str, b: &str, nso: [f64; 2], frustum: [f64; 2]) -> scenes::pairs::PairRecord {
+        scenes::pairs::PairRecord {
+            name_a: a.into(),
+            name_b: b.into(),
+            nso_ab: nso[0],
+            nso_ba: nso[1],
+            hits_ab: 0,
+            hits_ba: 0,
+            points_a: 0,
+            points_b: 0,
+            frustum_ab: frustum[0],
+            frustum_ba: frustum[1],
+        }
+    }
+
+    fn targets(names: &[&str], records: &[scenes::pairs::PairRecord]) -> OverlapTargets {
+        let names = names.iter().map(|n| (*n).to_owned()).collect();
+        OverlapTargets::from_records(Path::new("pairs.csv"), names, records, |_, _| false).unwrap()
+    }
+
+    #[test]
+    fn combined_sets_keep_their_pairs_and_know_other_places_are_disjoint() {
+        let kitchen = targets(&["a", "b"], &[pair("a", "b", [0.7, 0.4], [0.8, 0.6])]);
+        let rooms = targets(&["a", "c"], &[pair("a", "c", [0.2, 0.9], [0.3, 0.5])]);
+        let again = targets(&["d"], &[]);
+        let all = OverlapTargets::combine(&[(&kitchen, "", 0), (&rooms, "synth:", 1), (&again, "k2:", 0)]).unwrap();
+        assert_eq!(all.names, ["a", "b", "synth:a", "synth:c", "k2:d"]);
+        let v = |t, i, j| all.value(t, i, j);
+        // Within a part: as it was, both targets, both directions.
+        assert_eq!((v(Target::Nso, 0, 1), v(Target::Nso, 1, 0)), (0.7, 0.4));
+        assert_eq!((v(Target::Frustum, 2, 3), v(Target::Frustum, 3, 2)), (0.3, 0.5));
+        assert_eq!((v(Target::Nso, 2, 3), v(Target::Nso, 3, 2)), (0.2, 0.9));
+        // Other places: exactly 0 both ways; the same place in another part: unknown.
+        for (i, j) in [(0, 2), (3, 1), (4, 3), (2, 4)] {
+            assert_eq!((v(Target::Nso, i, j), v(Target::Frustum, i, j)), (0.0, 0.0), "{i}→{j}");
+        }
+        for (i, j) in [(0, 4), (4, 1)] {
+            assert!(v(Target::Nso, i, j).is_nan() && v(Target::Frustum, i, j).is_nan(), "{i}→{j}");
+        }
+        assert!((0..5).all(|i| v(Target::Nso, i, i) == 1.0));
+        // 2 + 2 known within parts, 2·(2·2 + 2·1) across places.
+        assert_eq!(all.known_pairs(), 2 + 2 + 12);
+        let clash = OverlapTargets::combine(&[(&kitchen, "", 0), (&kitchen, "", 1)]).unwrap_err();
+        assert!(clash.to_string().contains("\"a\""), "{clash}");
     }
 }
