@@ -9,6 +9,7 @@ mod depth_io;
 mod error;
 mod frame;
 pub mod ground_truth;
+pub mod localization;
 pub mod pairs;
 pub mod readers;
 pub mod retrieval;

@@ -50,14 +50,10 @@ pub fn write_retrieval_pairs(path: &Path, pairs: &[RetrievalPair], format: Pairs
         PairsFormat::Kapture => |c| c == ',' || c == '\n' || c == '\r',
         PairsFormat::Csv => |c| c == '\n' || c == '\r',
     };
+    let file = format!("a {format:?} pairs file");
     for p in pairs {
         for name in [&p.query, &p.gallery] {
-            if name.is_empty() || name.contains(forbidden) || name.starts_with('#') {
-                return Err(ScenesError::invalid(
-                    path,
-                    format!("image name {name:?} cannot be written in a {format:?} pairs file"),
-                ));
-            }
+            check_name(path, name, forbidden, &file)?;
         }
     }
     write_atomic(path, |w| {
@@ -95,6 +91,15 @@ pub fn write_retrieval_pairs(path: &Path, pairs: &[RetrievalPair], format: Pairs
         }
         Ok(())
     })
+}
+
+/// Refuses, naming `path`, an image name that the reader of `file` would split or skip:
+/// empty, holding a `forbidden` character, or starting with `#` (a comment).
+pub(crate) fn check_name(path: &Path, name: &str, forbidden: fn(char) -> bool, file: &str) -> Result<()> {
+    if name.is_empty() || name.contains(forbidden) || name.starts_with('#') {
+        return Err(ScenesError::invalid(path, format!("image name {name:?} cannot be written in {file}")));
+    }
+    Ok(())
 }
 
 fn lines(path: &Path) -> Result<Vec<(usize, String)>> {
