@@ -140,8 +140,9 @@ fn folder_frames_are_sorted_by_number_and_use_the_default_or_file_intrinsics() {
 fn folder_options_give_intrinsics_and_depth_units_and_other_layouts_refuse_them() {
     use scenes::readers::{open_scene_with, read_frame_folder_with, FolderOptions, OpenOptions, SceneFormat};
     // Depth in 1/5000 m and no camera-intrinsics.txt: the options supply both.
+    // Frames 3 and 4 (no frame-000000): still recognised as a folder scene.
     let dir = tempfile::tempdir().unwrap();
-    for i in 0..2 {
+    for i in 3..5 {
         write_colour(&dir.path().join(format!("frame-{i:06}.color.png")));
         write_depth_png(&dir.path().join(format!("frame-{i:06}.depth.png")), 640, 480, 1.0 / 5000.0);
         write(&dir.path().join(format!("frame-{i:06}.pose.txt")), &pose_text(&test_pose(i)));
@@ -156,6 +157,8 @@ fn folder_options_give_intrinsics_and_depth_units_and_other_layouts_refuse_them(
     let mm = FolderOptions { depth_units_per_metre: None, ..options };
     let deeper = read_frame_folder_with(dir.path(), None, &mm).unwrap().frames[1].load_depth().unwrap();
     assert!((deeper.values()[1] - 3.75).abs() < 1e-5, "{}", deeper.values()[1]);
+    let open = OpenOptions { folder: options, ..OpenOptions::default() };
+    assert_eq!(open_scene_with(dir.path(), SceneFormat::Auto, &open).unwrap().frames.len(), 2);
     // Given intrinsics replace a file's.
     write(&dir.path().join("camera-intrinsics.txt"), "585 0 320\n0 585 240\n0 0 1\n");
     assert_eq!(read_frame_folder_with(dir.path(), None, &options).unwrap().frames[0].camera.intrinsics, k);
@@ -171,7 +174,6 @@ fn folder_options_give_intrinsics_and_depth_units_and_other_layouts_refuse_them(
     assert!(msg.contains("principal point") && msg.contains("intrinsics given"), "{msg}");
     // Layouts whose files give both refuse the options, naming the layout.
     let tum = tum_folder(&["1.000000"], "1.0 0 0 0 0 0 0 1\n");
-    let open = OpenOptions { folder: options, ..OpenOptions::default() };
     let msg = open_scene_with(tum.path(), SceneFormat::Auto, &open).unwrap_err().to_string();
     assert!(msg.contains("tum") && msg.contains("folders of frame-NNNNNN"), "{msg}");
 }

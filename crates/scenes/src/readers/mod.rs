@@ -166,7 +166,19 @@ pub fn open_scene_with(path: &Path, format: SceneFormat, options: &OpenOptions) 
 /// The layout of the data set at `path`, from the files present.
 pub fn detect_format(path: &Path) -> Result<SceneFormat> {
     let has = |p: &str| path.join(p).exists();
-    Ok(if has("camera-intrinsics.txt") || has("data/camera-intrinsics.txt") || has("frame-000000.pose.txt") {
+    // Frames without camera-intrinsics.txt (given by the caller) count too, in either folder.
+    let frames_in = |dir: &Path| {
+        std::fs::read_dir(dir).is_ok_and(|entries| {
+            entries.filter_map(std::result::Result::ok).any(|e| {
+                e.file_name().to_str().is_some_and(|n| n.starts_with("frame-") && n.ends_with(".pose.txt"))
+            })
+        })
+    };
+    let folder = has("camera-intrinsics.txt")
+        || has("data/camera-intrinsics.txt")
+        || frames_in(path)
+        || frames_in(&path.join("data"));
+    Ok(if folder {
         SceneFormat::Folder
     } else if has("TrainSplit.txt") {
         SceneFormat::SevenScenes
