@@ -189,3 +189,41 @@ fn bad_training_inputs_fail_before_training() {
     assert!(err.contains("x") || err.contains("no-model"), "{err}");
     assert!(!out.exists(), "nothing written");
 }
+
+#[test]
+fn two_scenes_train_together_with_their_cross_pairs_as_zero_overlap() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (kitchen, rooms) = (tmp.path().join("kitchen"), tmp.path().join("rooms"));
+    synth(&kitchen, 6, [64, 48]);
+    synth(&rooms, 4, [64, 48]);
+    let (gt_kitchen, gt_rooms) = (tmp.path().join("gt-kitchen"), tmp.path().join("gt-rooms"));
+    ok(&boxoverlap(&["overlap", s(&kitchen), "--points", "300", "--out", s(&gt_kitchen)]));
+    ok(&boxoverlap(&["overlap", s(&rooms), "--points", "300", "--out", s(&gt_rooms)]));
+    let small = ["--backbone", "small", "--input", "32x48", "--batch", "6", "--group", "3", "--dim", "8"];
+    let train = |extra: &[&str]| {
+        let mut args = vec!["train", s(&kitchen), "--train-gt", s(&gt_kitchen), "--train-gt", s(&gt_rooms)];
+        args.extend_from_slice(&small);
+        args.extend_from_slice(extra);
+        boxoverlap(&args)
+    };
+    // The second set's scene is the one its overlap.json names.
+    let run = train(&["--steps", "2", "--out", s(&tmp.path().join("run"))]);
+    let log = String::from_utf8_lossy(&run.stderr).into_owned();
+    assert!(run.status.success(), "{log}");
+    // 6·5 + 4·3 pairs within the scenes and 2·6·4 between them (exactly 0).
+    assert!(log.contains("on 10 frames, 90 labelled directed pairs"), "{log}");
+    assert!(log.contains("training sets:") && log.contains("4 frames of"), "{log}");
+    assert!(tmp.path().join("run/last/model.safetensors").exists());
+    // Scenes given explicitly must be one fewer than the ground truths.
+    let err = fails(&train(&[
+        "--train-scene",
+        s(&rooms),
+        "--train-scene",
+        s(&kitchen),
+        "--steps",
+        "1",
+        "--out",
+        s(&tmp.path().join("x")),
+    ]));
+    assert!(err.contains("2 --train-scene for 2 --train-gt"), "{err}");
+}

@@ -32,9 +32,16 @@ pub struct Args {
     pub scene: Option<PathBuf>,
     #[command(flatten)]
     pub scene_options: SceneOptions,
-    /// Training ground truth: an `overlap` output folder (its pairs.csv) or a pairs.csv.
+    /// Training ground truth: an `overlap` output folder (its pairs.csv) or a pairs.csv of
+    /// SCENE. Repeat it to train on several scenes at once (e.g. redkitchen and `synth`
+    /// rooms): batches mix their frames (in proportion to their counts), and pairs of two
+    /// different scenes are learnt as overlap 0 (they share no surface).
+    #[arg(long, required = true)]
+    pub train_gt: Vec<PathBuf>,
+    /// The scene of each --train-gt after the first, in order [default: the scene its
+    /// overlap.json names]. The first one's (and --val-gt's) is SCENE.
     #[arg(long)]
-    pub train_gt: PathBuf,
+    pub train_scene: Vec<PathBuf>,
     /// Validation ground truth, same forms; validation and model selection use it.
     #[arg(long)]
     pub val_gt: Option<PathBuf>,
@@ -217,6 +224,82 @@ pub fn load_images(
     Ok(set)
 }
 
+/// The training frames and targets of every --train-gt: the first of `scene`, the others of
+/// their --train-scene or the scene their overlap.json names. Frames of the later sets are
+/// named `<set>:<frame>` (the first set's keep their names, which validation compares with).
+fn training_set(args: &Args, scene: &scenes::Scene, input: [i64; 2], cache: &Path) -> Result<TrainSet> {
+    if args.train_scene.len() >= args.train_gt.len() {
+        bail!(
+            "{} --train-scene for {} --train-gt: the first --train-gt's scene is SCENE, --train-scene \
+             names the scenes of the others",
+            args.train_scene.len(),
+            args.train_gt.len()
+        );
+    }
+    let mut parts = Vec::with_capacity(args.train_gt.len());
+    for (i, gt) in args.train_gt.iter().enumerate() {
+        let targets = read_targets(gt).with_context(|| format!("training ground truth {}", gt.display()))?;
+        let own;
+        let set_scene = if i == 0 {
+            scene
+        } else {
+            let path = match args.train_scene.get(i - 1) {
+                Some(p) => p.clone(),
+                None => recorded_scene(gt)?,
+            };
+            own = crate::data::open_scene_with(&path, &args.scene_options)?;
+            &own
+        };
+        let images = load_images(set_scene, &targets.names, input, cache)?;
+        // Scenes are told apart by their folder: two sets of one scene may overlap.
+        let place = std::fs::canonicalize(&set_scene.root).unwrap_or_else(|_| set_scene.root.clone());
+        parts.push((targets, images, if i == 0 { String::new() } else { format!("{i}:") }, place));
+    }
+    if parts.len() == 1 {
+        let (targets, images, _, _) = parts.remove(0);
+        return Ok(TrainSet { images, targets });
+    }
+    let mut places: Vec<&PathBuf> = Vec::new();
+    let mut combine = Vec::with_capacity(parts.len());
+    for (targets, _, prefix, place) in &parts {
+        let id = places.iter().position(|p| *p == place).unwrap_or_else(|| {
+            places.push(place);
+            places.len() - 1
+        });
+        combine.push((targets, prefix.as_str(), id));
+    }
+    let targets = OverlapTargets::combine(&combine)?;
+    let pixels = tch::Tensor::cat(&parts.iter().map(|(_, images, _, _)| &images.pixels).collect::<Vec<_>>(), 0);
+    let names = targets.names.clone();
+    eprintln!(
+        "training sets: {}",
+        parts
+            .iter()
+            .zip(&args.train_gt)
+            .map(|((t, _, _, place), gt)| format!("{} ({} frames of {})", gt.display(), t.len(), place.display()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(TrainSet { images: ImageSet { names, pixels }, targets })
+}
+
+/// The scene an `overlap` output folder was computed on (its overlap.json's `scene`).
+fn recorded_scene(gt: &Path) -> Result<PathBuf> {
+    let summary = gt.join("overlap.json");
+    let scene = std::fs::read(&summary)
+        .ok()
+        .and_then(|bytes| serde_json::from_slice::<serde_json::Value>(&bytes).ok())
+        .and_then(|v| v["scene"].as_str().map(PathBuf::from))
+        .filter(|p| p.is_dir());
+    scene.with_context(|| {
+        format!(
+            "training ground truth {}: give its scene with --train-scene ({} names none that exists here)",
+            gt.display(),
+            summary.display()
+        )
+    })
+}
+
 /// The converter of legacy and nested PyTorch checkpoints, run by the project's Python.
 const CONVERT_WEIGHTS: &str = include_str!("../../../../scripts/convert-weights.py");
 
@@ -285,10 +368,9 @@ pub fn run(args: &Args) -> Result<()> {
     config.net.check()?;
     // Everything is read and checked before the first step.
     let scene = open_scene_or_default(args.scene.as_deref(), &args.scene_options)?;
-    let train_targets = read_targets(&args.train_gt)
-        .with_context(|| format!("training ground truth {}", args.train_gt.display()))?;
     let cache = args.out.join("cache");
-    let train_images = load_images(&scene, &train_targets.names, config.net.input, &cache)?;
+    let train_set = training_set(args, &scene, config.net.input, &cache)?;
+    let train_targets = &train_set.targets;
     let val = match &args.val_gt {
         Some(v) => {
             let targets =
@@ -298,7 +380,6 @@ pub fn run(args: &Args) -> Result<()> {
         }
         None => None,
     };
-    let train_set = TrainSet { images: train_images, targets: train_targets };
     eprintln!(
         "training a {} {} (D = {}, input {}×{}) on {} frames, {} labelled directed pairs, {} steps per epoch, on {device:?}",
         config.net.backbone,
