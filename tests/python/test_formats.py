@@ -324,3 +324,54 @@ def test_reads_existing_loftr_and_d2net_files(tmp_path: Path) -> None:
         pickle.dump(broken, f, protocol=4)
     with pytest.raises(ValueError, match=r"pair_infos\[0\] names image 7 of 3"):
         bo.read_scene_info(path)
+
+
+# ---- hloc poses from `boxoverlap localize` ----------------------------------------------------
+
+
+def test_localize_writes_hloc_poses_that_match_its_estimates(tmp_path: Path) -> None:
+    from scipy.spatial.transform import Rotation
+
+    scene = tmp_path / "room"
+    run_cli("synth", "--out", str(scene), "--frames", "50", "--width", "160", "--height", "120",
+            "--supersampling", "1", "--seed", "2")
+    out = tmp_path / "loc"
+    run_cli("localize", str(scene), "--split-block", "5", "--baselines", "time,random", "--k", "1,2",
+            "--refine", "--out", str(out))
+    files = sorted(p.name for p in (out / "poses").iterdir())
+    assert files == ["random_k1.txt", "random_k1_refined.txt", "random_k2.txt", "random_k2_refined.txt",
+                     "time_k1.txt", "time_k1_refined.txt", "time_k2.txt", "time_k2_refined.txt"]
+    opened = bo.open_scene(scene)
+    root = Path(opened.root)
+    with open(out / "queries.csv") as f:
+        import csv
+        rows = list(csv.DictReader(f))
+    checked = 0
+    for name in files:
+        stem = name[: -len(".txt")]
+        method, k = stem.split("_")[:2]
+        refined = stem.endswith("_refined")
+        expected = {r["query"]: r for r in rows if r["method"] == method and r["k"] == k[1:]
+                    and r["refined"] == str(refined).lower() and r["qw"]}
+        lines = (out / "poses" / name).read_text().splitlines()
+        assert len(lines) == len(expected)  # one line per localized query, none for failures
+        for line in lines:
+            # hloc's own parsing (hloc/pipelines/Cambridge/utils.py: evaluate).
+            data = line.split()
+            image = data[0]
+            q, t = np.split(np.array(data[1:], float), [4])
+            frame = opened[Path(image).name.split(".")[0]]
+            assert root / image == Path(frame.image)
+            r = expected[frame.name]
+            # queries.csv: the estimate's world_from_camera rotation (w x y z) and centre.
+            world_from_camera = Rotation.from_quat([float(r[c]) for c in ("qx", "qy", "qz", "qw")])
+            centre = np.array([float(r[c]) for c in ("centre_x", "centre_y", "centre_z")])
+            # hloc: camera_from_world, scalar first.
+            camera_from_world = Rotation.from_quat(np.roll(q, -1))
+            assert q[0] >= 0 and abs(np.linalg.norm(q) - 1) < 1e-12
+            np.testing.assert_allclose(camera_from_world.as_matrix(), world_from_camera.inv().as_matrix(), atol=2e-6)
+            np.testing.assert_allclose(t, -camera_from_world.apply(centre), atol=2e-5)
+            # And the camera centre −Rᵀt is the one in queries.csv, as hloc's evaluation computes it.
+            np.testing.assert_allclose(-camera_from_world.as_matrix().T @ t, centre, atol=2e-6)
+            checked += 1
+    assert checked >= 10

@@ -47,6 +47,9 @@ use crate::{plot, ui};
     (and refined_from), scales, matches, \
     inliers, errors, failure, estimated camera centre and rotation (quaternion w x y z), seconds per stage\n  \
     summary.csv/.json  one line per method, k, candidates, pooling, pre-scaling, refinement: median errors, share < 5 cm & 5°, failures, seconds\n  \
+    poses/ROW.txt      hloc's results file of each row (ROW e.g. box_k1, box_k1_refined, nso_k10_best5_prescaled): \
+    `name qw qx qy qz tx ty tz` per localized query, world→camera, the name relative to the scene folder \
+    (or the --query-images folder)\n  \
     rotation_errors.svg/.png  sorted rotation errors of every k = first --k row (the paper's Fig. 5)\n\n\
     Examples:\n  \
     boxoverlap overlap --split test --against train --out runs/gt-test-train\n  \
@@ -307,6 +310,29 @@ struct RowSpec {
 }
 
 impl RowSpec {
+    /// The name of the row's hloc poses file: the method (characters other than letters,
+    /// digits, `.`, `_` and `-` as `-`), then `_k{k}`, `_best{n}` or `_pooled{n}`,
+    /// `_prescaled`, `_refined`.
+    fn file_stem(&self, method: &str) -> String {
+        let mut stem: String = method
+            .chars()
+            .map(|c| if c.is_ascii_alphanumeric() || "._-".contains(c) { c } else { '-' })
+            .collect();
+        stem += &format!("_k{}", self.k);
+        if self.pooled {
+            stem += &format!("_pooled{}", self.candidates);
+        } else if self.candidates > 1 {
+            stem += &format!("_best{}", self.candidates);
+        }
+        if self.prescaled {
+            stem += "_prescaled";
+        }
+        if self.refined {
+            stem += "_refined";
+        }
+        stem
+    }
+
     fn label(&self, method: &str) -> String {
         let mut label = format!("{method} k = {}", self.k);
         if self.pooled {
@@ -456,6 +482,7 @@ pub fn run(args: &Args) -> Result<()> {
 
     let summary: Vec<SummaryRow> = runs.iter().map(|r| summarise(&methods[r.spec.method].name, r)).collect();
     write_queries_csv(&args.out.join("queries.csv"), &methods, &frames, &runs)?;
+    write_hloc_poses(&args.out.join("poses"), &methods, &frames, &runs, args.query_images.as_deref())?;
     write_summary(&args.out, &summary)?;
     plot_rotation_errors(&args.out.join("rotation_errors"), &methods, &runs, args.k[0])?;
     if frames.posed() {
@@ -464,7 +491,7 @@ pub fn run(args: &Args) -> Result<()> {
         print_estimates(&methods, &frames, &runs);
     }
     println!(
-        "outputs in {}: queries.csv, summary.csv, summary.json, rotation_errors.svg/.png ({} gallery frames' features cached)",
+        "outputs in {}: queries.csv, summary.csv, summary.json, poses/ (hloc), rotation_errors.svg/.png ({} gallery frames' features cached)",
         args.out.display(),
         cache.len()
     );
@@ -905,6 +932,48 @@ fn write_queries_csv(path: &Path, methods: &[Method], frames: &Frames<'_>, runs:
         }
     }
     scenes::atomic::write_bytes_atomic(path, &w.into_inner()?)?;
+    Ok(())
+}
+
+/// One hloc results file per row in `dir` ([`RowSpec::file_stem`]): the estimated pose of
+/// each localized query, named by its image path relative to the scene folder, or to
+/// `query_images` when that is the folder the queries came from (else by file name).
+fn write_hloc_poses(
+    dir: &Path,
+    methods: &[Method],
+    frames: &Frames<'_>,
+    runs: &[RowRun],
+    query_images: Option<&Path>,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let roots: Vec<&Path> =
+        query_images.filter(|p| p.is_dir()).into_iter().chain([frames.scene.root.as_path()]).collect();
+    let names: Vec<String> = frames
+        .queries
+        .iter()
+        .map(|q| {
+            let relative = roots.iter().find_map(|root| q.image.strip_prefix(root).ok());
+            let name = relative.or_else(|| q.image.file_name().map(Path::new)).unwrap_or(&q.image);
+            name.to_string_lossy().into_owned()
+        })
+        .collect();
+    let mut written = std::collections::HashSet::new();
+    for run in runs {
+        let stem = run.spec.file_stem(&methods[run.spec.method].name);
+        if !written.insert(stem.clone()) {
+            bail!(
+                "two rows would write {}/{stem}.txt: give the --model names that differ in letters or digits",
+                dir.display()
+            );
+        }
+        let poses: Vec<(String, geometry::Pose)> = run
+            .outcomes
+            .iter()
+            .zip(&names)
+            .filter_map(|(o, name)| Some((name.clone(), o.result.as_ref()?.estimate?)))
+            .collect();
+        scenes::localization::write_hloc_poses(&dir.join(format!("{stem}.txt")), &poses)?;
+    }
     Ok(())
 }
 
