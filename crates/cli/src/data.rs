@@ -57,6 +57,60 @@ pub struct SceneOptions {
     /// Which dense depth maps of a COLMAP workspace to read (other layouts have one kind).
     #[arg(long, value_enum, default_value_t = DepthMaps::Geometric)]
     pub depth_maps: DepthMaps,
+    #[command(flatten)]
+    pub folder: FolderArgs,
+}
+
+/// What a folder of `frame-NNNNNN` files laid out by hand may lack: flattened into every
+/// subcommand that opens a scene (other layouts refuse these options, their files give both).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct FolderArgs {
+    /// Intrinsics of a folder scene's depth images, instead of its camera-intrinsics.txt
+    /// (which then need not exist): `fx,fy,cx,cy` in pixels at the depth images' size, with
+    /// pixel centres at integers as in that file, OpenCV's calibration and 7-Scenes (0.5 is
+    /// added to cx, cy on read), or a FILE holding such a 3×3 K.
+    #[arg(long, value_name = "FX,FY,CX,CY|FILE", value_parser = parse_intrinsics)]
+    pub intrinsics: Option<geometry::Intrinsics>,
+    /// Depth units per metre of a folder scene's 16-bit depth PNGs [default: 1000, millimetres
+    /// as in 7-Scenes and `synth`; TUM-style files: 5000].
+    #[arg(long, value_name = "UNITS_PER_METRE", value_parser = positive_number)]
+    pub depth_scale: Option<f64>,
+}
+
+impl FolderArgs {
+    fn reader_options(&self) -> readers::FolderOptions {
+        readers::FolderOptions { intrinsics: self.intrinsics, depth_units_per_metre: self.depth_scale }
+    }
+
+    /// The options as given, for messages (`None` when neither was).
+    pub fn given(&self) -> Option<String> {
+        let k =
+            self.intrinsics.map(|k| format!("--intrinsics {},{},{},{}", k.fx, k.fy, k.cx - 0.5, k.cy - 0.5));
+        let scale = self.depth_scale.map(|d| format!("--depth-scale {d}"));
+        let given: Vec<String> = k.into_iter().chain(scale).collect();
+        (!given.is_empty()).then(|| given.join(" "))
+    }
+}
+
+/// `fx,fy,cx,cy` (pixel centres at integers) or a file with a 3×3 K in that convention.
+fn parse_intrinsics(text: &str) -> std::result::Result<geometry::Intrinsics, String> {
+    let path = Path::new(text);
+    if path.is_file() {
+        return readers::read_intrinsics(path).map_err(|e| e.to_string());
+    }
+    let [fx, fy, cx, cy] = crate::ui::four_numbers::<f64>(text)
+        .map_err(|e| format!("{e} (fx,fy,cx,cy), and no file of that name holds a 3×3 K"))?;
+    geometry::Intrinsics::from_integer_centred(fx, fy, cx, cy).map_err(|e| e.to_string())
+}
+
+/// A positive finite number.
+fn positive_number(text: &str) -> std::result::Result<f64, String> {
+    let v: f64 = text.parse().map_err(|_| format!("{text:?} is not a number"))?;
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a positive number"))
+    }
 }
 
 impl SceneOptions {
@@ -65,12 +119,18 @@ impl SceneOptions {
         Self { format, ..Self::default() }
     }
 
+    /// The layout and a folder scene's options given (subcommands that read no depth).
+    pub fn with_folder(format: SceneFormat, folder: &FolderArgs) -> Self {
+        Self { format, folder: folder.clone(), ..Self::default() }
+    }
+
     fn reader_options(&self) -> readers::OpenOptions {
         readers::OpenOptions {
             colmap_depth: match self.depth_maps {
                 DepthMaps::Geometric => readers::ColmapDepthKind::Geometric,
                 DepthMaps::Photometric => readers::ColmapDepthKind::Photometric,
             },
+            folder: self.folder.reader_options(),
         }
     }
 }
@@ -82,7 +142,11 @@ pub fn open_scene(path: &Path, format: SceneFormat) -> Result<Scene> {
 
 /// Opens `path` as `options` say ([`readers::open_scene_with`]).
 pub fn open_scene_with(path: &Path, options: &SceneOptions) -> Result<Scene> {
-    Ok(readers::open_scene_with(path, options.format.into(), &options.reader_options())?)
+    let scene = readers::open_scene_with(path, options.format.into(), &options.reader_options());
+    match options.folder.given() {
+        Some(given) => scene.with_context(|| format!("scene {} with {given}", path.display())),
+        None => Ok(scene?),
+    }
 }
 
 /// Opens `path`, or the built-in redkitchen scene when none is given.

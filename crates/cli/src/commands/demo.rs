@@ -206,6 +206,7 @@ fn read_the_boxes(args: &Args, scene_dir: &Path, overlap_dir: &Path, learned: &L
         model: learned.box_model.clone(),
         scene: Some(scene_dir.to_owned()),
         format: crate::data::SceneFormat::Folder,
+        folder: crate::data::FolderArgs::default(),
         split: Some(scenes::Split::Train),
         split_block: DEMO_BLOCK,
         images: None,
@@ -240,6 +241,7 @@ fn read_the_boxes(args: &Args, scene_dir: &Path, overlap_dir: &Path, learned: &L
         gallery_images: Some(scene_dir.to_owned()),
         plot_count: 60,
         gt: Some(overlap_dir.to_owned()),
+        folder: crate::data::FolderArgs::default(),
     })
 }
 

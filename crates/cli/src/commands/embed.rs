@@ -10,7 +10,7 @@ use model::data::ImageSet;
 use model::infer::embed_images;
 use model::{checkpoint, OverlapNet};
 
-use crate::data::SceneFormat;
+use crate::data::{FolderArgs, SceneFormat, SceneOptions};
 use crate::ui;
 
 /// Images are read in chunks of this many, so a big gallery never sits decoded in memory.
@@ -36,6 +36,8 @@ pub struct EmbedArgs {
     pub scene: Option<PathBuf>,
     #[arg(long, value_enum, default_value_t = SceneFormat::Auto)]
     pub format: SceneFormat,
+    #[command(flatten)]
+    pub folder: FolderArgs,
     /// Only this split of the scene (frame blocks of 50; see `overlap --help`).
     #[arg(long, requires = "scene")]
     pub split: Option<scenes::Split>,
@@ -58,7 +60,8 @@ pub struct EmbedArgs {
 
 fn sources(args: &EmbedArgs) -> Result<Vec<(String, PathBuf)>> {
     if let Some(scene) = &args.scene {
-        let scene = crate::data::open_scene(scene, args.format)?;
+        let scene =
+            crate::data::open_scene_with(scene, &SceneOptions::with_folder(args.format, &args.folder))?;
         return Ok(scene_images(&scene, args.split, args.split_block));
     }
     let paths = match (&args.images, &args.list) {
@@ -247,6 +250,9 @@ pub struct QueryArgs {
     /// the true values in the pictures.
     #[arg(long)]
     pub gt: Option<PathBuf>,
+    /// For a --gallery-images folder scene.
+    #[command(flatten)]
+    pub folder: FolderArgs,
 }
 
 /// A box for `image` from `net` (an error for a vector model: queries need boxes).
@@ -321,7 +327,7 @@ pub fn query(args: &QueryArgs) -> Result<()> {
         let all = index.top_k(&q, gallery.len(), Ranking::Symmetric, Strategy::Auto)?;
         let ranked: Vec<(&str, (f32, f32))> =
             all.iter().map(|h| (gallery.names()[h.index].as_str(), (h.enclosure, h.concentration))).collect();
-        draw_figures(dir, &args.image, images, args.gt.as_deref(), &ranked, args.plot_count)?;
+        draw_figures(dir, &args.image, (images, &args.folder), args.gt.as_deref(), &ranked, args.plot_count)?;
     }
     Ok(())
 }
@@ -352,10 +358,13 @@ fn spread<'a>(ranked: &[(&'a str, (f32, f32))], count: usize) -> Vec<(&'a str, (
     ranked.iter().zip(&taken).filter(|(_, &t)| t).map(|(r, _)| *r).collect()
 }
 
-/// Gallery names → image paths: a scene's frame names, or file names in a folder.
-fn image_paths(source: &Path) -> Result<std::collections::HashMap<String, PathBuf>> {
-    if let Ok(scene) = crate::data::open_scene(source, SceneFormat::Auto) {
-        return Ok(scene.frames.into_iter().map(|f| (f.name, f.image)).collect());
+/// Gallery names → image paths: a scene's frame names, or file names in a folder (unless
+/// `folder` options were given for a scene that then does not open).
+fn image_paths(source: &Path, folder: &FolderArgs) -> Result<std::collections::HashMap<String, PathBuf>> {
+    match crate::data::open_scene_with(source, &SceneOptions::with_folder(SceneFormat::Auto, folder)) {
+        Ok(scene) => return Ok(scene.frames.into_iter().map(|f| (f.name, f.image)).collect()),
+        Err(e) if folder.given().is_some() => return Err(e),
+        Err(_) => {}
     }
     let entries = std::fs::read_dir(source)
         .with_context(|| format!("{}: not a scene or a folder", source.display()))?;
@@ -369,7 +378,7 @@ fn image_paths(source: &Path) -> Result<std::collections::HashMap<String, PathBu
 fn draw_figures(
     dir: &Path,
     query_image: &Path,
-    gallery_images: &Path,
+    (gallery_images, folder): (&Path, &FolderArgs),
     gt: Option<&Path>,
     ranked: &[(&str, (f32, f32))],
     count: usize,
@@ -386,7 +395,7 @@ fn draw_figures(
     }
     let on_map = spread(ranked, count.max(1));
     let in_grid = spread(ranked, 4 * GRID_PER_RELATION);
-    let paths = image_paths(gallery_images)?;
+    let paths = image_paths(gallery_images, folder)?;
     // The query's own name, for the ground truth: the frame whose image it is, else its file name.
     let canonical = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_owned());
     let query_canonical = canonical(query_image);

@@ -12,7 +12,7 @@ use scenes::retrieval::{
 use scenes::{Scene, Split};
 
 use crate::commands::embed::{self, RankArg};
-use crate::data::SceneFormat;
+use crate::data::{FolderArgs, SceneFormat, SceneOptions};
 use crate::ui;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -100,6 +100,8 @@ pub struct PairsArgs {
     pub scene: Option<PathBuf>,
     #[arg(long = "scene-format", value_enum, default_value_t = SceneFormat::Auto)]
     pub scene_format: SceneFormat,
+    #[command(flatten)]
+    pub folder: FolderArgs,
     /// Images per forward pass (with --model).
     #[arg(long, default_value_t = 32, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     pub batch: usize,
@@ -140,7 +142,8 @@ struct Embedded {
 }
 
 fn embeddings(args: &PairsArgs) -> Result<Embedded> {
-    let scene = args.scene.as_deref().map(|p| crate::data::open_scene(p, args.scene_format)).transpose()?;
+    let options = SceneOptions::with_folder(args.scene_format, &args.folder);
+    let scene = args.scene.as_deref().map(|p| crate::data::open_scene_with(p, &options)).transpose()?;
     let read_queries = || args.queries.as_deref().map(Gallery::read).transpose();
     let Some(model) = &args.model else {
         let gallery = args.gallery.as_deref().context("give --gallery or --model")?;
