@@ -12,5 +12,10 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 pip=("$venv/bin/python" -m pip install --disable-pip-version-check --no-warn-conflicts --no-input --quiet)
 "${pip[@]}" "numpy>=1.21" "scipy>=1.10" "pillow>=10" "kapture==1.1.12" "pycolmap==4.2.1" "pytest==9.2.0"
+# tests/python/test_torch.py runs boxoverlap.torch in the torch the CLI links and trains
+# from the converted Lite0 weights: both come from setup-libtorch.sh (a no-op once done).
+if ! { [ -f "$venv/weights/efficientnet-lite0.safetensors" ] && "$venv/bin/python" -c 'import torch' 2>/dev/null; }; then
+    bash scripts/setup-libtorch.sh
+fi
 CARGO_TARGET_DIR="$PWD/target-python" "${pip[@]}" --force-reinstall --no-deps ./python
 "$venv/bin/python" -c 'import boxoverlap; print("boxoverlap", boxoverlap.__version__, "installed in .venv")'

@@ -3,7 +3,8 @@
 Ground truth from posed depth maps (normalized surface overlap, NSO, and the frustum
 overlap baseline), scenes of every layout the ``boxoverlap`` CLI reads, and box-embedding
 algebra with an exact top-k gallery index. NumPy in, NumPy out; the work runs in Rust with
-the GIL released.
+the GIL released. The embedding network itself, as a PyTorch module that loads the CLI's
+checkpoints, is :mod:`boxoverlap.torch` (imported on its own: it needs torch, this does not).
 
 Conventions (the same as the CLI's):
 

@@ -539,6 +539,8 @@ class BoxOverlapNet(nn.Module):
     def embed(self, paths: Sequence[PathLike], batch_size: int = 32) -> Embedding:
         """Embeds image files without gradients, ``batch_size`` at a time, as ``boxoverlap
         embed`` does (in whatever mode the module is; :func:`load` returns it in eval mode)."""
+        if len(paths) == 0:
+            raise ValueError("no images to embed")
         parts = []
         with torch.no_grad():
             for start in range(0, len(paths), max(batch_size, 1)):
@@ -618,7 +620,7 @@ def load(path: PathLike, device: Union[str, torch.device] = "cpu") -> BoxOverlap
     config_path = folder / CONFIG_FILE
     try:
         text = config_path.read_text(encoding="utf-8")
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):
         raise FileNotFoundError(
             f"{config_path}: not a checkpoint folder (boxoverlap train writes {CONFIG_FILE} and {MODEL_FILE})"
         ) from None
