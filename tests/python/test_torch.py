@@ -160,8 +160,8 @@ def test_images_are_read_and_resized_as_rust_does(scene: Tuple[Path, Path]) -> N
 
 def test_jpeg_files_agree_to_the_decoders_rounding(scene: Tuple[Path, Path], tmp_path: Path) -> None:
     """JPEG decoders differ (Pillow's libjpeg-turbo, Rust's zune-jpeg) by rounding: the
-    embeddings agree to a few 1e-3 (measured about 3.6e-3 with resnet18 at 32×48), not
-    bit for bit. A channel swap or a wrong resize would be off by 0.1 or more."""
+    embeddings agree to a few 1e-3 (measured: 1.4e-3 for this small CNN, 3.6e-3 for
+    resnet18 at 32×48, 2.7e-3 at 128×160), not bit for bit. A channel swap or a wrong resize would be off by 0.1 or more."""
     checkpoint = train(scene, "small-box", "--backbone", "small")
     images = tmp_path / "jpg"
     images.mkdir()
