@@ -620,12 +620,14 @@ impl Gallery {
         py: Python<'py>,
     ) -> PyResult<(Bound<'py, PyArray2<f32>>, Option<Bound<'py, PyArray2<f32>>>)> {
         let (n, d) = (self.inner.len(), self.inner.dim());
-        let (first, second) = self.inner.corners().map_err(boxes_error)?;
         let array =
             |v: &[f32]| Array2::from_shape_vec((n, d), v.to_vec()).expect("n × d values").into_pyarray(py);
         Ok(match self.inner.kind() {
-            EmbeddingKind::Box => (array(first), Some(array(second))),
-            EmbeddingKind::Vector => (array(first), None),
+            EmbeddingKind::Box => {
+                let (lower, upper) = self.inner.corners().map_err(boxes_error)?;
+                (array(lower), Some(array(upper)))
+            }
+            EmbeddingKind::Vector => (array(self.inner.vectors().map_err(boxes_error)?), None),
         })
     }
 

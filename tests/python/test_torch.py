@@ -78,9 +78,9 @@ def frame_paths(scene: Tuple[Path, Path], names: List[str]) -> List[Path]:
 
 
 def gallery_vectors(gallery: Path) -> np.ndarray:
-    """A vector gallery's N×D vectors read from its files with NumPy (Gallery.arrays() refuses
-    vector galleries today): gallery.json names the safetensors file, whose header locates
-    the `vectors` tensor."""
+    """A vector gallery's N×D vectors read from its files with NumPy, independently of
+    Gallery.arrays(): gallery.json names the safetensors file, whose header locates the
+    `vectors` tensor."""
     meta = json.loads((gallery / "gallery.json").read_text())
     raw = (gallery / meta["tensors"]).read_bytes()
     n = int.from_bytes(raw[:8], "little")
@@ -114,6 +114,8 @@ def test_vector_checkpoint_gives_the_cli_embeddings(scene: Tuple[Path, Path]) ->
     gallery = embed_cli(scene, checkpoint)
     names = json.loads((gallery / "gallery.json").read_text())["names"]
     expected = gallery_vectors(gallery)
+    vectors, none = bo.Gallery.load(gallery).arrays()
+    assert none is None and np.array_equal(vectors, expected)
     net = bot.load(checkpoint)
     assert net.fc2 is None and net.config.head == "vector" and net.config.volume is None
     got = net.embed(frame_paths(scene, names))

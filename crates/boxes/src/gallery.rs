@@ -255,6 +255,12 @@ impl Gallery {
         Ok((&self.first, &self.second))
     }
 
+    /// Row-major N×D vectors (vector galleries only).
+    pub fn vectors(&self) -> Result<&[f32]> {
+        self.check_kind(EmbeddingKind::Vector)?;
+        Ok(&self.first)
+    }
+
     /// An index over the gallery's boxes (gallery row i is index i).
     pub fn index(&self) -> Result<GalleryIndex> {
         let (lower, upper) = self.corners()?;
