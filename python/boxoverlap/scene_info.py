@@ -97,14 +97,15 @@ def _pixels_by_centre(depth: np.ndarray) -> np.ndarray:
     return valid[np.argsort(distance, kind="stable")]
 
 
-def central_match(depth_i, K_i, pose_i, depth_j, K_j, pose_j, chunk: int = 4096) -> np.ndarray:
+def central_match(depth_i, K_i, pose_i, depth_j, K_j, pose_j, order_i: Optional[np.ndarray] = None,
+                  chunk: int = 4096) -> np.ndarray:
     """``[x_i, y_i, x_j, y_j]``: the valid pixel of i nearest its image centre whose point lands
     inside j on j's surface (j's depth there within ``CENTRAL_MATCH_TOLERANCE`` of the point's
     depth in j), and where it lands; pixel coordinates with pixel centres at +0.5. NaN when
-    no pixel of i does."""
+    no pixel of i does. ``order_i``: :func:`_pixels_by_centre` of ``depth_i``, when known."""
     h, w = depth_i.shape
     hj, wj = depth_j.shape
-    order = _pixels_by_centre(depth_i)
+    order = _pixels_by_centre(depth_i) if order_i is None else order_i
     j_from_i = np.linalg.inv(pose_j) @ pose_i
     for start in range(0, len(order), chunk):
         idx = order[start:start + chunk]
@@ -180,7 +181,10 @@ def write_scene_info(
         scale_ratio_matrix[shared[:, 1], shared[:, 0]] = ratio
 
     listed = np.argwhere(upper & (both >= min_overlap) & (both <= max_overlap))
+    # Depth maps and their pixels by distance to the centre, kept for the next pairs (listed
+    # row by row, so i repeats), within a bound.
     depths: Dict[int, np.ndarray] = {}
+    orders: Dict[int, np.ndarray] = {}
 
     def depth(i: int) -> np.ndarray:
         if i not in depths:
@@ -189,10 +193,17 @@ def write_scene_info(
             depths[i] = frames[i].depth()
         return depths[i]
 
+    def order(i: int) -> np.ndarray:
+        if i not in orders:
+            orders.clear()
+            orders[i] = _pixels_by_centre(depth(i))
+        return orders[i]
+
     pair_infos: List[PairInfo] = []
     for i, j in listed:
         i, j = int(i), int(j)
-        centre = (central_match(depth(i), frames[i].K, frames[i].pose, depth(j), frames[j].K, frames[j].pose)
+        centre = (central_match(depth(i), frames[i].K, frames[i].pose, depth(j), frames[j].K, frames[j].pose,
+                                order(i))
                   if central_matches else np.full(4, np.nan))
         pair_infos.append((np.array([i, j]), float(both[i, j]), centre))
 
