@@ -104,8 +104,9 @@ pub(crate) const ABSURD_DEPTH_FACTOR: f32 = 1e4;
 
 /// Sets to 0 (invalid) the depths no surface can have: non-finite, negative, or more than
 /// [`ABSURD_DEPTH_FACTOR`] times the median of the map's positive finite values. COLMAP's
-/// patch-match stereo can leave such values where it diverged, and one of them would stretch
-/// a frame's footprint (its bounding box) over the whole scene and defeat pruning.
+/// patch-match stereo can leave such values where it diverged; with the relative radius of
+/// reconstructions one of them would give its frame a huge radius, and pruning, which uses
+/// each frame's largest radius, would then prune none of the frame's pairs.
 pub(crate) fn invalidate_absurd_depth(values: &mut [f32]) {
     let mut positive: Vec<f32> = values.iter().copied().filter(|d| d.is_finite() && *d > 0.0).collect();
     let limit = if positive.is_empty() {
