@@ -5,6 +5,8 @@ overlap baseline), scenes of every layout the ``boxoverlap`` CLI reads, and box-
 algebra with an exact top-k gallery index. NumPy in, NumPy out; the work runs in Rust with
 the GIL released. The embedding network itself, as a PyTorch module that loads the CLI's
 checkpoints, is :mod:`boxoverlap.torch` (imported on its own: it needs torch, this does not).
+LoFTR / D2-Net MegaDepth scene-info files are written from the ground truth and read back by
+:func:`write_scene_info` and :func:`read_scene_info`.
 
 Conventions (the same as the CLI's):
 
