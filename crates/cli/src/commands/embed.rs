@@ -204,6 +204,17 @@ pub enum RankArg {
     Symmetric,
 }
 
+impl RankArg {
+    /// The index's ranking of this name.
+    pub fn ranking(self) -> Ranking {
+        match self {
+            RankArg::Enclosure => Ranking::Enclosure,
+            RankArg::Concentration => Ranking::Concentration,
+            RankArg::Symmetric => Ranking::Symmetric,
+        }
+    }
+}
+
 #[derive(Debug, Clone, clap::Args)]
 #[command(
     after_long_help = "Scores are hard-box NBOs (products of the overlaps of the box sides), which the index \
@@ -280,9 +291,7 @@ pub fn query(args: &QueryArgs) -> Result<()> {
     let index: GalleryIndex = gallery.index()?;
     let ranking = match (&args.window, args.rank) {
         (Some(w), _) => Ranking::Window { enclosure: (w[0], w[1]), concentration: (w[2], w[3]) },
-        (None, RankArg::Enclosure) => Ranking::Enclosure,
-        (None, RankArg::Concentration) => Ranking::Concentration,
-        (None, RankArg::Symmetric) => Ranking::Symmetric,
+        (None, rank) => rank.ranking(),
     };
     let hits = index.top_k(&q, args.k, ranking, Strategy::Auto)?;
     let thresholds = RelationThresholds::default();

@@ -5,7 +5,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use boxes::{EmbeddingKind, Gallery, Hit, Ranking};
+use boxes::{EmbeddingKind, Gallery, Hit};
 use scenes::retrieval::{
     recall_at, relevant_images, symmetric_overlaps, write_retrieval_pairs, PairsFormat, Recall, RetrievalPair,
 };
@@ -133,8 +133,8 @@ fn unit_interval(text: &str) -> Result<f32, String> {
     }
 }
 
-/// The gallery and query embeddings, the scene they come from, and whether the queries are
-/// the gallery itself.
+/// The gallery and query embeddings (no queries: the gallery against itself), and the scene
+/// they come from.
 struct Embedded {
     gallery: Gallery,
     queries: Option<Gallery>,
@@ -179,14 +179,6 @@ fn by_name(by: RankArg) -> String {
     clap::ValueEnum::to_possible_value(&by).map_or_else(|| format!("{by:?}"), |v| v.get_name().to_owned())
 }
 
-fn ranking(by: RankArg) -> Ranking {
-    match by {
-        RankArg::Enclosure => Ranking::Enclosure,
-        RankArg::Concentration => Ranking::Concentration,
-        RankArg::Symmetric => Ranking::Symmetric,
-    }
-}
-
 pub fn run(args: &PairsArgs) -> Result<()> {
     let Embedded { gallery, queries: separate, scene } = embeddings(args)?;
     let queries = separate.as_ref().unwrap_or(&gallery);
@@ -211,7 +203,7 @@ pub fn run(args: &PairsArgs) -> Result<()> {
     // Recall may look deeper than the pairs written.
     let depth =
         args.k.max(args.recall_gt.as_ref().map_or(0, |_| args.recall_at.iter().copied().max().unwrap_or(0)));
-    let hits = gallery.top_k_each(queries, depth, ranking(args.by), exclude_same)?;
+    let hits = gallery.top_k_each(queries, depth, args.by.ranking(), exclude_same)?;
     let renamed: Option<HashMap<String, String>> = scene.as_ref().map(|scene| {
         scene
             .frames
