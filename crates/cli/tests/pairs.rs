@@ -89,6 +89,52 @@ fn box_and_vector_pairs_from_galleries_or_on_the_fly_with_recall() {
         assert!(written.iter().all(|(q, g, _)| q != g && q.ends_with(".color.png")), "{written:?}");
     }
 
+    // A folder of images as the gallery and a list of images as the queries: named by file.
+    let images = out("images");
+    std::fs::create_dir_all(&images).unwrap();
+    for i in 0..12 {
+        let name = format!("frame-{i:06}.color.png");
+        std::fs::copy(scene.join("data").join(&name), images.join(&name)).unwrap();
+    }
+    let box_model = tmp.path().join("box/last");
+    let from_folder = out("box-folder.csv");
+    ok(&pairs(&["--model", s(&box_model), "--images", s(&images), "-k", "3", "--out", s(&from_folder)]));
+    let from_scene: Vec<_> = csv_pairs(&out("box-fly.csv"))
+        .into_iter()
+        .map(|(q, g, r)| {
+            (q.trim_start_matches("data/").to_owned(), g.trim_start_matches("data/").to_owned(), r)
+        })
+        .collect();
+    assert_eq!(csv_pairs(&from_folder), from_scene, "the same images, named by file");
+    let list = out("queries.txt");
+    std::fs::write(
+        &list,
+        format!(
+            "{}\n{}\n",
+            s(&images.join("frame-000002.color.png")),
+            s(&images.join("frame-000007.color.png"))
+        ),
+    )
+    .unwrap();
+    let against = out("box-list.csv");
+    ok(&pairs(&[
+        "--model",
+        s(&box_model),
+        "--images",
+        s(&images),
+        "--query-images",
+        s(&list),
+        "-k",
+        "3",
+        "--out",
+        s(&against),
+    ]));
+    let listed = csv_pairs(&against);
+    assert_eq!(listed.len(), 2 * 3);
+    assert_eq!(listed[0].0, "frame-000002.color.png");
+    // Queries apart from the gallery keep their own image among the results.
+    assert_eq!(listed[0].1, "frame-000002.color.png", "an image is its own best match: {listed:?}");
+
     // Vector models have one symmetric score: directional rankings are refused by name.
     let vector = tmp.path().join("vector/last");
     let err = fails(&pairs(&[
