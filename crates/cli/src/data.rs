@@ -198,7 +198,7 @@ pub fn read_overlap_matrix(gt: &Path) -> Result<(scenes::pairs::OverlapMatrix, P
     Ok((matrix, npy))
 }
 
-/// The .jpg / .jpeg / .png files of a folder, sorted.
+/// The .jpg / .jpeg / .png files of a folder (but not `*.depth.png` depth maps), sorted.
 pub fn image_files(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("{}: cannot list the folder", dir.display()))?
@@ -208,6 +208,8 @@ pub fn image_files(dir: &Path) -> Result<Vec<PathBuf>> {
                 ["jpg", "jpeg", "png"].contains(&e.to_string_lossy().to_lowercase().as_str())
             })
         })
+        // A frame folder's depth maps are PNGs too, but not images to embed or localize.
+        .filter(|p| !p.to_string_lossy().ends_with(".depth.png"))
         .collect();
     paths.sort();
     Ok(paths)

@@ -41,8 +41,9 @@ impl Ctx {
     }
 
     fn train(&self, extra: &[&str]) -> Vec<String> {
-        let mut v: Vec<String> =
-            ["train", s(&self.scene), "--train-gt", s(&self.gt), "--out", s(&self.out)].map(String::from).into();
+        let mut v: Vec<String> = ["train", s(&self.scene), "--train-gt", s(&self.gt), "--out", s(&self.out)]
+            .map(String::from)
+            .into();
         v.extend(SMALL_MODEL.iter().chain(extra).map(|x| (*x).to_owned()));
         v
     }
@@ -50,14 +51,17 @@ impl Ctx {
     fn query(&self, extra: &[&str]) -> Vec<String> {
         let image = self.frame(3, "color.png");
         let mut v: Vec<String> =
-            ["query", s(&image), "--model", s(&self.model), "--gallery", s(&self.gallery)].map(String::from).into();
+            ["query", s(&image), "--model", s(&self.model), "--gallery", s(&self.gallery)]
+                .map(String::from)
+                .into();
         v.extend(extra.iter().map(|x| (*x).to_owned()));
         v
     }
 }
 
 /// A network small enough to train a step in a second.
-const SMALL_MODEL: &[&str] = &["--backbone", "small", "--input", "32x48", "--batch", "6", "--group", "3", "--dim", "8"];
+const SMALL_MODEL: &[&str] =
+    &["--backbone", "small", "--input", "32x48", "--batch", "6", "--group", "3", "--dim", "8"];
 
 struct Case {
     name: &'static str,
@@ -165,7 +169,8 @@ fn cases() -> Vec<Case> {
                 let ws = c.root.join("colmap");
                 std::fs::create_dir_all(ws.join("sparse")).unwrap();
                 std::fs::create_dir_all(ws.join("stereo/depth_maps")).unwrap();
-                std::fs::write(ws.join("sparse/cameras.txt"), "# cameras\n1 PINHOLE 640 480 500 500\n").unwrap();
+                std::fs::write(ws.join("sparse/cameras.txt"), "# cameras\n1 PINHOLE 640 480 500 500\n")
+                    .unwrap();
                 std::fs::write(ws.join("sparse/images.txt"), "").unwrap();
                 std::fs::write(ws.join("sparse/points3D.txt"), "").unwrap();
             },
@@ -313,7 +318,9 @@ fn cases() -> Vec<Case> {
             name: "missing model",
             setup: |c| std::fs::remove_dir_all(&c.model).unwrap(),
             args: |c| {
-                ["embed", "--model", s(&c.model), "--scene", s(&c.scene), "--out", s(&c.out)].map(String::from).into()
+                ["embed", "--model", s(&c.model), "--scene", s(&c.scene), "--out", s(&c.out)]
+                    .map(String::from)
+                    .into()
             },
             code: 1,
             says: &["last/config.json", "not a checkpoint"],
@@ -323,10 +330,13 @@ fn cases() -> Vec<Case> {
         Case {
             name: "weights replaced under a checkpoint",
             setup: |c| {
-                std::fs::copy(c.model.join("optimizer.safetensors"), c.model.join("model.safetensors")).unwrap();
+                std::fs::copy(c.model.join("optimizer.safetensors"), c.model.join("model.safetensors"))
+                    .unwrap();
             },
             args: |c| {
-                ["embed", "--model", s(&c.model), "--scene", s(&c.scene), "--out", s(&c.out)].map(String::from).into()
+                ["embed", "--model", s(&c.model), "--scene", s(&c.scene), "--out", s(&c.out)]
+                    .map(String::from)
+                    .into()
             },
             code: 1,
             says: &["model.safetensors", "hash", "replaced"],
@@ -337,10 +347,14 @@ fn cases() -> Vec<Case> {
             name: "corrupt weights with a matching hash",
             setup: |c| {
                 std::fs::write(c.model.join("model.safetensors"), b"abc").unwrap();
-                set_config(c, |config| config["weights_fnv1a64"] = format!("{:016x}", boxes::fnv1a64(b"abc")).into());
+                set_config(c, |config| {
+                    config["weights_fnv1a64"] = format!("{:016x}", boxes::fnv1a64(b"abc")).into()
+                });
             },
             args: |c| {
-                ["embed", "--model", s(&c.model), "--scene", s(&c.scene), "--out", s(&c.out)].map(String::from).into()
+                ["embed", "--model", s(&c.model), "--scene", s(&c.scene), "--out", s(&c.out)]
+                    .map(String::from)
+                    .into()
             },
             code: 1,
             says: &["model.safetensors", "not a safetensors file"],
@@ -351,7 +365,9 @@ fn cases() -> Vec<Case> {
             name: "box weights under a vector config",
             setup: |c| set_config(c, |config| config["net"]["head"] = serde_json::json!({"kind": "vector"})),
             args: |c| {
-                ["embed", "--model", s(&c.model), "--scene", s(&c.scene), "--out", s(&c.out)].map(String::from).into()
+                ["embed", "--model", s(&c.model), "--scene", s(&c.scene), "--out", s(&c.out)]
+                    .map(String::from)
+                    .into()
             },
             code: 1,
             says: &["model.safetensors", "does not fit its config.json"],
@@ -371,7 +387,8 @@ fn cases() -> Vec<Case> {
             name: "gallery of another checkpoint",
             setup: |c| {
                 let path = c.gallery.join("gallery.json");
-                let mut header: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+                let mut header: serde_json::Value =
+                    serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
                 header["checkpoint"] = "0123456789abcdef".into();
                 std::fs::write(path, serde_json::to_vec(&header).unwrap()).unwrap();
             },
@@ -416,9 +433,16 @@ fn cases() -> Vec<Case> {
             name: "query intrinsics not numbers",
             setup: intact,
             args: |c| {
-                ["localize", s(&c.scene), "--query-images", s(&c.scene), "--query-intrinsics", "500,500,x,240"]
-                    .map(String::from)
-                    .into()
+                [
+                    "localize",
+                    s(&c.scene),
+                    "--query-images",
+                    s(&c.scene),
+                    "--query-intrinsics",
+                    "500,500,x,240",
+                ]
+                .map(String::from)
+                .into()
             },
             code: 2,
             says: &["--query-intrinsics", "\"x\" is not a number"],
@@ -442,9 +466,15 @@ fn cases() -> Vec<Case> {
             name: "pairs from a missing gallery",
             setup: intact,
             args: |c| {
-                ["pairs", "--gallery", s(&c.root.join("no-such-gallery")), "--out", s(&c.out.join("pairs.txt"))]
-                    .map(String::from)
-                    .into()
+                [
+                    "pairs",
+                    "--gallery",
+                    s(&c.root.join("no-such-gallery")),
+                    "--out",
+                    s(&c.out.join("pairs.txt")),
+                ]
+                .map(String::from)
+                .into()
             },
             code: 1,
             says: &["no-such-gallery"],
@@ -474,7 +504,15 @@ fn fixture() -> &'static Path {
             train.extend_from_slice(SMALL_MODEL);
             ok(&boxoverlap(&train));
             let gallery = dir.path().join("gallery");
-            ok(&boxoverlap(&["embed", "--model", s(&run.join("last")), "--scene", s(&scene), "--out", s(&gallery)]));
+            ok(&boxoverlap(&[
+                "embed",
+                "--model",
+                s(&run.join("last")),
+                "--scene",
+                s(&scene),
+                "--out",
+                s(&gallery),
+            ]));
             dir
         })
         .path()
@@ -557,7 +595,12 @@ fn every_bad_input_gets_a_clear_error_and_leaves_nothing_behind() {
             wrong.push(format!("left temporary files {stray:?}"));
         }
         if !wrong.is_empty() {
-            failures.push(format!("{}: {}\n  {}\n  stderr: {err}", case.name, wrong.join("; "), args.join(" ")));
+            failures.push(format!(
+                "{}: {}\n  {}\n  stderr: {err}",
+                case.name,
+                wrong.join("; "),
+                args.join(" ")
+            ));
         }
     }
     assert!(failures.is_empty(), "{} rows failed:\n{}", failures.len(), failures.join("\n"));

@@ -21,7 +21,10 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<(String, Tensor)>> {
     let mut tensors = Vec::with_capacity(file.len());
     for (name, view) in file.iter() {
         let kind = kind_of(view.dtype()).ok_or_else(|| {
-            ModelError::file(path, format!("tensor `{name}` has element type {:?}, which is not supported", view.dtype()))
+            ModelError::file(
+                path,
+                format!("tensor `{name}` has element type {:?}, which is not supported", view.dtype()),
+            )
         })?;
         let shape = view
             .shape()
@@ -44,14 +47,27 @@ pub fn write(path: &Path, tensors: &[(String, &Tensor)]) -> Result<()> {
         let flat = t.flatten(0, -1);
         let unreadable = |e: tch::TchError| ModelError::file(path, format!("tensor `{name}`: {e}"));
         let (dtype, bytes): (Dtype, Vec<u8>) = match t.kind() {
-            Kind::Float => {
-                (Dtype::F32, Vec::<f32>::try_from(&flat).map_err(unreadable)?.iter().flat_map(|v| v.to_le_bytes()).collect())
-            }
-            Kind::Double => {
-                (Dtype::F64, Vec::<f64>::try_from(&flat).map_err(unreadable)?.iter().flat_map(|v| v.to_le_bytes()).collect())
-            }
+            Kind::Float => (
+                Dtype::F32,
+                Vec::<f32>::try_from(&flat)
+                    .map_err(unreadable)?
+                    .iter()
+                    .flat_map(|v| v.to_le_bytes())
+                    .collect(),
+            ),
+            Kind::Double => (
+                Dtype::F64,
+                Vec::<f64>::try_from(&flat)
+                    .map_err(unreadable)?
+                    .iter()
+                    .flat_map(|v| v.to_le_bytes())
+                    .collect(),
+            ),
             other => {
-                return Err(ModelError::file(path, format!("tensor `{name}` of kind {other:?} cannot be saved")))
+                return Err(ModelError::file(
+                    path,
+                    format!("tensor `{name}` of kind {other:?} cannot be saved"),
+                ))
             }
         };
         let shape: Vec<usize> = t.size().iter().map(|&d| usize::try_from(d).unwrap_or(0)).collect();
