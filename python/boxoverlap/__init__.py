@@ -202,14 +202,25 @@ def normals(
     return _boxoverlap._normals(_depth(depth, "depth"), _matrix(K, (3, 3), "K"), normal_support)
 
 
-def open_scene(path: str, format: str = "auto", depth_maps: str = "geometric") -> Scene:
+def open_scene(
+    path: str,
+    format: str = "auto",
+    depth_maps: str = "geometric",
+    K: Optional[np.ndarray] = None,
+    depth_scale: Optional[float] = None,
+) -> Scene:
     """Opens a posed RGB-D scene: ``"folder"`` (7-Scenes-style frame files, the synthetic
     scenes), ``"seven-scenes"``, ``"tum"``, ``"colmap"`` (a dense workspace),
     ``"megadepth"``, or ``"auto"`` to tell from the files. ``depth_maps`` picks a COLMAP
     workspace's ``"geometric"`` or ``"photometric"`` depth maps (as the CLI's
-    ``--depth-maps``). ``scene[i]`` or ``scene["frame-000010"]`` is a :class:`Frame` with
+    ``--depth-maps``). For a folder of frames, ``K`` (3×3, this package's convention: use
+    :func:`K_from_opencv` on an OpenCV calibration) replaces ``camera-intrinsics.txt``,
+    which then need not exist, and ``depth_scale`` is the depth PNGs' units per metre
+    (default 1000, millimetres; 5000 for TUM-style files) — the CLI's ``--intrinsics`` and
+    ``--depth-scale``. ``scene[i]`` or ``scene["frame-000010"]`` is a :class:`Frame` with
     ``K``, ``pose``, ``size`` and ``depth()``."""
-    return _boxoverlap._open_scene(str(path), format, depth_maps)
+    k = None if K is None else _matrix(K, (3, 3), "K")
+    return _boxoverlap._open_scene(str(path), format, depth_maps, k, depth_scale)
 
 
 def overlap_matrix(

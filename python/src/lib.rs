@@ -349,7 +349,11 @@ impl Scene {
         let frame = if let Ok(i) = key.extract::<isize>() {
             let n = self.inner.frames.len() as isize;
             let j = if i < 0 { i + n } else { i };
-            (0..n).contains(&j).then(|| &self.inner.frames[j as usize])
+            // IndexError, as a sequence's: `for frame in scene` ends there.
+            let frame = (0..n).contains(&j).then(|| &self.inner.frames[j as usize]).ok_or_else(|| {
+                pyo3::exceptions::PyIndexError::new_err(format!("frame {i} of a scene of {n} frames"))
+            })?;
+            Some(frame)
         } else {
             let name: String = key.extract()?;
             self.inner.frame(&name)
@@ -359,17 +363,32 @@ impl Scene {
         })
     }
 
+    /// The frames in order.
+    fn __iter__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyIterator>> {
+        let frames: Vec<Frame> = self.inner.frames.iter().map(|f| Frame { inner: f.clone() }).collect();
+        pyo3::types::PyList::new(py, frames)?.as_any().try_iter()
+    }
+
     fn __repr__(&self) -> String {
         format!("Scene({:?}, {} frames, {})", self.inner.name, self.inner.frames.len(), self.units())
     }
 }
 
 #[pyfunction]
-fn _open_scene(py: Python<'_>, path: PathBuf, format: &str, depth_maps: &str) -> PyResult<Scene> {
+#[pyo3(signature = (path, format, depth_maps, k = None, depth_scale = None))]
+fn _open_scene(
+    py: Python<'_>,
+    path: PathBuf,
+    format: &str,
+    depth_maps: &str,
+    k: Option<PyReadonlyArray2<'_, f64>>,
+    depth_scale: Option<f64>,
+) -> PyResult<Scene> {
     let format: scenes::readers::SceneFormat = format.parse().map_err(value_error)?;
+    let intrinsics = k.map(|k| intrinsics(&k, "K")).transpose()?;
     let options = scenes::readers::OpenOptions {
         colmap_depth: depth_maps.parse().map_err(value_error)?,
-        ..Default::default()
+        folder: scenes::readers::FolderOptions { intrinsics, depth_units_per_metre: depth_scale },
     };
     let inner =
         py.detach(|| scenes::readers::open_scene_with(&path, format, &options)).map_err(scenes_error)?;

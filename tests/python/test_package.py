@@ -94,6 +94,38 @@ def test_open_scene_reads_the_files() -> None:
     assert frame.size == (640, 480)
     with pytest.raises(KeyError):
         scene["no-such-frame"]
+    with pytest.raises(IndexError):
+        scene[1000]
+    assert [f.name for f in scene][:2] == scene.names[:2]
+
+
+def test_own_frames_open_with_given_intrinsics_and_depth_scale(synth_scene: Path, tmp_path: Path) -> None:
+    """A copy of the synthetic room without camera-intrinsics.txt and with depth PNGs in
+    1/5000 m opens with K and depth_scale as the original does."""
+    original = bo.open_scene(synth_scene)
+    copy = tmp_path / "room"
+    (copy / "data").mkdir(parents=True)
+    for f in (synth_scene / "data").iterdir():
+        if f.name == "camera-intrinsics.txt":
+            continue
+        if f.name.endswith(".depth.png"):
+            mm = np.array(Image.open(f)).astype(np.uint32)
+            Image.fromarray(np.minimum(mm * 5, 65535).astype(np.uint16)).save(copy / "data" / f.name)
+        else:
+            (copy / "data" / f.name).write_bytes(f.read_bytes())
+    opened = bo.open_scene(copy, K=original[0].K, depth_scale=5000)
+    assert opened.names == original.names
+    for a, b in zip(original, opened):
+        np.testing.assert_array_equal(a.K, b.K)
+        np.testing.assert_array_equal(a.pose, b.pose)
+        near = a.depth() < 65535 / 5000
+        np.testing.assert_allclose(b.depth()[near], a.depth()[near], atol=1e-6)
+    with pytest.raises(ValueError, match="skew"):
+        bad = original[0].K.copy()
+        bad[0, 1] = 0.1
+        bo.open_scene(copy, K=bad)
+    with pytest.raises(Exception, match="camera-intrinsics"):
+        bo.open_scene(copy)
 
 
 def test_cloud_is_the_back_projection() -> None:

@@ -50,7 +50,7 @@ use crate::{plot, ui};
     poses/ROW.txt      hloc's results file of each row (ROW e.g. box_k1, box_k1_refined, nso_k10_best5_prescaled): \
     `name qw qx qy qz tx ty tz` per localized query, world→camera, the name relative to the scene folder \
     (or the --query-images folder)\n  \
-    rotation_errors.svg/.png  sorted rotation errors of every k = first --k row (the paper's Fig. 5)\n\n\
+    rotation_errors.svg/.png  share of queries under each rotation error, one line per k = first --k row (the paper's Fig. 5)\n\n\
     Examples:\n  \
     boxoverlap overlap --split test --against train --out runs/gt-test-train\n  \
     boxoverlap localize --model box=runs/box/best --model vector=runs/vector/best \\\n      \
@@ -1077,7 +1077,7 @@ fn print_estimates(methods: &[Method], frames: &Frames<'_>, runs: &[RowRun]) {
     println!("no poses: errors are not computed; queries.csv holds the estimated rotations too");
 }
 
-/// The paper's Fig. 5: each row's rotation errors sorted, over the share of queries.
+/// The paper's Fig. 5: for each row, the share of queries whose rotation error is under x.
 fn plot_rotation_errors(stem: &Path, methods: &[Method], runs: &[RowRun], k: usize) -> Result<()> {
     let labels: Vec<String> =
         runs.iter().filter(|r| r.spec.k == k).map(|r| r.spec.label(&methods[r.spec.method].name)).collect();
@@ -1087,20 +1087,23 @@ fn plot_rotation_errors(stem: &Path, methods: &[Method], runs: &[RowRun], k: usi
         .zip(&labels)
         .enumerate()
         .map(|(i, (run, label))| {
-            let mut errors: Vec<f64> =
+            let errors: Vec<f64> =
                 run.outcomes.iter().map(|o| o.errors().map_or(f64::INFINITY, |e| e.1)).collect();
-            errors.sort_by(f64::total_cmp);
-            let n = errors.len() as f64;
-            let points = errors.iter().enumerate().map(|(j, &e)| (100.0 * (j + 1) as f64 / n, e)).collect();
-            (label.as_str(), plot::PALETTE[i % plot::PALETTE.len()], points)
+            (
+                label.as_str(),
+                plot::PALETTE[i % plot::PALETTE.len()],
+                plot::cumulative_share(&errors, MAX_DEGREES),
+            )
         })
         .collect();
     plot::LineChart {
-        title: &format!("sorted rotation errors (°, k = {k}; failures at the top)"),
-        x_label: "share of queries (%)",
-        y_max: 10.0,
+    const MAX_DEGREES: f64 = 10.0;
+        title: &format!("queries under a rotation error (k = {k}; failures never count)"),
+        x: plot::Axis { label: "rotation error (°)", range: 0.0..MAX_DEGREES },
+        y: plot::Axis { label: "share of queries (%)", range: 0.0..100.0 },
         series,
     }
+        marks: false,
     .write(stem)
 }
 

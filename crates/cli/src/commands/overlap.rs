@@ -23,7 +23,7 @@ use crate::{plot, ui};
     nso.npy        float32 matrix, row i = source frame i (NumPy .npy; NaN = not computed)\n  \
     nso.names.txt  the frame names of the matrix rows, one per line\n  \
     overlap.json   the parameters, counts, sampling error, histogram; under \"run\" timing, memory, pruning\n  \
-    nso.png        the matrix as an image; nso_hist.svg the histogram\n\n\
+    nso.png/.svg   the matrix as a heat map; nso_hist.svg/.png its histogram\n\n\
     Exact by default: each frame's 5,000 sampled points (--points) are searched among every valid \
     pixel of the other frame (--target-points all), so NSO is an unbiased estimate of the \
     full-resolution value (its binomial standard error is in overlap.json).\n\n\
@@ -548,7 +548,7 @@ fn write_outputs(out: &Path, truth: &GroundTruth, summary: &mut Summary) -> Resu
         None => {
             write_names(&npy, &truth.names)?;
             // A dense matrix of an earlier run must not contradict the new outputs.
-            for stale in [npy.clone(), out.join("nso.png")] {
+            for stale in [npy.clone(), out.join("nso.png"), out.join("nso.svg")] {
                 if stale.exists() {
                     std::fs::remove_file(&stale)
                         .with_context(|| format!("cannot remove {}", stale.display()))?;
@@ -560,9 +560,9 @@ fn write_outputs(out: &Path, truth: &GroundTruth, summary: &mut Summary) -> Resu
     let json = serde_json::to_vec_pretty(summary)?;
     scenes::atomic::write_bytes_atomic(&out.join("overlap.json"), &json)?;
     if let Some(m) = &matrix {
-        plot::matrix_png(&out.join("nso.png"), m)?;
+        plot::matrix(&out.join("nso"), m)?;
     }
-    plot::histogram_svg(&out.join("nso_hist.svg"), "directed NSO", &summary.histogram)?;
+    plot::histogram(&out.join("nso_hist"), "directed NSO", "directed pairs", &summary.histogram)?;
     Ok(())
 }
 

@@ -1,18 +1,20 @@
 //! The paper's Fig. 4 for one query against a gallery, as PNG and SVG: the
-//! enclosure–concentration map with every result's thumbnail at its predicted coordinates,
-//! and a grid of the best results per relation with predicted and true values.
+//! enclosure–concentration map with every result as a dot at its predicted coordinates and
+//! its thumbnail at the nearest free spot, and a grid of the best results per relation with
+//! predicted and true values.
 
-use std::fmt::Write as _;
-use std::io::Cursor;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use base64::Engine as _;
 use boxes::{Relation, RelationThresholds};
-use image::{imageops, Rgb, RgbImage};
-use scenes::atomic::write_bytes_atomic;
+use image::{imageops, RgbImage};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::text;
+use super::{
+    axes, font, legend, rgb, Axis, Entry, Figure, Overlay, Swatch, ENTRY_H, INK, MUTED, SMALL, TEXT, TITLE,
+};
 
 /// One gallery image placed by its overlaps with the query.
 #[derive(Debug, Clone)]
@@ -29,6 +31,17 @@ impl Placed {
     fn score(&self) -> f32 {
         0.5 * (self.predicted.0 + self.predicted.1)
     }
+
+    fn tooltip(&self, relation: Relation) -> String {
+        let truth = self.truth.map_or(String::new(), |t| format!(", true {:.2} / {:.2}", t.0, t.1));
+        format!(
+            "{} ({}): predicted {:.2} / {:.2}{truth}",
+            self.name,
+            relation.name(),
+            self.predicted.0,
+            self.predicted.1
+        )
+    }
 }
 
 /// The image at `path` decoded and shrunk to `width` pixels across (aspect kept).
@@ -44,178 +57,360 @@ pub fn thumbnail(path: &Path, width: u32) -> Result<RgbImage> {
     Ok(imageops::thumbnail(&img, width, height))
 }
 
-/// Border colour of each relation (also the legend).
+/// Frame, dot and legend colour of each relation.
 fn colour(relation: Relation) -> [u8; 3] {
     match relation {
         Relation::ZoomIn => super::PALETTE[0],
         Relation::ZoomOut => super::PALETTE[1],
         Relation::CloneLike => super::PALETTE[2],
         Relation::CropOut => super::PALETTE[3],
-        Relation::Unrelated => [150, 150, 150],
+        Relation::Unrelated => super::PALETTE[6],
     }
 }
 
-fn jpeg_data_uri(img: &RgbImage) -> Result<String> {
-    let mut bytes = Cursor::new(Vec::new());
-    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, 85).encode_image(img)?;
-    Ok(format!(
-        "data:image/jpeg;base64,{}",
-        base64::engine::general_purpose::STANDARD.encode(bytes.get_ref())
-    ))
+/// Width of a thumbnail's frame, in pixels.
+const FRAME: u32 = 2;
+
+/// A framed photo at (x, y) with its tooltip.
+fn framed(x: i32, y: i32, image: &RgbImage, frame: [u8; 3], title: String) -> Overlay {
+    Overlay { frame: Some((frame, FRAME)), title: Some(title), ..Overlay::new(x, y, image.clone()) }
 }
 
-fn write_png(path: &Path, img: &RgbImage) -> Result<()> {
-    let mut bytes = Cursor::new(Vec::new());
-    img.write_to(&mut bytes, image::ImageFormat::Png)?;
-    write_bytes_atomic(path, bytes.get_ref())?;
+/// Left-aligned text with its top at (x, y).
+fn text<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    s: &str,
+    (x, y): (i32, i32),
+    size: f64,
+    colour: RGBColor,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    area.draw(&Text::new(s.to_owned(), (x, y), font(size, colour).pos(Pos::new(HPos::Left, VPos::Top))))?;
     Ok(())
 }
 
-fn fill(img: &mut RgbImage, x: i64, y: i64, w: u32, h: u32, c: [u8; 3]) {
-    for py in y.max(0)..(y + i64::from(h)).min(i64::from(img.height())) {
-        for px in x.max(0)..(x + i64::from(w)).min(i64::from(img.width())) {
-            img.put_pixel(px as u32, py as u32, Rgb(c));
+/// Top-left corners for boxes of `sizes` wanted centred on `points` (in that order: the best
+/// first get the spots nearest their points) inside `bounds` = [left, top, right, bottom]:
+/// each at the spot on a 4-px grid around its point, at most `reach` away, that overlaps no box
+/// placed before it and is nearest its point, counting every other point it would cover as
+/// 30 px farther (so that dots stay visible; points on its own do not count: a cluster of
+/// equal predictions still gets its first thumbnail centred). None where no spot is free: that result is
+/// shown by its dot alone. Deterministic, so both drawings of a figure agree.
+fn place(
+    points: &[(i32, i32)],
+    sizes: &[(u32, u32)],
+    bounds: [i32; 4],
+    reach: i32,
+) -> Vec<Option<(i32, i32)>> {
+    const STEP: usize = 4;
+    const GAP: i32 = FRAME as i32 + 3;
+    const COVER: f64 = 30.0;
+    let mut placed: Vec<[i32; 4]> = Vec::new();
+    points
+        .iter()
+        .zip(sizes)
+        .enumerate()
+        .map(|(k, (&(px, py), &(w, h)))| {
+            let (w, h) = (w as i32, h as i32);
+            let mut best: Option<(f64, (i32, i32))> = None;
+            for dy in (-reach..=reach).step_by(STEP) {
+                for dx in (-reach..=reach).step_by(STEP) {
+                    let d = f64::from(dx * dx + dy * dy).sqrt();
+                    if d > f64::from(reach) || best.is_some_and(|(c, _)| c <= d) {
+                        continue;
+                    }
+                    let (x, y) = (px - w / 2 + dx, py - h / 2 + dy);
+                    let r = [x - GAP, y - GAP, x + w + GAP, y + h + GAP];
+                    let inside = x >= bounds[0] && y >= bounds[1] && x + w <= bounds[2] && y + h <= bounds[3];
+                    if !inside
+                        || placed.iter().any(|p| r[0] < p[2] && p[0] < r[2] && r[1] < p[3] && p[1] < r[3])
+                    {
+                        continue;
+                    }
+                    let covered = points
+                        .iter()
+                        .enumerate()
+                        .filter(|&(i, &(qx, qy))| {
+                            let own = (qx - px).abs() < 6 && (qy - py).abs() < 6;
+                            i != k && !own && (x..x + w).contains(&qx) && (y..y + h).contains(&qy)
+                        })
+                        .count();
+                    let cost = d + COVER * covered as f64;
+                    if best.is_none_or(|(c, _)| cost < c) {
+                        best = Some((cost, (x, y)));
+                    }
+                }
+            }
+            let (x, y) = best?.1;
+            placed.push([x - GAP, y - GAP, x + w + GAP, y + h + GAP]);
+            Some((x, y))
+        })
+        .collect()
+}
+
+/// `(w, h)` times `scale`, at least a pixel.
+fn scaled((w, h): (u32, u32), scale: f32) -> (u32, u32) {
+    (((w as f32 * scale).round() as u32).max(1), ((h as f32 * scale).round() as u32).max(1))
+}
+
+/// Fig. 4 (right).
+struct Map<'a> {
+    query: &'a Placed,
+    items: &'a [Placed],
+    thresholds: &'a RelationThresholds,
+    /// The thumbnails' scale and spots (best first), found by the first drawing and kept
+    /// for the second.
+    layout: std::cell::OnceCell<(f32, Vec<Option<(i32, i32)>>)>,
+}
+
+/// Width of the map's side panel (query and legend).
+const PANEL: u32 = 250;
+
+impl Figure for Map<'_> {
+    fn size(&self) -> (u32, u32) {
+        (940 + PANEL, 960)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<Vec<Overlay>>
+    where
+        DB::ErrorType: 'static,
+    {
+        let t = self.thresholds;
+        let (plot, panel) = root.split_horizontally(root.dim_in_pixel().0 - PANEL);
+        let title = format!("{} against {} gallery images", self.query.name, self.items.len());
+        let mut chart = axes(
+            &plot,
+            &title,
+            &Axis { label: "enclosure NBO(q→r): how much of the query r shows", range: 0.0..1.0 },
+            &Axis { label: "concentration NBO(r→q): how much of r lies in the query", range: 0.0..1.0 },
+            true,
+        )?;
+        // Each relation's region lightly tinted and named in its corner.
+        let (h, f) = (f64::from(t.high), f64::from(t.floor));
+        let regions = [
+            (Relation::ZoomIn, [(0.0, h), (h, 1.0)], (0.01, 0.99), Pos::new(HPos::Left, VPos::Top)),
+            (Relation::CloneLike, [(h, h), (1.0, 1.0)], (0.99, 0.99), Pos::new(HPos::Right, VPos::Top)),
+            (Relation::ZoomOut, [(h, 0.0), (1.0, h)], (0.99, 0.01), Pos::new(HPos::Right, VPos::Bottom)),
+            (Relation::CropOut, [(0.0, 0.0), (h, h)], (h - 0.01, h - 0.01), Pos::new(HPos::Right, VPos::Top)),
+            (Relation::Unrelated, [(0.0, 0.0), (f, f)], (f, f), Pos::new(HPos::Left, VPos::Bottom)),
+        ];
+        for (relation, corners, at, pos) in regions {
+            let c = rgb(colour(relation));
+            chart.draw_series([Rectangle::new(corners, c.mix(0.08).filled())])?;
+            if relation != Relation::Unrelated {
+                chart.draw_series([Text::new(relation.name(), at, font(TEXT, c).pos(pos))])?;
+            }
         }
+        let line = RGBColor(130, 130, 130).stroke_width(1);
+        chart.draw_series([PathElement::new(vec![(h, 0.0), (h, 1.0)], line)])?;
+        chart.draw_series([PathElement::new(vec![(0.0, h), (1.0, h)], line)])?;
+
+        // The best first: they get the spots nearest their dots.
+        let mut order: Vec<&Placed> = self.items.iter().collect();
+        order.sort_by(|a, b| b.score().total_cmp(&a.score()));
+        let at = |p: &Placed| {
+            chart.backend_coord(&(
+                f64::from(p.predicted.0.clamp(0.0, 1.0)),
+                f64::from(p.predicted.1.clamp(0.0, 1.0)),
+            ))
+        };
+        let points: Vec<(i32, i32)> = order.iter().map(|p| at(p)).collect();
+        let (xs, ys) = chart.plotting_area().get_pixel_range();
+        let bounds = [xs.start + 3, ys.start + 3, xs.end - 3, ys.end - 3];
+        let (scale, spots) = self.layout.get_or_init(|| {
+            // Smaller thumbnails where the full-size ones do not all fit, down to 72 %: past
+            // that a thumbnail shows too little, and the rest are shown by their dots.
+            let mut best: (f32, Vec<Option<(i32, i32)>>) = (1.0, Vec::new());
+            for scale in [1.0, 0.85, 0.72] {
+                let sizes: Vec<(u32, u32)> =
+                    order.iter().map(|p| scaled(p.thumbnail.dimensions(), scale)).collect();
+                let spots = place(&points, &sizes, bounds, 360);
+                let count = |s: &[Option<(i32, i32)>]| s.iter().filter(|s| s.is_some()).count();
+                if best.1.is_empty() || count(&spots) > count(&best.1) {
+                    best = (scale, spots);
+                }
+                if count(&best.1) == order.len() {
+                    break;
+                }
+            }
+            best
+        });
+        let mut overlays = Vec::new();
+        for ((p, &(px, py)), spot) in order.iter().zip(&points).zip(spots) {
+            let relation = t.classify(p.predicted.0, p.predicted.1);
+            let c = rgb(colour(relation));
+            if let Some((x, y)) = *spot {
+                let (w, h) = scaled(p.thumbnail.dimensions(), *scale);
+                // A leader from the dot to the nearest point of the thumbnail, when apart.
+                let near = (px.clamp(x, x + w as i32), py.clamp(y, y + h as i32));
+                if near != (px, py) {
+                    root.draw(&PathElement::new(vec![(px, py), near], c.stroke_width(1)))?;
+                }
+                let thumbnail =
+                    if *scale < 1.0 { imageops::thumbnail(&p.thumbnail, w, h) } else { p.thumbnail.clone() };
+                overlays.push(framed(x, y, &thumbnail, colour(relation), p.tooltip(relation)));
+            }
+        }
+        for (p, &pt) in order.iter().zip(&points) {
+            let c = rgb(colour(t.classify(p.predicted.0, p.predicted.1)));
+            root.draw(&Circle::new(pt, 5, WHITE.filled()))?;
+            root.draw(&Circle::new(pt, 4, c.filled()))?;
+        }
+
+        // The query, the legend and how to read the map beside it.
+        let x = 16;
+        text(&panel, "query", (x, 48), TEXT, INK)?;
+        let (qx, qy) = panel.get_base_pixel();
+        overlays.push(framed(qx + x, qy + 74, &self.query.thumbnail, [30, 30, 30], self.query.name.clone()));
+        let mut y = 74 + self.query.thumbnail.height() as i32 + 10;
+        text(&panel, &self.query.name, (x, y), SMALL, MUTED)?;
+        y += 40;
+        text(&panel, "predicted relation", (x, y), TEXT, INK)?;
+        y += 28;
+        let entries: Vec<Entry> = Relation::ALL
+            .iter()
+            .map(|&relation| {
+                let n = self
+                    .items
+                    .iter()
+                    .filter(|p| t.classify(p.predicted.0, p.predicted.1) == relation)
+                    .count();
+                Entry {
+                    name: format!("{} ({n})", relation.name()),
+                    colour: rgb(colour(relation)),
+                    swatch: Swatch::Dot,
+                }
+            })
+            .collect();
+        legend(&panel, &entries, (x - 6, y), (0, 1))?;
+        y += (ENTRY_H * entries.len() as u32) as i32 + 16;
+        let shown = spots.iter().filter(|s| s.is_some()).count();
+        let notes = [
+            "dot: predicted (enclosure,".to_owned(),
+            "concentration); thumbnail".to_owned(),
+            "at the nearest free spot,".to_owned(),
+            "linked to its dot".to_owned(),
+            format!("{shown} of {} with thumbnails", self.items.len()),
+        ];
+        for note in notes {
+            text(&panel, &note, (x, y), SMALL, MUTED)?;
+            y += 20;
+        }
+        Ok(overlays)
     }
 }
 
-/// Pastes `thumb` with its top-left at (x, y) inside a 2-pixel frame of `frame` colour.
-fn paste_framed(img: &mut RgbImage, thumb: &RgbImage, x: i64, y: i64, frame: [u8; 3]) {
-    fill(img, x - 2, y - 2, thumb.width() + 4, thumb.height() + 4, frame);
-    imageops::overlay(img, thumb, x, y);
-}
-
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
-}
-
-const WHITE: [u8; 3] = [255, 255, 255];
-const INK: [u8; 3] = [0, 0, 0];
-const GRID: [u8; 3] = [200, 200, 200];
-
-/// Fig. 4 (right): x = enclosure, y = concentration, each result's thumbnail centred on its
-/// predicted point with a frame coloured by its relation; the query beside the plot.
-/// Writes `<stem>.png` and `<stem>.svg`.
+/// Fig. 4 (right): x = enclosure, y = concentration, each result a dot at its predicted
+/// point and its thumbnail, framed in its relation's colour, as near as it fits without
+/// covering another; the query beside the plot. Writes `<stem>.png` and `<stem>.svg`.
 pub fn enclosure_concentration_map(
     stem: &Path,
     query: &Placed,
     items: &[Placed],
     thresholds: &RelationThresholds,
 ) -> Result<()> {
-    const SIDE: f64 = 760.0;
-    const LEFT: f64 = 70.0;
-    const TOP: f64 = 40.0;
-    const PANEL: f64 = LEFT + SIDE + 30.0;
-    let (width, height) = (PANEL as u32 + 190, (TOP + SIDE + 60.0) as u32);
-    let to_px = |(e, c): (f32, f32)| {
-        (LEFT + SIDE * f64::from(e.clamp(0.0, 1.0)), TOP + SIDE * (1.0 - f64::from(c.clamp(0.0, 1.0))))
-    };
-    // Best results last, so they are drawn on top.
-    let mut order: Vec<&Placed> = items.iter().collect();
-    order.sort_by(|a, b| a.score().total_cmp(&b.score()));
+    super::write(stem, &Map { query, items, thresholds, layout: Default::default() })
+}
 
-    let mut img = RgbImage::from_pixel(width, height, Rgb(WHITE));
-    let mut svg = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width}\" height=\"{height}\" font-family=\"sans-serif\" font-size=\"13\">\n\
-         <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
-    );
-    let title = format!("{} against {} gallery images", query.name, items.len());
-    text::draw(&mut img, LEFT as i64, 12, &title, INK, 1);
-    let _ = writeln!(svg, "<text x=\"{LEFT}\" y=\"22\">{}</text>", escape(&title));
-    for k in 0..=10 {
-        let v = k as f32 / 10.0;
-        let (x, _) = to_px((v, 0.0));
-        let (_, y) = to_px((0.0, v));
-        let line = if (v - thresholds.high).abs() < 1e-6 { [120, 120, 120] } else { GRID };
-        super::draw_line(&mut img, (x, TOP), (x, TOP + SIDE), line);
-        super::draw_line(&mut img, (LEFT, y), (LEFT + SIDE, y), line);
-        text::draw(&mut img, x as i64 - 12, (TOP + SIDE + 8.0) as i64, &format!("{v:.1}"), INK, 1);
-        text::draw(&mut img, LEFT as i64 - 34, y as i64 - 4, &format!("{v:.1}"), INK, 1);
-        let _ = writeln!(
-            svg,
-            "<line x1=\"{x:.1}\" y1=\"{TOP}\" x2=\"{x:.1}\" y2=\"{:.1}\" stroke=\"rgb({},{},{})\"/>\
-             <line x1=\"{LEFT}\" y1=\"{y:.1}\" x2=\"{:.1}\" y2=\"{y:.1}\" stroke=\"rgb({},{},{})\"/>\
-             <text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{v:.1}</text><text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{v:.1}</text>",
-            TOP + SIDE,
-            line[0],
-            line[1],
-            line[2],
-            LEFT + SIDE,
-            line[0],
-            line[1],
-            line[2],
-            x,
-            TOP + SIDE + 20.0,
-            LEFT - 6.0,
-            y + 4.0
-        );
+/// Fig. 4 (left).
+struct Grid<'a> {
+    query: &'a Placed,
+    items: &'a [Placed],
+    counts: &'a [usize; 5],
+    per_row: usize,
+    thresholds: &'a RelationThresholds,
+}
+
+const ROWS: [Relation; 4] = [Relation::ZoomIn, Relation::ZoomOut, Relation::CloneLike, Relation::CropOut];
+const LABEL: u32 = 130;
+const CAPTION: u32 = 66;
+
+impl Grid<'_> {
+    fn cell(&self) -> (u32, u32) {
+        let w = self.items.iter().map(|p| p.thumbnail.width()).max().unwrap_or(150).max(150);
+        let h = self.items.iter().map(|p| p.thumbnail.height()).max().unwrap_or(96);
+        (w + 24, h + CAPTION + 16)
     }
-    let x_label = "enclosure NBO(q→r): how much of the query r shows";
-    let y_label = "concentration NBO(r→q): how much of r lies in the query";
-    text::draw(&mut img, LEFT as i64, (TOP + SIDE + 28.0) as i64, x_label, INK, 1);
-    text::draw(&mut img, LEFT as i64 + 8, TOP as i64 + 8, y_label, INK, 1);
-    let _ = writeln!(
-        svg,
-        "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{}</text>\
-         <text transform=\"translate(18 {:.1}) rotate(-90)\" text-anchor=\"middle\">{}</text>",
-        LEFT + SIDE / 2.0,
-        TOP + SIDE + 42.0,
-        escape(x_label),
-        TOP + SIDE / 2.0,
-        escape(y_label)
-    );
-    for p in &order {
-        let relation = thresholds.classify(p.predicted.0, p.predicted.1);
-        let (cx, cy) = to_px(p.predicted);
-        let (w, h) = (p.thumbnail.width(), p.thumbnail.height());
-        let (x, y) = (cx - f64::from(w) / 2.0, cy - f64::from(h) / 2.0);
-        paste_framed(&mut img, &p.thumbnail, x as i64, y as i64, colour(relation));
-        let [r, g, b] = colour(relation);
-        let truth = p.truth.map_or(String::new(), |t| format!(", true {:.2} / {:.2}", t.0, t.1));
-        let _ = writeln!(
-            svg,
-            "<g><title>{} ({}): predicted {:.2} / {:.2}{truth}</title><rect x=\"{:.1}\" y=\"{:.1}\" width=\"{}\" height=\"{}\" fill=\"rgb({r},{g},{b})\"/>\
-             <image x=\"{x:.1}\" y=\"{y:.1}\" width=\"{w}\" height=\"{h}\" href=\"{}\"/></g>",
-            escape(&p.name),
-            relation.name(),
-            p.predicted.0,
-            p.predicted.1,
-            x - 2.0,
-            y - 2.0,
-            w + 4,
-            h + 4,
-            jpeg_data_uri(&p.thumbnail)?
-        );
+
+    fn header(&self) -> u32 {
+        self.query.thumbnail.height() + 84
     }
-    // The query and the legend beside the plot.
-    text::draw(&mut img, PANEL as i64, TOP as i64, "query", INK, 1);
-    paste_framed(&mut img, &query.thumbnail, PANEL as i64, TOP as i64 + 14, INK);
-    let _ = writeln!(
-        svg,
-        "<text x=\"{PANEL}\" y=\"{:.1}\">query</text><image x=\"{PANEL}\" y=\"{:.1}\" width=\"{}\" height=\"{}\" href=\"{}\"/>",
-        TOP + 10.0,
-        TOP + 14.0,
-        query.thumbnail.width(),
-        query.thumbnail.height(),
-        jpeg_data_uri(&query.thumbnail)?
-    );
-    let legend_top = TOP + 40.0 + f64::from(query.thumbnail.height());
-    for (i, relation) in Relation::ALL.iter().enumerate() {
-        let y = legend_top + 20.0 * i as f64;
-        fill(&mut img, PANEL as i64, y as i64, 12, 12, colour(*relation));
-        text::draw(&mut img, PANEL as i64 + 18, y as i64 + 2, relation.name(), INK, 1);
-        let [r, g, b] = colour(*relation);
-        let _ = writeln!(
-            svg,
-            "<rect x=\"{PANEL}\" y=\"{y:.1}\" width=\"12\" height=\"12\" fill=\"rgb({r},{g},{b})\"/><text x=\"{:.1}\" y=\"{:.1}\">{}</text>",
-            PANEL + 18.0,
-            y + 11.0,
-            relation.name()
-        );
+
+    /// The results of `relation`, best first.
+    fn members(&self, relation: Relation) -> Vec<&Placed> {
+        let mut members: Vec<&Placed> = self
+            .items
+            .iter()
+            .filter(|p| self.thresholds.classify(p.predicted.0, p.predicted.1) == relation)
+            .collect();
+        members.sort_by(|a, b| b.score().total_cmp(&a.score()));
+        members
     }
-    svg.push_str("</svg>\n");
-    write_bytes_atomic(&stem.with_extension("svg"), svg.as_bytes())?;
-    write_png(&stem.with_extension("png"), &img)
+
+    /// Top of each row and the bottom of the last; a row without results is low.
+    fn tops(&self) -> [u32; ROWS.len() + 1] {
+        let mut tops = [self.header(); ROWS.len() + 1];
+        for (i, relation) in ROWS.iter().enumerate() {
+            tops[i + 1] = tops[i] + if self.members(*relation).is_empty() { 80 } else { self.cell().1 };
+        }
+        tops
+    }
+}
+
+impl Figure for Grid<'_> {
+    fn size(&self) -> (u32, u32) {
+        let w = self.cell().0;
+        (LABEL + w * self.per_row.max(1) as u32 + 8, self.tops()[ROWS.len()])
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<Vec<Overlay>>
+    where
+        DB::ErrorType: 'static,
+    {
+        let title = format!(
+            "query {}: best results per relation (e = enclosure, c = concentration)",
+            self.query.name
+        );
+        text(root, &title, (12, 10), TITLE, INK)?;
+        text(root, "query", (12, 44), TEXT, INK)?;
+        let mut overlays =
+            vec![framed(LABEL as i32, 44, &self.query.thumbnail, [30, 30, 30], self.query.name.clone())];
+        let cell_w = self.cell().0;
+        let tops = self.tops();
+        for (row, relation) in ROWS.iter().enumerate() {
+            let top = tops[row] as i32;
+            let c = colour(*relation);
+            root.draw(&PathElement::new(
+                vec![(12, top - 8), (root.dim_in_pixel().0 as i32 - 12, top - 8)],
+                RGBColor(220, 220, 220),
+            ))?;
+            text(root, relation.name(), (12, top + 20), TEXT + 2.0, rgb(c))?;
+            text(root, &format!("n = {}", self.counts[relation.index()]), (12, top + 46), SMALL, MUTED)?;
+            let members = self.members(*relation);
+            if members.is_empty() {
+                text(root, "none among the results", (LABEL as i32, top + 20), SMALL, MUTED)?;
+            }
+            for (col, p) in members.iter().take(self.per_row).enumerate() {
+                let x = (LABEL + cell_w * col as u32) as i32;
+                overlays.push(framed(x, top, &p.thumbnail, c, p.tooltip(*relation)));
+                let y = top + p.thumbnail.height() as i32 + 8;
+                let truth =
+                    p.truth.map_or("true -".to_owned(), |t| format!("true e {:.2} c {:.2}", t.0, t.1));
+                text(
+                    root,
+                    &format!("pred e {:.2} c {:.2}", p.predicted.0, p.predicted.1),
+                    (x, y),
+                    SMALL,
+                    INK,
+                )?;
+                text(root, &truth, (x, y + 20), SMALL, MUTED)?;
+                text(root, &p.name, (x, y + 40), SMALL, MUTED)?;
+            }
+        }
+        Ok(overlays)
+    }
 }
 
 /// Fig. 4 (left): one row per relation (zoom-in, zoom-out, clone-like, crop-out), the `per_row`
@@ -230,85 +425,13 @@ pub fn relation_grid(
     per_row: usize,
     thresholds: &RelationThresholds,
 ) -> Result<()> {
-    const LABEL: u32 = 110;
-    const CELL_W: u32 = 170;
-    let thumb_h =
-        items.iter().map(|p| p.thumbnail.height()).chain([query.thumbnail.height()]).max().unwrap_or(96);
-    let cell_h = thumb_h + 44;
-    let rows = [Relation::ZoomIn, Relation::ZoomOut, Relation::CloneLike, Relation::CropOut];
-    let header = query.thumbnail.height() + 30;
-    let (width, height) = (LABEL + CELL_W * per_row.max(1) as u32, header + cell_h * rows.len() as u32);
-    let mut img = RgbImage::from_pixel(width, height, Rgb(WHITE));
-    let mut svg = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width}\" height=\"{height}\" font-family=\"sans-serif\" font-size=\"12\">\n\
-         <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
-    );
-    let title = format!("query {}: best results per relation (e = enclosure, c = concentration)", query.name);
-    text::draw(&mut img, 8, 6, &title, INK, 1);
-    paste_framed(&mut img, &query.thumbnail, i64::from(LABEL), 22, INK);
-    let _ = writeln!(
-        svg,
-        "<text x=\"8\" y=\"16\">{}</text><image x=\"{LABEL}\" y=\"22\" width=\"{}\" height=\"{}\" href=\"{}\"/>",
-        escape(&title),
-        query.thumbnail.width(),
-        query.thumbnail.height(),
-        jpeg_data_uri(&query.thumbnail)?
-    );
-    for (row, relation) in rows.iter().enumerate() {
-        let top = header + cell_h * row as u32;
-        let mut members: Vec<&Placed> =
-            items.iter().filter(|p| thresholds.classify(p.predicted.0, p.predicted.1) == *relation).collect();
-        members.sort_by(|a, b| b.score().total_cmp(&a.score()));
-        let [r, g, b] = colour(*relation);
-        let count = format!("n = {}", counts[relation.index()]);
-        text::draw(&mut img, 8, i64::from(top + thumb_h / 2), relation.name(), colour(*relation), 1);
-        text::draw(&mut img, 8, i64::from(top + thumb_h / 2 + 12), &count, [90, 90, 90], 1);
-        let _ = writeln!(
-            svg,
-            "<text x=\"8\" y=\"{}\" fill=\"rgb({r},{g},{b})\" font-weight=\"bold\">{}</text>\
-             <text x=\"8\" y=\"{}\" fill=\"#555\">{count}</text>",
-            top + thumb_h / 2 + 8,
-            relation.name(),
-            top + thumb_h / 2 + 22,
-        );
-        for (col, p) in members.iter().take(per_row).enumerate() {
-            let x = LABEL + CELL_W * col as u32;
-            paste_framed(&mut img, &p.thumbnail, i64::from(x), i64::from(top + 4), colour(*relation));
-            let predicted = format!("pred e {:.2} c {:.2}", p.predicted.0, p.predicted.1);
-            let truth = p.truth.map_or("true -".to_owned(), |t| format!("true e {:.2} c {:.2}", t.0, t.1));
-            let y_text = top + 8 + p.thumbnail.height();
-            text::draw(&mut img, i64::from(x), i64::from(y_text), &predicted, INK, 1);
-            text::draw(&mut img, i64::from(x), i64::from(y_text + 12), &truth, [90, 90, 90], 1);
-            text::draw(&mut img, i64::from(x), i64::from(y_text + 24), &p.name, [90, 90, 90], 1);
-            let _ = writeln!(
-                svg,
-                "<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"rgb({r},{g},{b})\"/>\
-                 <image x=\"{x}\" y=\"{}\" width=\"{}\" height=\"{}\" href=\"{}\"/>\
-                 <text x=\"{x}\" y=\"{}\">{predicted}</text><text x=\"{x}\" y=\"{}\" fill=\"#555\">{truth}</text>\
-                 <text x=\"{x}\" y=\"{}\" fill=\"#555\">{}</text>",
-                x - 2,
-                top + 2,
-                p.thumbnail.width() + 4,
-                p.thumbnail.height() + 4,
-                top + 4,
-                p.thumbnail.width(),
-                p.thumbnail.height(),
-                jpeg_data_uri(&p.thumbnail)?,
-                y_text + 10,
-                y_text + 22,
-                y_text + 34,
-                escape(&p.name)
-            );
-        }
-    }
-    svg.push_str("</svg>\n");
-    write_bytes_atomic(&stem.with_extension("svg"), svg.as_bytes())?;
-    write_png(&stem.with_extension("png"), &img)
+    super::write(stem, &Grid { query, items, counts, per_row, thresholds })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use image::Rgb;
 
     fn placed(name: &str, shade: u8, predicted: (f32, f32)) -> Placed {
         Placed {
@@ -320,7 +443,29 @@ mod tests {
     }
 
     #[test]
-    fn thumbnails_land_at_their_coordinates_and_rows_hold_their_relation() {
+    fn boxes_do_not_overlap_and_sit_on_their_points_when_free() {
+        // Ten boxes wanted at one point, one far away.
+        let mut points = vec![(200, 200); 10];
+        points.push((500, 500));
+        let sizes = vec![(40, 30); 11];
+        let spots = place(&points, &sizes, [0, 0, 600, 600], 280);
+        let rects: Vec<[i32; 4]> =
+            spots.iter().map(|s| s.unwrap()).map(|(x, y)| [x, y, x + 40, y + 30]).collect();
+        for (i, a) in rects.iter().enumerate() {
+            assert!(a[0] >= 0 && a[1] >= 0 && a[2] <= 600 && a[3] <= 600);
+            for b in &rects[i + 1..] {
+                assert!(a[2] <= b[0] || b[2] <= a[0] || a[3] <= b[1] || b[3] <= a[1], "{a:?} overlaps {b:?}");
+            }
+        }
+        assert_eq!(spots[0], Some((180, 185)), "the first is centred on its point");
+        assert_eq!(spots[10], Some((480, 485)), "a lone one too");
+        // Without room, a box is left out.
+        let crowded = place(&[(20, 15), (20, 15)], &[(40, 30), (40, 30)], [0, 0, 40, 30], 280);
+        assert_eq!(crowded, vec![Some((0, 0)), None]);
+    }
+
+    #[test]
+    fn thumbnails_are_framed_in_their_relation_and_rows_hold_their_relation() {
         let dir = tempfile::tempdir().unwrap();
         let query = placed("q", 10, (1.0, 1.0));
         // A zoom-in (low enclosure, high concentration) and a zoom-out.
@@ -328,20 +473,50 @@ mod tests {
         let t = RelationThresholds::default();
         enclosure_concentration_map(&dir.path().join("map"), &query, &items, &t).unwrap();
         let map = image::open(dir.path().join("map.png")).unwrap().to_rgb8();
-        // The plot area spans 760 px from (70, 40): (0.2, 0.9) is at x = 222, y = 116.
-        assert_eq!(map.get_pixel(222, 116).0, [201, 0, 0]);
-        assert_eq!(map.get_pixel(70 + 684, 40 + 608).0, [202, 0, 0]);
+        assert_eq!(
+            map.dimensions(),
+            Map { query: &query, items: &items, thresholds: &t, layout: Default::default() }.size()
+        );
         let svg = std::fs::read_to_string(dir.path().join("map.svg")).unwrap();
         assert_eq!(svg.matches("data:image/jpeg;base64,").count(), 3, "two results and the query");
+        // Each thumbnail is on the map, the zoom-in left of and above the zoom-out.
+        let find = |shade: u8| {
+            let (mut sx, mut sy, mut n) = (0u64, 0u64, 0u64);
+            for (x, y, p) in map.enumerate_pixels() {
+                if p.0 == [shade, 0, 0] {
+                    (sx, sy, n) = (sx + u64::from(x), sy + u64::from(y), n + 1);
+                }
+            }
+            assert_eq!(n, 40 * 30, "the whole thumbnail {shade} shows");
+            (sx / n, sy / n)
+        };
+        let (zin, zout) = (find(201), find(202));
+        assert!(zin.0 < zout.0 && zin.1 < zout.1, "{zin:?} {zout:?}");
+        let axes = [
+            "enclosure NBO(q→r): how much of the query r shows",
+            "concentration NBO(r→q): how much of r lies in the query",
+        ];
+        for t in axes.iter().chain(&[
+            "zoom-in (1)",
+            "zoom-out (1)",
+            "clone-like (0)",
+            "crop-out (0)",
+            "unrelated (0)",
+        ]) {
+            assert!(super::super::has_text(&svg, t), "no text `{t}`");
+        }
 
         relation_grid(&dir.path().join("grid"), &query, &items, &[1, 1, 0, 0, 0], 3, &t).unwrap();
         let grid = image::open(dir.path().join("grid.png")).unwrap().to_rgb8();
-        let header = 30 + 30;
-        let cell_h = 30 + 44;
+        let g = Grid { query: &query, items: &items, counts: &[1, 1, 0, 0, 0], per_row: 3, thresholds: &t };
+        let tops = g.tops();
+        assert_eq!(grid.dimensions(), g.size());
         // Row 0 (zoom-in) holds "in", row 1 (zoom-out) holds "out".
-        assert_eq!(grid.get_pixel(110 + 5, header + 4 + 5).0, [201, 0, 0]);
-        assert_eq!(grid.get_pixel(110 + 5, header + cell_h + 4 + 5).0, [202, 0, 0]);
+        assert_eq!(grid.get_pixel(LABEL + 5, tops[0] + 5).0, [201, 0, 0]);
+        assert_eq!(grid.get_pixel(LABEL + 5, tops[1] + 5).0, [202, 0, 0]);
         let svg = std::fs::read_to_string(dir.path().join("grid.svg")).unwrap();
-        assert!(svg.contains("pred e 0.20 c 0.90") && svg.contains("true e 0.50 c 0.50"));
+        for t in ["pred e 0.20 c 0.90", "true e 0.50 c 0.50", "zoom-in", "n = 1", "none among the results"] {
+            assert!(super::super::has_text(&svg, t), "no text `{t}`");
+        }
     }
 }

@@ -1,269 +1,322 @@
-//! Pictures: the overlap matrix as a PNG heat map, histograms as SVG, line charts, and the
+//! Pictures, each written as PNG and SVG from one drawing: training curves, line charts
+//! (Fig. 5), the overlap matrix as a heat map, histograms (`charts`), and the
 //! enclosure–concentration figures of a query (`figures`).
+//!
+//! Everything is drawn with `plotters`, the PNG's text with DejaVu Sans embedded in the binary
+//! (`fonts/`), so a picture does not depend on the fonts of the machine that draws it. Photos
+//! and the matrix image are pasted on top of a drawing as [`Overlay`]s: into the PNG's pixels
+//! and as embedded `<image>` data URIs into the SVG, which stays self-contained.
 
+pub mod charts;
 pub mod figures;
-pub mod text;
 
-use std::fmt::Write as _;
+pub use charts::{cumulative_share, curves, histogram, matrix, LineChart};
+
+use std::io::Cursor;
+use std::ops::Range;
 use std::path::Path;
+use std::sync::OnceLock;
 
-use anyhow::Result;
-use scenes::atomic::{write_atomic, write_bytes_atomic};
-use scenes::pairs::OverlapMatrix;
+use anyhow::{anyhow, Result};
+use base64::Engine as _;
+use image::{imageops, Rgb, RgbImage};
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use scenes::atomic::write_bytes_atomic;
 
-/// Viridis, sampled at 5 stops; values in [0, 1].
-fn viridis(t: f32) -> [u8; 3] {
-    const STOPS: [[f32; 3]; 5] = [
-        [68.0, 1.0, 84.0],
-        [59.0, 82.0, 139.0],
-        [33.0, 145.0, 140.0],
-        [94.0, 201.0, 98.0],
-        [253.0, 231.0, 37.0],
-    ];
-    let x = t.clamp(0.0, 1.0) * (STOPS.len() - 1) as f32;
-    let i = (x as usize).min(STOPS.len() - 2);
-    let f = x - i as f32;
-    std::array::from_fn(|c| (STOPS[i][c] * (1.0 - f) + STOPS[i + 1][c] * f).round() as u8)
-}
-
-/// Row i, column j = NSO(i→j); NaN (not computed) is grey. Each cell is scaled to at least
-/// 600 px across in all.
-pub fn matrix_png(path: &Path, matrix: &OverlapMatrix) -> Result<()> {
-    let n = matrix.len().max(1);
-    let cell = (600 / n).max(1) as u32;
-    let side = n as u32 * cell;
-    let img = image::RgbImage::from_fn(side, side, |x, y| {
-        let v = matrix.get((y / cell) as usize, (x / cell) as usize);
-        image::Rgb(if v.is_nan() { [128, 128, 128] } else { viridis(v) })
-    });
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut bytes, image::ImageFormat::Png)?;
-    write_bytes_atomic(path, bytes.get_ref())?;
-    Ok(())
-}
-
-/// Bars of `counts` over ten equal bins of [0, 1], with axes and labels.
-pub fn histogram_svg(path: &Path, label: &str, counts: &[usize]) -> Result<()> {
-    let (w, h, left, bottom, top) = (640.0, 360.0, 60.0, 40.0, 20.0);
-    let max = counts.iter().copied().max().unwrap_or(1).max(1) as f64;
-    let bar_w = (w - left - 20.0) / counts.len() as f64;
-    let mut svg = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n\
-         <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
-    );
-    for (i, &c) in counts.iter().enumerate() {
-        let bh = (h - bottom - top) * c as f64 / max;
-        let x = left + i as f64 * bar_w;
-        let _ = writeln!(
-            svg,
-            "<rect x=\"{x:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{bh:.1}\" fill=\"rgb(33,145,140)\"><title>{c}</title></rect>",
-            h - bottom - bh,
-            bar_w - 2.0
-        );
-        let _ = writeln!(
-            svg,
-            "<text x=\"{x:.1}\" y=\"{:.1}\">{:.1}</text>",
-            h - bottom + 15.0,
-            i as f64 / counts.len() as f64
-        );
-    }
-    let _ = writeln!(svg, "<text x=\"{:.1}\" y=\"{:.1}\">1.0</text>", w - 20.0 - 10.0, h - bottom + 15.0);
-    let _ = writeln!(
-        svg,
-        "<line x1=\"{left}\" y1=\"{0}\" x2=\"{1}\" y2=\"{0}\" stroke=\"black\"/>\n\
-         <line x1=\"{left}\" y1=\"{top}\" x2=\"{left}\" y2=\"{0}\" stroke=\"black\"/>\n\
-         <text x=\"{2}\" y=\"{3}\" text-anchor=\"middle\">{label}</text>\n\
-         <text x=\"10\" y=\"{top}\">{max}</text>\n<text x=\"10\" y=\"{0}\">0</text>\n</svg>",
-        h - bottom,
-        w - 20.0,
-        (w + left) / 2.0,
-        h - 5.0,
-    );
-    write_atomic(path, |out| out.write_all(svg.as_bytes()))?;
-    Ok(())
-}
-
-/// Line and category colours, in order, shared by every picture.
+/// Line and category colours, in order, shared by every picture (colour-blind safe: Okabe–Ito).
 pub const PALETTE: [[u8; 3]; 8] = [
-    [33, 145, 140],
-    [253, 150, 37],
-    [180, 30, 60],
-    [59, 82, 139],
+    [0, 114, 178],
+    [230, 159, 0],
+    [213, 94, 0],
+    [0, 158, 115],
+    [204, 121, 167],
+    [86, 180, 233],
     [120, 120, 120],
-    [94, 201, 98],
-    [200, 80, 200],
     [20, 20, 20],
 ];
 
-/// One line of a chart: its legend, colour and (x, y) points.
-pub type Series<'a> = (&'a str, [u8; 3], Vec<(f64, f64)>);
+pub(crate) const INK: RGBColor = RGBColor(30, 30, 30);
+pub(crate) const MUTED: RGBColor = RGBColor(90, 90, 90);
 
-/// A line chart over x ∈ [0, x_max] and y ∈ [0, y_max] (values above are drawn at y_max),
-/// as SVG and as PNG with the same lines, grid and labels.
-#[derive(Debug)]
-pub struct LineChart<'a> {
-    pub title: &'a str,
-    pub x_label: &'a str,
-    pub y_max: f64,
-    pub series: Vec<Series<'a>>,
+pub(crate) fn rgb([r, g, b]: [u8; 3]) -> RGBColor {
+    RGBColor(r, g, b)
 }
 
-/// Legend entries per row and their spacing.
-const LEGEND: (usize, f64) = (4, 165.0);
+/// Text sizes in pixels of the PNG (plotters writes SVG text 1/1.24 as large, the same
+/// apparent size).
+pub(crate) const TEXT: f64 = 17.0;
+pub(crate) const SMALL: f64 = 15.0;
+pub(crate) const TITLE: f64 = 21.0;
 
-fn legend_at(i: usize) -> (f64, f64) {
-    (CHART.2 + 10.0 + LEGEND.1 * (i % LEGEND.0) as f64, 24.0 + 16.0 * (i / LEGEND.0) as f64)
+/// The embedded font under the family name plotters asks for, once per process.
+fn register_font() -> Result<()> {
+    static DONE: OnceLock<bool> = OnceLock::new();
+    let ok = *DONE.get_or_init(|| {
+        plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            include_bytes!("fonts/DejaVuSans.ttf"),
+        )
+        .is_ok()
+    });
+    ok.then_some(()).ok_or_else(|| anyhow!("the embedded font does not load"))
 }
 
-const CHART: (f64, f64, f64, f64) = (720.0, 400.0, 60.0, 40.0); // width, height, left, bottom margin
+/// Text of `size` pixels in `colour`.
+pub(crate) fn font(size: f64, colour: RGBColor) -> TextStyle<'static> {
+    let mut style = TextStyle::from(("sans-serif", size).into_font());
+    style.color = colour.to_backend_color();
+    style
+}
 
-impl LineChart<'_> {
-    fn x_max(&self) -> f64 {
-        self.series.iter().flat_map(|s| s.2.iter().map(|p| p.0)).fold(1.0, f64::max)
+/// A picture that can be drawn onto any plotters backend; `write` draws it twice, into a PNG
+/// and an SVG. `draw` returns the images to paste on top.
+pub trait Figure {
+    fn size(&self) -> (u32, u32);
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<Vec<Overlay>>
+    where
+        DB::ErrorType: 'static;
+}
+
+/// An image pasted at pixel (x, y) (its top-left) above the drawing, at its own size.
+#[derive(Debug, Clone)]
+pub struct Overlay {
+    pub x: i32,
+    pub y: i32,
+    pub image: RgbImage,
+    /// A frame of this colour and width around it.
+    pub frame: Option<([u8; 3], u32)>,
+    /// PNG in the SVG (the matrix: exact cells), else JPEG (photos: small).
+    pub lossless: bool,
+    /// The SVG's tooltip.
+    pub title: Option<String>,
+}
+
+impl Overlay {
+    pub fn new(x: i32, y: i32, image: RgbImage) -> Self {
+        Overlay { x, y, image, frame: None, lossless: false, title: None }
     }
 
-    fn to_px(&self, (x, y): (f64, f64)) -> (f64, f64) {
-        let (w, h, left, bottom) = CHART;
-        let top = 24.0 + 16.0 * self.series.len().div_ceil(LEGEND.0) as f64;
-        let y = (y / self.y_max).clamp(0.0, 1.0);
-        (left + (w - left - 20.0) * x / self.x_max(), (h - bottom) - (h - bottom - top) * y)
-    }
-
-    /// Writes `<stem>.svg` and `<stem>.png`.
-    pub fn write(&self, stem: &Path) -> Result<()> {
-        let (w, h, left, bottom) = CHART;
-        let mut svg = format!(
-            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n\
-             <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n<text x=\"{left}\" y=\"14\">{}</text>\n",
-            self.title
-        );
-        for k in 0..=10 {
-            let value = self.y_max * f64::from(k) / 10.0;
-            let (_, y) = self.to_px((0.0, value));
-            let _ = writeln!(
-                svg,
-                "<line x1=\"{left}\" y1=\"{y:.1}\" x2=\"{:.1}\" y2=\"{y:.1}\" stroke=\"#ddd\"/><text x=\"25\" y=\"{:.1}\">{}</text>",
-                w - 20.0,
-                y + 4.0,
-                format_tick(value)
-            );
-        }
-        let _ = writeln!(
-            svg,
-            "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{}</text><text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{:.0}</text>",
-            (w + left) / 2.0,
-            h - 8.0,
-            self.x_label,
-            w - 20.0,
-            h - bottom + 15.0,
-            self.x_max()
-        );
-        for (i, (name, [r, g, b], points)) in self.series.iter().enumerate() {
-            let path: Vec<String> = points
-                .iter()
-                .map(|&p| {
-                    let (x, y) = self.to_px(p);
-                    format!("{x:.1},{y:.1}")
-                })
-                .collect();
-            let (lx, ly) = legend_at(i);
-            let _ = writeln!(
-                svg,
-                "<polyline fill=\"none\" stroke=\"rgb({r},{g},{b})\" stroke-width=\"2\" points=\"{}\"/>\n\
-                 <rect x=\"{lx:.1}\" y=\"{ly:.1}\" width=\"12\" height=\"12\" fill=\"rgb({r},{g},{b})\"/><text x=\"{:.1}\" y=\"{:.1}\">{name}</text>",
-                path.join(" "),
-                lx + 16.0,
-                ly + 10.0
-            );
-        }
-        svg.push_str("</svg>\n");
-        write_bytes_atomic(&stem.with_extension("svg"), svg.as_bytes())?;
-
-        let mut img = image::RgbImage::from_pixel(w as u32, h as u32, image::Rgb([255, 255, 255]));
-        const INK: [u8; 3] = [0, 0, 0];
-        text::draw(&mut img, left as i64, 4, self.title, INK, 1);
-        for k in 0..=10 {
-            let value = self.y_max * f64::from(k) / 10.0;
-            let a = self.to_px((0.0, value));
-            let grey = if k == 0 { INK } else { [221, 221, 221] };
-            draw_line(&mut img, a, (w - 20.0, a.1), grey);
-            text::draw(&mut img, 20, a.1 as i64 - 4, &format_tick(value), INK, 1);
-        }
-        text::draw(
-            &mut img,
-            ((w + left) / 2.0) as i64 - i64::from(text::width(self.x_label, 1) / 2),
-            (h - 16.0) as i64,
-            self.x_label,
-            INK,
-            1,
-        );
-        let x_max = format!("{:.0}", self.x_max());
-        text::draw(
-            &mut img,
-            (w - 20.0) as i64 - i64::from(text::width(&x_max, 1)),
-            (h - bottom + 8.0) as i64,
-            &x_max,
-            INK,
-            1,
-        );
-        for (i, (name, colour, points)) in self.series.iter().enumerate() {
-            let (lx, ly) = legend_at(i);
-            for x in 0..12 {
-                for y in 0..12 {
-                    img.put_pixel(lx as u32 + x, ly as u32 + y, image::Rgb(*colour));
+    fn paste(&self, img: &mut RgbImage) {
+        if let Some((colour, f)) = self.frame {
+            let f = f as i32;
+            let (w, h) = (self.image.width() as i32 + 2 * f, self.image.height() as i32 + 2 * f);
+            for y in (self.y - f).max(0)..(self.y - f + h).min(img.height() as i32) {
+                for x in (self.x - f).max(0)..(self.x - f + w).min(img.width() as i32) {
+                    img.put_pixel(x as u32, y as u32, Rgb(colour));
                 }
             }
-            text::draw(&mut img, lx as i64 + 16, ly as i64 + 2, name, INK, 1);
-            for seg in points.windows(2) {
-                draw_line(&mut img, self.to_px(seg[0]), self.to_px(seg[1]), *colour);
-            }
         }
-        let mut bytes = std::io::Cursor::new(Vec::new());
-        img.write_to(&mut bytes, image::ImageFormat::Png)?;
-        write_bytes_atomic(&stem.with_extension("png"), bytes.get_ref())?;
-        Ok(())
+        imageops::overlay(img, &self.image, i64::from(self.x), i64::from(self.y));
+    }
+
+    fn svg(&self) -> Result<String> {
+        let (w, h) = (self.image.width(), self.image.height());
+        let mut bytes = Cursor::new(Vec::new());
+        let mime = if self.lossless {
+            self.image.write_to(&mut bytes, image::ImageFormat::Png)?;
+            "png"
+        } else {
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, 85).encode_image(&self.image)?;
+            "jpeg"
+        };
+        let title = self.title.as_ref().map_or(String::new(), |t| format!("<title>{}</title>", escape(t)));
+        let frame = self.frame.map_or(String::new(), |([r, g, b], f)| {
+            format!(
+                "<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"rgb({r},{g},{b})\"/>",
+                self.x - f as i32,
+                self.y - f as i32,
+                w + 2 * f,
+                h + 2 * f
+            )
+        });
+        let pixelated = if self.lossless { " style=\"image-rendering:pixelated\"" } else { "" };
+        Ok(format!(
+            "<g>{title}{frame}<image x=\"{}\" y=\"{}\" width=\"{w}\" height=\"{h}\"{pixelated} href=\"data:image/{mime};base64,{}\"/></g>\n",
+            self.x,
+            self.y,
+            base64::engine::general_purpose::STANDARD.encode(bytes.get_ref())
+        ))
     }
 }
 
-/// A grid label: as few decimals as the value needs (0.1, 2.5, 30).
-fn format_tick(v: f64) -> String {
-    let s = format!("{v:.2}");
-    s.trim_end_matches('0').trim_end_matches('.').to_owned()
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
-/// A two-pixel-wide line by sampling along it.
-fn draw_line(img: &mut image::RgbImage, a: (f64, f64), b: (f64, f64), colour: [u8; 3]) {
-    let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()) as usize).max(1);
-    for s in 0..=steps {
-        let t = s as f64 / steps as f64;
-        let (x, y) = (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1));
-        for (dx, dy) in [(0.0, 0.0), (0.0, 1.0)] {
-            let (px, py) = ((x + dx) as i64, (y + dy) as i64);
-            if px >= 0 && py >= 0 && (px as u32) < img.width() && (py as u32) < img.height() {
-                img.put_pixel(px as u32, py as u32, image::Rgb(colour));
-            }
-        }
-    }
-}
-
-/// `curves.svg` / `curves.png` of a training run: train and validation Acc<0.1, validation
-/// L1 (halved, so that it fits [0, 1]), the training loss and the validation top-1
-/// retrieval quality, over steps.
-pub fn curves(out: &Path, curves: &[model::train::CurvePoint]) -> Result<()> {
-    let series = |f: &dyn Fn(&model::train::CurvePoint) -> Option<f64>| -> Vec<(f64, f64)> {
-        curves.iter().filter_map(|c| f(c).map(|v| (c.step as f64, v))).collect()
+/// Writes `<stem>.png` and `<stem>.svg` of `figure`.
+pub fn write(stem: &Path, figure: &impl Figure) -> Result<()> {
+    register_font()?;
+    let (w, h) = figure.size();
+    let mut svg = String::new();
+    let overlays = {
+        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let overlays = figure.draw(&root)?;
+        root.present()?;
+        overlays
     };
-    LineChart {
-        title: "training curves",
-        x_label: "step",
-        y_max: 1.0,
-        series: vec![
-            ("train Acc<0.1", PALETTE[0], series(&|c| Some(c.train_acc))),
-            ("val Acc<0.1", PALETTE[1], series(&|c| c.val_acc)),
-            ("val L1 / 2", PALETTE[2], series(&|c| c.val_l1.map(|v| v / 2.0))),
-            ("train loss", PALETTE[3], series(&|c| Some(c.train_loss))),
-            ("val top-1 retrieval", PALETTE[4], series(&|c| c.val_retrieval)),
-        ],
+    let images: Vec<String> = overlays.iter().map(Overlay::svg).collect::<Result<_>>()?;
+    let end = svg.rfind("</svg>").ok_or_else(|| anyhow!("plotters wrote no </svg>"))?;
+    svg.insert_str(end, &images.concat());
+    write_bytes_atomic(&stem.with_extension("svg"), svg.as_bytes())?;
+
+    let mut pixels = vec![255u8; w as usize * h as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut pixels, (w, h)).into_drawing_area();
+        figure.draw(&root)?;
+        root.present()?;
     }
-    .write(&out.join("curves"))
+    let mut img = RgbImage::from_raw(w, h, pixels).ok_or_else(|| anyhow!("bitmap of the wrong size"))?;
+    for o in &overlays {
+        o.paste(&mut img);
+    }
+    let mut bytes = Cursor::new(Vec::new());
+    img.write_to(&mut bytes, image::ImageFormat::Png)?;
+    write_bytes_atomic(&stem.with_extension("png"), bytes.get_ref())?;
+    Ok(())
+}
+
+/// A chart's axis: its label and range.
+#[derive(Debug, Clone)]
+pub struct Axis<'a> {
+    pub label: &'a str,
+    pub range: Range<f64>,
+}
+
+pub(crate) type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The one chart style: a title, labelled axes with ticks, a light grid (unless `grid` is
+/// false: heat maps), on `area`.
+pub(crate) fn axes<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    title: &str,
+    x: &Axis,
+    y: &Axis,
+    grid: bool,
+) -> Result<Chart<'a, DB>>
+where
+    DB::ErrorType: 'static,
+{
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, font(TITLE, INK))
+        .margin(12)
+        .margin_right(24)
+        .x_label_area_size(56)
+        .y_label_area_size(72)
+        .build_cartesian_2d(x.range.clone(), y.range.clone())?;
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(x.label)
+        .y_desc(y.label)
+        .x_labels(8)
+        .y_labels(8)
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style(font(SMALL, INK))
+        .axis_desc_style(font(TEXT, INK))
+        .axis_style(INK.stroke_width(1))
+        .bold_line_style(RGBColor(215, 215, 215).stroke_width(1))
+        .light_line_style(RGBColor(238, 238, 238).stroke_width(1));
+    if !grid {
+        mesh.disable_mesh();
+    }
+    mesh.draw()?;
+    Ok(chart)
+}
+
+/// How a legend entry shows its series: a line (dashed where a series repeats an earlier
+/// one's colour, as on a chart with more lines than the palette has colours) or a dot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Swatch {
+    Line,
+    Dashed,
+    Dot,
+}
+
+#[derive(Debug, Clone)]
+pub(crate) struct Entry {
+    pub name: String,
+    pub colour: RGBColor,
+    pub swatch: Swatch,
+}
+
+/// Height of a legend row, and the width of a swatch.
+pub(crate) const ENTRY_H: u32 = 24;
+const SWATCH_W: i32 = 30;
+
+/// Legend entries in `width` pixels: (column width, columns, rows).
+pub(crate) fn legend_layout(entries: &[Entry], width: u32) -> (u32, usize, usize) {
+    let style = font(SMALL, INK);
+    let widest = entries
+        .iter()
+        .map(|e| style.font.box_size(&e.name).map_or(9 * e.name.chars().count() as u32, |s| s.0))
+        .max()
+        .unwrap_or(0);
+    let column = widest + SWATCH_W as u32 + 28;
+    let columns = ((width / column) as usize).clamp(1, entries.len().max(1));
+    (column, columns, entries.len().div_ceil(columns))
+}
+
+/// The one legend style, beside or under a chart and never over its data: `entries` in rows
+/// of `columns`, `column` pixels apart, from (x, y) of `area`.
+pub(crate) fn legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[Entry],
+    (x, y): (i32, i32),
+    (column, columns): (u32, usize),
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    for (i, e) in entries.iter().enumerate() {
+        let x = x + (column * (i % columns.max(1)) as u32) as i32;
+        let y = y + (ENTRY_H * (i / columns.max(1)) as u32) as i32;
+        let mid = y + ENTRY_H as i32 / 2;
+        match e.swatch {
+            Swatch::Line => {
+                area.draw(&PathElement::new(vec![(x, mid), (x + SWATCH_W, mid)], e.colour.stroke_width(3)))?
+            }
+            Swatch::Dashed => {
+                for k in 0..3 {
+                    let a = x + 11 * k;
+                    area.draw(&PathElement::new(vec![(a, mid), (a + 7, mid)], e.colour.stroke_width(3)))?;
+                }
+            }
+            Swatch::Dot => area.draw(&Circle::new((x + SWATCH_W / 2, mid), 6, e.colour.filled()))?,
+        }
+        area.draw(&Text::new(
+            e.name.clone(),
+            (x + SWATCH_W + 8, mid),
+            font(SMALL, INK).pos(Pos::new(HPos::Left, VPos::Center)),
+        ))?;
+    }
+    Ok(())
+}
+
+/// A tick label: as few decimals as the value needs (0.1, 2.5, 30, 12000).
+fn tick(v: &f64) -> String {
+    let s = if v.abs() >= 100.0 { format!("{v:.0}") } else { format!("{v:.3}") };
+    let s = if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.') } else { &s };
+    if s == "-0" {
+        "0".to_owned()
+    } else {
+        s.to_owned()
+    }
+}
+
+/// Whether `svg` holds `s` as a text element (plotters writes its text on a line of its own).
+#[cfg(test)]
+pub(crate) fn has_text(svg: &str, s: &str) -> bool {
+    svg.contains(&format!(">\n{}\n</text>", escape(s)))
+}
+
+/// The SVG of `stem`, after checking that its PNG decodes at `size`.
+#[cfg(test)]
+pub(crate) fn read_figure(stem: &Path, size: (u32, u32)) -> String {
+    let png = image::open(stem.with_extension("png")).unwrap();
+    assert_eq!((png.width(), png.height()), size, "{}", stem.display());
+    std::fs::read_to_string(stem.with_extension("svg")).unwrap()
 }
