@@ -316,7 +316,7 @@ impl Figure for Heatmap<'_> {
         // Nearest cell for each pixel, so that any matrix fills the plotting area exactly.
         let cells = RgbImage::from_fn(pw, ph, |x, y| {
             let (i, j) = ((y as usize * n) / ph as usize, (x as usize * n) / pw as usize);
-            let v = if m.len() == 0 { f32::NAN } else { m.get(i, j) };
+            let v = if m.is_empty() { f32::NAN } else { m.get(i, j) };
             image::Rgb(if v.is_nan() { NOT_COMPUTED } else { viridis(v) })
         });
         // The colour bar beside the plotting area, as tall.

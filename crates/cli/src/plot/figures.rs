@@ -162,8 +162,11 @@ struct Map<'a> {
     thresholds: &'a RelationThresholds,
     /// The thumbnails' scale and spots (best first), found by the first drawing and kept
     /// for the second.
-    layout: std::cell::OnceCell<(f32, Vec<Option<(i32, i32)>>)>,
+    layout: std::cell::OnceCell<(f32, Vec<Spot>)>,
 }
+
+/// A thumbnail's top-left corner, if it has a place.
+type Spot = Option<(i32, i32)>;
 
 /// Width of the map's side panel (query and legend).
 const PANEL: u32 = 250;
@@ -222,12 +225,12 @@ impl Figure for Map<'_> {
         let (scale, spots) = self.layout.get_or_init(|| {
             // Smaller thumbnails where the full-size ones do not all fit, down to 72 %: past
             // that a thumbnail shows too little, and the rest are shown by their dots.
-            let mut best: (f32, Vec<Option<(i32, i32)>>) = (1.0, Vec::new());
+            let mut best: (f32, Vec<Spot>) = (1.0, Vec::new());
             for scale in [1.0, 0.85, 0.72] {
                 let sizes: Vec<(u32, u32)> =
                     order.iter().map(|p| scaled(p.thumbnail.dimensions(), scale)).collect();
                 let spots = place(&points, &sizes, bounds, 360);
-                let count = |s: &[Option<(i32, i32)>]| s.iter().filter(|s| s.is_some()).count();
+                let count = |s: &[Spot]| s.iter().filter(|s| s.is_some()).count();
                 if best.1.is_empty() || count(&spots) > count(&best.1) {
                     best = (scale, spots);
                 }
