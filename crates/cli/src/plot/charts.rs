@@ -278,10 +278,12 @@ const NOT_COMPUTED: [u8; 3] = [150, 150, 150];
 struct Heatmap<'a>(&'a OverlapMatrix);
 
 impl Heatmap<'_> {
-    /// Cells of at least one pixel, the whole at least 640 px across.
+    /// Cells of at least one pixel, the whole at least 640 px across; at most 2048 (a larger
+    /// matrix is sampled: a picture of tens of thousands of pixels helps no reader and would
+    /// need gigabytes to draw).
     fn side(&self) -> u32 {
         let n = self.0.len().max(1) as u32;
-        n * (640 / n).max(1)
+        (n * (640 / n).max(1)).min(2048)
     }
 }
 
