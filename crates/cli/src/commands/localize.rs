@@ -1096,14 +1096,14 @@ fn plot_rotation_errors(stem: &Path, methods: &[Method], runs: &[RowRun], k: usi
             )
         })
         .collect();
-    plot::LineChart {
     const MAX_DEGREES: f64 = 10.0;
+    plot::LineChart {
         title: &format!("queries under a rotation error (k = {k}; failures never count)"),
         x: plot::Axis { label: "rotation error (°)", range: 0.0..MAX_DEGREES },
         y: plot::Axis { label: "share of queries (%)", range: 0.0..100.0 },
         series,
-    }
         marks: false,
+    }
     .write(stem)
 }
 
