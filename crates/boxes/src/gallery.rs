@@ -366,7 +366,11 @@ impl Gallery {
             tensors: tensors.clone(),
             tensors_fnv1a64: hash,
             names: self.names.clone(),
-            sources: if self.sources.iter().all(String::is_empty) { Vec::new() } else { self.sources.clone() },
+            sources: if self.sources.iter().all(String::is_empty) {
+                Vec::new()
+            } else {
+                self.sources.clone()
+            },
         };
         let json = serde_json::to_vec_pretty(&header)
             .map_err(|e| BoxesError::corrupt(dir.join(GALLERY_JSON), format!("cannot serialise: {e}")))?;
@@ -402,7 +406,11 @@ impl Gallery {
             return Err(corrupt_json(format!("{} names for {} images", header.names.len(), header.count)));
         }
         if !header.sources.is_empty() && header.sources.len() != header.count {
-            return Err(corrupt_json(format!("{} source stamps for {} images", header.sources.len(), header.count)));
+            return Err(corrupt_json(format!(
+                "{} source stamps for {} images",
+                header.sources.len(),
+                header.count
+            )));
         }
         if !is_plain_file_name(&header.tensors) {
             return Err(corrupt_json(format!(
@@ -461,7 +469,8 @@ impl Gallery {
                 return Err(corrupt_json(format!("image name {name:?} appears twice")));
             }
         }
-        let sources = if header.sources.is_empty() { vec![String::new(); header.count] } else { header.sources };
+        let sources =
+            if header.sources.is_empty() { vec![String::new(); header.count] } else { header.sources };
         Ok(Gallery {
             kind: header.kind,
             dim: header.dim,

@@ -112,9 +112,11 @@ fn train_eval_embed_query_scale() {
     assert!(changed.contains("12 images (0 new, 1 changed and embedded again, 11 unchanged)"), "{changed}");
     let held = boxes::Gallery::read(&gallery).unwrap();
     let row = |name: &str| held.names().iter().position(|n| n == name).unwrap();
-    let (five_box, six_box) = (held.box_at(row("frame-000005")).unwrap(), held.box_at(row("frame-000006")).unwrap());
+    let (five_box, six_box) =
+        (held.box_at(row("frame-000005")).unwrap(), held.box_at(row("frame-000006")).unwrap());
     let corners = |b: &boxes::BoxEmbedding| [b.lower(), b.upper()].concat();
-    let gap = corners(&five_box).iter().zip(corners(&six_box)).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    let gap =
+        corners(&five_box).iter().zip(corners(&six_box)).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     assert!(gap < 1e-4, "frame 5 now holds frame 6's pixels, so its box: {gap}");
     std::fs::write(&five, original).unwrap();
     assert!(ok(&embed(&[])).contains("1 changed and embedded again"));

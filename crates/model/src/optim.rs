@@ -98,8 +98,7 @@ impl Adam {
 
     /// Reads what [`Adam::save`] wrote; every moment must be there with the right shape.
     pub fn load(&mut self, path: &Path, steps: i64) -> Result<()> {
-        let stored: BTreeMap<String, Tensor> =
-            crate::tensors::read(path)?.into_iter().collect();
+        let stored: BTreeMap<String, Tensor> = crate::tensors::read(path)?.into_iter().collect();
         tch::no_grad(|| {
             for (name, (p, m, v)) in &mut self.params {
                 for (prefix, dst) in [("m", &mut *m), ("v", &mut *v)] {

@@ -107,11 +107,15 @@ impl OverlapTargets {
     /// learns from; between parts of the same place they are unknown (NaN), since those
     /// frames may overlap. A name that occurs twice is an error.
     pub fn combine(parts: &[(&OverlapTargets, &str, usize)]) -> Result<Self> {
-        let names: Vec<String> =
-            parts.iter().flat_map(|(t, prefix, _)| t.names.iter().map(move |n| format!("{prefix}{n}"))).collect();
+        let names: Vec<String> = parts
+            .iter()
+            .flat_map(|(t, prefix, _)| t.names.iter().map(move |n| format!("{prefix}{n}")))
+            .collect();
         let mut seen = std::collections::HashSet::new();
         if let Some(dup) = names.iter().find(|n| !seen.insert(n.as_str())) {
-            return Err(ModelError::Data(format!("frame {dup:?} is in two training sets; give them other prefixes")));
+            return Err(ModelError::Data(format!(
+                "frame {dup:?} is in two training sets; give them other prefixes"
+            )));
         }
         let total = names.len();
         let (mut nso, mut frustum) = (vec![f32::NAN; total * total], vec![f32::NAN; total * total]);
@@ -257,7 +261,8 @@ mod tests {
         let kitchen = targets(&["a", "b"], &[pair("a", "b", [0.7, 0.4], [0.8, 0.6])]);
         let rooms = targets(&["a", "c"], &[pair("a", "c", [0.2, 0.9], [0.3, 0.5])]);
         let again = targets(&["d"], &[]);
-        let all = OverlapTargets::combine(&[(&kitchen, "", 0), (&rooms, "synth:", 1), (&again, "k2:", 0)]).unwrap();
+        let all =
+            OverlapTargets::combine(&[(&kitchen, "", 0), (&rooms, "synth:", 1), (&again, "k2:", 0)]).unwrap();
         assert_eq!(all.names, ["a", "b", "synth:a", "synth:c", "k2:d"]);
         let v = |t, i, j| all.value(t, i, j);
         // Within a part: as it was, both targets, both directions.

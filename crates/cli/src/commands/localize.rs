@@ -77,8 +77,9 @@ pub struct Args {
     /// and errors are not computed; the estimated poses are in queries.csv.
     #[arg(long)]
     pub query_images: Option<PathBuf>,
-    /// Intrinsics of the --query-images, `fx,fy,cx,cy` in pixels at their size [default: the
-    /// gallery's, scaled to each image's size].
+    /// Intrinsics of the --query-images, `fx,fy,cx,cy` in pixels at their size, with pixel
+    /// centres at integer coordinates as OpenCV calibrations, camera-intrinsics.txt and
+    /// --intrinsics write them [default: the gallery's, scaled to each image's size].
     #[arg(long, value_parser = crate::ui::four_numbers::<f64>, requires = "query_images")]
     pub query_intrinsics: Option<[f64; 4]>,
     /// At most this many queries, evenly spread over the split.
@@ -558,7 +559,7 @@ fn unposed_queries(source: &Path, args: &Args, gallery_camera: &geometry::Camera
             let (width, height) = image::image_dimensions(&image)
                 .with_context(|| format!("{}: cannot read the image size", image.display()))?;
             let intrinsics = match &args.query_intrinsics {
-                Some(k) => geometry::Intrinsics::new(k[0], k[1], k[2], k[3])
+                Some(k) => geometry::Intrinsics::from_integer_centred(k[0], k[1], k[2], k[3])
                     .with_context(|| format!("--query-intrinsics {k:?}"))?,
                 None => gallery_camera.intrinsics.scaled(
                     f64::from(width) / f64::from(gallery_camera.width),

@@ -269,14 +269,20 @@ fn training_set(args: &Args, scene: &scenes::Scene, input: [i64; 2], cache: &Pat
         combine.push((targets, prefix.as_str(), id));
     }
     let targets = OverlapTargets::combine(&combine)?;
-    let pixels = tch::Tensor::cat(&parts.iter().map(|(_, images, _, _)| &images.pixels).collect::<Vec<_>>(), 0);
+    let pixels =
+        tch::Tensor::cat(&parts.iter().map(|(_, images, _, _)| &images.pixels).collect::<Vec<_>>(), 0);
     let names = targets.names.clone();
     eprintln!(
         "training sets: {}",
         parts
             .iter()
             .zip(&args.train_gt)
-            .map(|((t, _, _, place), gt)| format!("{} ({} frames of {})", gt.display(), t.len(), place.display()))
+            .map(|((t, _, _, place), gt)| format!(
+                "{} ({} frames of {})",
+                gt.display(),
+                t.len(),
+                place.display()
+            ))
             .collect::<Vec<_>>()
             .join(", ")
     );
