@@ -10,10 +10,12 @@
 //!
 //! At the end, regression tests with the minimal inputs of the bugs these tests found.
 
+mod common;
 mod fuzz;
 
 use std::path::Path;
 
+use common::{camera, colmap_binary, colmap_text, retrieval_pairs, write_colmap_text, ColmapModel as Model};
 use fuzz::{fuzz, tempdir, Input, Kind, Rng, Slot, Target};
 use nalgebra::{Matrix4, Rotation3, UnitQuaternion, Vector3};
 use scenes::ground_truth::{
@@ -23,12 +25,9 @@ use scenes::ground_truth::{
 use scenes::pairs::{read_pair_csv, read_pair_list, ListedPairs, OverlapMatrix, PairRecord};
 use scenes::readers::{
     read_colmap_model, read_colmap_workspace, read_frame_folder, read_megadepth, read_seven_scenes, read_tum,
-    CameraModel, ColmapCamera, ColmapDepthKind, ColmapImage, ColmapPoint3D, Point2D, TrackElement,
-    TumOptions,
+    CameraModel, ColmapDepthKind, ColmapImage, ColmapPoint3D, Point2D, TrackElement, TumOptions,
 };
-use scenes::retrieval::{
-    read_hloc_pairs, read_kapture_pairs, write_retrieval_pairs, PairsFormat, RetrievalPair,
-};
+use scenes::retrieval::{read_hloc_pairs, read_kapture_pairs, write_retrieval_pairs, PairsFormat};
 use scenes::{read_colmap_bin, read_megadepth_h5, read_png16, Scene, ScenesError};
 
 // ---- helpers ----------------------------------------------------------------------------------
@@ -225,16 +224,6 @@ fn colmap_depth_bin() {
 
 // ---- COLMAP sparse models -------------------------------------------------------------------------
 
-struct Model {
-    cameras: Vec<ColmapCamera>,
-    images: Vec<ColmapImage>,
-    points: Vec<ColmapPoint3D>,
-}
-
-fn camera(id: u32, model: CameraModel, width: u64, height: u64, params: &[f64]) -> ColmapCamera {
-    ColmapCamera { id, model, width, height, params: params.to_vec() }
-}
-
 fn image(id: u32, camera_id: u32, name: &str, axis_angle: [f64; 3], points2d: Vec<Point2D>) -> ColmapImage {
     let q = UnitQuaternion::from_scaled_axis(Vector3::from(axis_angle));
     ColmapImage {
@@ -285,81 +274,8 @@ fn one_image_model() -> Model {
     }
 }
 
-/// `cameras.txt`, `images.txt`, `points3D.txt`.
-fn model_text(m: &Model) -> [String; 3] {
-    let join = |v: &[f64]| v.iter().map(|p| p.to_string()).collect::<Vec<_>>().join(" ");
-    let mut cameras = String::from("# Camera list with one line of data per camera:\n");
-    for c in &m.cameras {
-        cameras += &format!("{} {} {} {} {}\n", c.id, c.model.name(), c.width, c.height, join(&c.params));
-    }
-    let mut images = String::from("# Image list with two lines of data per image:\n# comment\n");
-    for i in &m.images {
-        images += &format!("{} {} {} {} {}\n", i.id, join(&i.qvec), join(&i.tvec), i.camera_id, i.name);
-        let points: Vec<String> = i
-            .points2d
-            .iter()
-            .map(|p| format!("{} {} {}", p.xy[0], p.xy[1], p.point3d_id.map_or(-1, |id| id as i64)))
-            .collect();
-        images += &(points.join(" ") + "\n");
-    }
-    let mut points = String::from("# 3D point list\n");
-    for p in &m.points {
-        let track: Vec<String> =
-            p.track.iter().map(|t| format!("{} {}", t.image_id, t.point2d_idx)).collect();
-        let [r, g, b] = p.rgb;
-        points += &format!("{} {} {r} {g} {b} {} {}\n", p.id, join(&p.xyz), p.error, track.join(" "));
-    }
-    [cameras, images, points]
-}
-
-/// `cameras.bin`, `images.bin`, `points3D.bin`.
-fn model_binary(m: &Model) -> [Vec<u8>; 3] {
-    let f64s = |b: &mut Vec<u8>, v: &[f64]| v.iter().for_each(|x| b.extend(x.to_le_bytes()));
-    let mut cameras = (m.cameras.len() as u64).to_le_bytes().to_vec();
-    for c in &m.cameras {
-        cameras.extend(c.id.to_le_bytes());
-        cameras.extend(c.model.id().to_le_bytes());
-        cameras.extend(c.width.to_le_bytes());
-        cameras.extend(c.height.to_le_bytes());
-        f64s(&mut cameras, &c.params);
-    }
-    let mut images = (m.images.len() as u64).to_le_bytes().to_vec();
-    for i in &m.images {
-        images.extend(i.id.to_le_bytes());
-        f64s(&mut images, &i.qvec);
-        f64s(&mut images, &i.tvec);
-        images.extend(i.camera_id.to_le_bytes());
-        images.extend(i.name.as_bytes());
-        images.push(0);
-        images.extend((i.points2d.len() as u64).to_le_bytes());
-        for p in &i.points2d {
-            f64s(&mut images, &p.xy);
-            images.extend(p.point3d_id.unwrap_or(u64::MAX).to_le_bytes());
-        }
-    }
-    let mut points = (m.points.len() as u64).to_le_bytes().to_vec();
-    for p in &m.points {
-        points.extend(p.id.to_le_bytes());
-        f64s(&mut points, &p.xyz);
-        points.extend(p.rgb);
-        points.extend(p.error.to_le_bytes());
-        points.extend((p.track.len() as u64).to_le_bytes());
-        for t in &p.track {
-            points.extend(t.image_id.to_le_bytes());
-            points.extend(t.point2d_idx.to_le_bytes());
-        }
-    }
-    [cameras, images, points]
-}
-
 fn empty_model() -> Model {
     Model { cameras: vec![], images: vec![], points: vec![] }
-}
-
-fn write_text_model(dir: &Path, m: &Model) {
-    for (name, text) in ["cameras.txt", "images.txt", "points3D.txt"].into_iter().zip(model_text(m)) {
-        write(&dir.join(name), text);
-    }
 }
 
 #[test]
@@ -371,8 +287,10 @@ fn colmap_binary_model() {
     for name in ["cameras.bin", "images.bin", "points3D.bin"] {
         t.slots.push(Slot::new(model_dir.join(name), Kind::Binary));
     }
-    t.variants =
-        [sample_model(), one_image_model(), empty_model()].iter().map(|m| model_binary(m).to_vec()).collect();
+    t.variants = [sample_model(), one_image_model(), empty_model()]
+        .iter()
+        .map(|m| colmap_binary(m).to_vec())
+        .collect();
     std::fs::create_dir_all(&model_dir).unwrap();
     fuzz("colmap_binary_model", t);
 }
@@ -388,7 +306,7 @@ fn colmap_text_model() {
     }
     t.variants = [sample_model(), one_image_model(), empty_model()]
         .iter()
-        .map(|m| model_text(m).into_iter().map(String::into_bytes).collect())
+        .map(|m| colmap_text(m).into_iter().map(String::into_bytes).collect())
         .collect();
     std::fs::create_dir_all(&model_dir).unwrap();
     fuzz("colmap_text_model", t);
@@ -400,7 +318,7 @@ fn colmap_text_model() {
 fn colmap_workspace_depth() {
     let dir = tempdir();
     let ws = dir.path().join("ws");
-    write_text_model(&ws.join("sparse"), &one_image_model());
+    write_colmap_text(&ws.join("sparse"), &one_image_model());
     let depth = ws.join("stereo/depth_maps/a.jpg.geometric.bin");
     let w = ws.clone();
     let mut t = Target::new(
@@ -585,7 +503,7 @@ fn megadepth_h5() {
 fn megadepth_dense_folder() {
     let dir = tempdir();
     let dense = dir.path().join("0001/dense0");
-    write_text_model(&dense.join("sparse"), &one_image_model());
+    write_colmap_text(&dense.join("sparse"), &one_image_model());
     let depth = dense.join("depths/a.h5");
     let d = dense.clone();
     let mut t = Target::new(
@@ -836,19 +754,6 @@ fn listed_pairs() {
 }
 
 // ---- retrieval pairs (hloc, kapture) ------------------------------------------------------
-
-fn retrieval_pairs(n: usize) -> Vec<RetrievalPair> {
-    (0..n)
-        .map(|i| RetrievalPair {
-            query: format!("query/frame-{i:06}.color.png"),
-            gallery: format!("mapping/frame-{:06}.color.png", 10 * i + 3),
-            rank: (i % 3 + 1) as u32,
-            score: 0.1 * i as f32 + 0.012_345,
-            enclosure: 0.5,
-            concentration: 0.25,
-        })
-        .collect()
-}
 
 #[test]
 fn hloc_pairs() {

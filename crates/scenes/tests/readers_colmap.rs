@@ -8,104 +8,14 @@ use geometry::Intrinsics;
 use nalgebra::{UnitQuaternion, Vector3};
 use scenes::readers::{
     read_colmap_model, read_colmap_workspace, read_megadepth, read_megadepth_scene, CameraModel,
-    ColmapCamera, ColmapDepthKind, ColmapImage, ColmapModel, ColmapPoint3D, ModelFormat, Point2D,
-    TrackElement,
+    ColmapDepthKind, ColmapImage, ColmapModel, ColmapPoint3D, ModelFormat, Point2D, TrackElement,
 };
 use scenes::{read_colmap_bin, read_megadepth_h5, DepthSource, ScenesError};
 
 mod common;
-use common::message_naming;
+use common::{camera, message_naming, write_colmap_binary, write_colmap_text, ColmapModel as Model};
 
 // ---- writers (the formats of COLMAP's read_write_model) -----------------------------------
-
-struct Model {
-    cameras: Vec<ColmapCamera>,
-    images: Vec<ColmapImage>,
-    points: Vec<ColmapPoint3D>,
-}
-
-fn write_text(dir: &Path, m: &Model) {
-    std::fs::create_dir_all(dir).unwrap();
-    let join = |v: &[f64]| v.iter().map(|p| p.to_string()).collect::<Vec<_>>().join(" ");
-    let mut cameras = String::from("# Camera list with one line of data per camera:\n");
-    for c in &m.cameras {
-        cameras += &format!("{} {} {} {} {}\n", c.id, c.model.name(), c.width, c.height, join(&c.params));
-    }
-    let mut images = String::from("# Image list with two lines of data per image:\n# comment\n");
-    for i in &m.images {
-        images += &format!("{} {} {} {} {}\n", i.id, join(&i.qvec), join(&i.tvec), i.camera_id, i.name);
-        let points: Vec<String> = i
-            .points2d
-            .iter()
-            .map(|p| format!("{} {} {}", p.xy[0], p.xy[1], p.point3d_id.map_or(-1, |id| id as i64)))
-            .collect();
-        images += &(points.join(" ") + "\n");
-    }
-    let mut points = String::from("# 3D point list\n");
-    for p in &m.points {
-        let track: Vec<String> =
-            p.track.iter().map(|t| format!("{} {}", t.image_id, t.point2d_idx)).collect();
-        points += &format!(
-            "{} {} {} {} {} {} {}\n",
-            p.id,
-            join(&p.xyz),
-            p.rgb[0],
-            p.rgb[1],
-            p.rgb[2],
-            p.error,
-            track.join(" ")
-        );
-    }
-    std::fs::write(dir.join("cameras.txt"), cameras).unwrap();
-    std::fs::write(dir.join("images.txt"), images).unwrap();
-    std::fs::write(dir.join("points3D.txt"), points).unwrap();
-}
-
-fn write_binary(dir: &Path, m: &Model) {
-    std::fs::create_dir_all(dir).unwrap();
-    let f64s = |b: &mut Vec<u8>, v: &[f64]| v.iter().for_each(|x| b.extend(x.to_le_bytes()));
-    let mut cameras = (m.cameras.len() as u64).to_le_bytes().to_vec();
-    for c in &m.cameras {
-        cameras.extend(c.id.to_le_bytes());
-        cameras.extend(c.model.id().to_le_bytes());
-        cameras.extend(c.width.to_le_bytes());
-        cameras.extend(c.height.to_le_bytes());
-        f64s(&mut cameras, &c.params);
-    }
-    let mut images = (m.images.len() as u64).to_le_bytes().to_vec();
-    for i in &m.images {
-        images.extend(i.id.to_le_bytes());
-        f64s(&mut images, &i.qvec);
-        f64s(&mut images, &i.tvec);
-        images.extend(i.camera_id.to_le_bytes());
-        images.extend(i.name.as_bytes());
-        images.push(0);
-        images.extend((i.points2d.len() as u64).to_le_bytes());
-        for p in &i.points2d {
-            f64s(&mut images, &p.xy);
-            images.extend(p.point3d_id.unwrap_or(u64::MAX).to_le_bytes());
-        }
-    }
-    let mut points = (m.points.len() as u64).to_le_bytes().to_vec();
-    for p in &m.points {
-        points.extend(p.id.to_le_bytes());
-        f64s(&mut points, &p.xyz);
-        points.extend(p.rgb);
-        points.extend(p.error.to_le_bytes());
-        points.extend((p.track.len() as u64).to_le_bytes());
-        for t in &p.track {
-            points.extend(t.image_id.to_le_bytes());
-            points.extend(t.point2d_idx.to_le_bytes());
-        }
-    }
-    std::fs::write(dir.join("cameras.bin"), cameras).unwrap();
-    std::fs::write(dir.join("images.bin"), images).unwrap();
-    std::fs::write(dir.join("points3D.bin"), points).unwrap();
-}
-
-fn camera(id: u32, model: CameraModel, width: u64, height: u64, params: &[f64]) -> ColmapCamera {
-    ColmapCamera { id, model, width, height, params: params.to_vec() }
-}
 
 /// A world→camera rotation (as COLMAP's qvec) and translation.
 fn image(id: u32, camera_id: u32, name: &str, axis_angle: Vector3<f64>, tvec: [f64; 3]) -> ColmapImage {
@@ -207,8 +117,8 @@ fn camera_models_ids_names_and_parameter_counts() {
         .map(|(i, m)| camera(i as u32 + 1, m, 100, 80, &vec![0.5; m.num_params()]))
         .collect();
     let model = Model { cameras: cameras.clone(), images: vec![], points: vec![] };
-    write_text(&dir.path().join("text"), &model);
-    write_binary(&dir.path().join("bin"), &model);
+    write_colmap_text(&dir.path().join("text"), &model);
+    write_colmap_binary(&dir.path().join("bin"), &model);
     for sub in ["text", "bin"] {
         let read = read_colmap_model(&dir.path().join(sub)).unwrap();
         assert_eq!(read.cameras.values().cloned().collect::<Vec<_>>(), cameras);
@@ -226,8 +136,8 @@ fn camera_models_ids_names_and_parameter_counts() {
 fn text_and_binary_models_are_identical() {
     let dir = tempfile::tempdir().unwrap();
     let model = sample_model();
-    write_text(&dir.path().join("text"), &model);
-    write_binary(&dir.path().join("bin"), &model);
+    write_colmap_text(&dir.path().join("text"), &model);
+    write_colmap_binary(&dir.path().join("bin"), &model);
     let text = read_colmap_model(&dir.path().join("text")).unwrap();
     let bin = read_colmap_model(&dir.path().join("bin")).unwrap();
     assert_eq!((text.format, bin.format), (ModelFormat::Text, ModelFormat::Binary));
@@ -255,7 +165,7 @@ fn world_to_camera_poses_are_inverted() {
     let dir = tempfile::tempdir().unwrap();
     let mut model = sample_model();
     model.images.truncate(1);
-    write_binary(dir.path(), &model);
+    write_colmap_binary(dir.path(), &model);
     let frame = &frames_of(&read_colmap_model(dir.path()).unwrap())[0];
     // COLMAP's projection of a world point: x = K (R X + t).
     let img = &model.images[0];
@@ -283,7 +193,7 @@ fn non_pinhole_cameras_are_refused_naming_the_model() {
     let mut model = sample_model();
     model.cameras[0] =
         camera(1, CameraModel::OpenCv, 640, 480, &[500.0, 500.0, 320.0, 240.0, 0.1, 0.0, 0.0, 0.0]);
-    write_text(dir.path(), &model);
+    write_colmap_text(dir.path(), &model);
     let read = read_colmap_model(dir.path()).unwrap();
     let err = read
         .frames(Path::new("/images"), |_| Ok((DepthSource::ColmapBin("/d".into()), 640, 480)))
@@ -321,9 +231,10 @@ fn non_pinhole_cameras_are_refused_naming_the_model() {
     ] {
         let mut model_files = sample_model();
         model_files.cameras[0] = camera(1, model, 640, 480, &params);
-        for (sub, write, file) in
-            [("text", write_text as fn(&Path, &Model), "cameras.txt"), ("bin", write_binary, "cameras.bin")]
-        {
+        for (sub, write, file) in [
+            ("text", write_colmap_text as fn(&Path, &Model), "cameras.txt"),
+            ("bin", write_colmap_binary, "cameras.bin"),
+        ] {
             let dir = dir.path().join(format!("{model}-{sub}"));
             write(&dir, &model_files);
             let read = read_colmap_model(&dir).unwrap();
@@ -345,7 +256,7 @@ fn non_pinhole_cameras_are_refused_naming_the_model() {
 #[test]
 fn malformed_colmap_text_lines_are_errors_naming_file_and_line() {
     let dir = tempfile::tempdir().unwrap();
-    write_text(dir.path(), &sample_model());
+    write_colmap_text(dir.path(), &sample_model());
     let cameras = dir.path().join("cameras.txt");
     let images = dir.path().join("images.txt");
     let points = dir.path().join("points3D.txt");
@@ -382,7 +293,7 @@ fn malformed_colmap_text_lines_are_errors_naming_file_and_line() {
 #[test]
 fn truncated_binary_files_are_errors_naming_the_file() {
     let dir = tempfile::tempdir().unwrap();
-    write_binary(dir.path(), &sample_model());
+    write_colmap_binary(dir.path(), &sample_model());
     for file in ["cameras.bin", "images.bin", "points3D.bin"] {
         let path = dir.path().join(file);
         let full = std::fs::read(&path).unwrap();
@@ -479,7 +390,7 @@ fn colmap_workspace_rescales_intrinsics_to_the_depth_size() {
     let ws = tempfile::tempdir().unwrap();
     let mut model = sample_model();
     model.images.truncate(1);
-    write_text(&ws.path().join("sparse"), &model);
+    write_colmap_text(&ws.path().join("sparse"), &model);
     let depth_path = ws.path().join("stereo/depth_maps/b.jpg.geometric.bin");
     write_colmap_depth(&depth_path, 320, 240, |x, _| 1.0 + x as f32);
     let scene = read_colmap_workspace(ws.path(), ColmapDepthKind::Geometric).unwrap();
@@ -514,7 +425,7 @@ fn megadepth_dense_folder_with_rescaled_intrinsics() {
     let dense = scene_dir.path().join("dense0");
     let mut model = sample_model();
     model.images.truncate(2);
-    write_binary(&dense.join("sparse"), &model);
+    write_colmap_binary(&dense.join("sparse"), &model);
     // b.jpg: PINHOLE 640×480 SfM camera, depth 160×120; a.jpg: SIMPLE_PINHOLE 320×240, same size.
     write_h5(&dense.join("depths/b.h5"), 160, 120, |x, y| 2.0 + 0.01 * x as f32 + 0.001 * y as f32);
     write_h5(&dense.join("depths/a.h5"), 320, 240, |_, _| 0.0);

@@ -1,26 +1,13 @@
 //! Retrieval pair files (hloc, kapture, CSV): round trips and refusals.
 
-use scenes::retrieval::{
-    read_hloc_pairs, read_kapture_pairs, write_retrieval_pairs, PairsFormat, RetrievalPair,
-};
-
-fn pairs() -> Vec<RetrievalPair> {
-    (0..6)
-        .map(|i| RetrievalPair {
-            query: format!("query/seq-01/frame-{i:06}.color.png"),
-            gallery: format!("mapping/frame-{:06}.color.png", 10 * i + 3),
-            rank: (i % 3 + 1) as u32,
-            score: 0.1 * i as f32 + 0.012_345,
-            enclosure: 0.5,
-            concentration: 0.25,
-        })
-        .collect()
-}
+mod common;
+use common::retrieval_pairs;
+use scenes::retrieval::{read_hloc_pairs, read_kapture_pairs, write_retrieval_pairs, PairsFormat};
 
 #[test]
 fn hloc_and_kapture_files_read_back() {
     let dir = tempfile::tempdir().unwrap();
-    let written = pairs();
+    let written = retrieval_pairs(6);
     let hloc = dir.path().join("pairs-netvlad.txt");
     write_retrieval_pairs(&hloc, &written, PairsFormat::Hloc).unwrap();
     let text = std::fs::read_to_string(&hloc).unwrap();
@@ -51,7 +38,7 @@ fn hloc_and_kapture_files_read_back() {
 #[test]
 fn names_the_readers_would_split_are_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let mut bad = pairs();
+    let mut bad = retrieval_pairs(6);
     bad[2].gallery = "my photo.jpg".into();
     let path = dir.path().join("pairs.txt");
     let err = write_retrieval_pairs(&path, &bad, PairsFormat::Hloc).unwrap_err().to_string();
