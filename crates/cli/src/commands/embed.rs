@@ -127,13 +127,12 @@ pub fn embed_gallery(
     for chunk in items.chunks(CHUNK) {
         let images = ImageSet::load(chunk, net.config.input, None)?;
         let embedding = embed_images(net, &images, batch);
-        for (i, (name, path)) in chunk.iter().enumerate() {
+        for (i, (name, _)) in chunk.iter().enumerate() {
             let (first, second) = embedding.row(i);
             match new.kind() {
                 EmbeddingKind::Box => new.push_box(name, &BoxEmbedding::new(first, second)?)?,
                 EmbeddingKind::Vector => new.push_vector(name, &first)?,
             }
-            new.set_source(name, boxes::file_stamp(path)?)?;
         }
         bar.inc(chunk.len() as u64);
     }
@@ -155,6 +154,8 @@ pub fn embed(args: &EmbedArgs) -> Result<()> {
     };
     let before = items.len();
     let (mut changed, mut unstamped) = (0usize, 0usize);
+    // Stamps already taken to find the changed images, so that each file is hashed once.
+    let mut stamps = std::collections::HashMap::new();
     if let Some(g) = &existing {
         items.retain(|(name, path)| {
             if !g.contains(name) {
@@ -164,10 +165,19 @@ pub fn embed(args: &EmbedArgs) -> Result<()> {
                 unstamped += 1;
                 return false;
             };
-            // An unreadable file is embedded again, which then names the problem.
-            let differs = boxes::file_stamp(path).map_or(true, |now| now != stamp);
-            changed += usize::from(differs);
-            differs
+            match boxes::file_stamp(path) {
+                Ok(now) if now == stamp => false,
+                Ok(now) => {
+                    stamps.insert(name.clone(), now);
+                    changed += 1;
+                    true
+                }
+                // An unreadable file is embedded again, which then names the problem.
+                Err(_) => {
+                    changed += 1;
+                    true
+                }
+            }
         });
     }
     if unstamped > 0 {
@@ -177,7 +187,15 @@ pub fn embed(args: &EmbedArgs) -> Result<()> {
             args.out.display()
         );
     }
-    let new = embed_gallery(&net, &config, &args.model, &items, args.batch)?;
+    let mut new = embed_gallery(&net, &config, &args.model, &items, args.batch)?;
+    // Only a gallery that is kept records what its images were made from.
+    for (name, path) in &items {
+        let stamp = match stamps.remove(name) {
+            Some(stamp) => stamp,
+            None => boxes::file_stamp(path)?,
+        };
+        new.set_source(name, stamp)?;
+    }
     let all = Gallery::update(&args.out, &new)?;
     println!(
         "{}: {} images ({} new, {changed} changed and embedded again, {} unchanged), {} D = {}",
