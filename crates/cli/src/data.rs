@@ -73,7 +73,7 @@ pub struct FolderArgs {
     pub intrinsics: Option<geometry::Intrinsics>,
     /// Depth units per metre of a folder scene's 16-bit depth PNGs [default: 1000, millimetres
     /// as in 7-Scenes and `synth`; TUM-style files: 5000].
-    #[arg(long, value_name = "UNITS_PER_METRE", value_parser = positive_number)]
+    #[arg(long, value_name = "UNITS_PER_METRE", value_parser = crate::ui::positive_number)]
     pub depth_scale: Option<f64>,
 }
 
@@ -101,16 +101,6 @@ fn parse_intrinsics(text: &str) -> std::result::Result<geometry::Intrinsics, Str
     let [fx, fy, cx, cy] = crate::ui::four_numbers::<f64>(text)
         .map_err(|e| format!("{e} (fx,fy,cx,cy), and no file of that name holds a 3×3 K"))?;
     geometry::Intrinsics::from_integer_centred(fx, fy, cx, cy).map_err(|e| e.to_string())
-}
-
-/// A positive finite number.
-fn positive_number(text: &str) -> std::result::Result<f64, String> {
-    let v: f64 = text.parse().map_err(|_| format!("{text:?} is not a number"))?;
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(format!("{v} is not a positive number"))
-    }
 }
 
 impl SceneOptions {

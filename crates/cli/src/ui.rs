@@ -48,7 +48,7 @@ pub fn four_numbers<T: std::str::FromStr>(text: &str) -> Result<[T; 4], String> 
 pub fn positive_number(text: &str) -> Result<f64, String> {
     match text.trim().parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        Ok(v) => Err(format!("must be a positive number, got {v}")),
+        Ok(v) => Err(format!("{v} is not a positive number")),
         Err(_) => Err(format!("{text:?} is not a number")),
     }
 }

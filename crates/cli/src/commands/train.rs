@@ -93,7 +93,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u64).range(1..))]
     pub steps: u64,
     /// Time limit in minutes (summed over resumed runs; positive).
-    #[arg(long, value_parser = parse_minutes)]
+    #[arg(long, value_parser = crate::ui::positive_number)]
     pub minutes: Option<f64>,
     /// Validate and checkpoint every N steps.
     #[arg(long, default_value_t = 100)]
@@ -182,13 +182,6 @@ impl NetArgs {
             },
         };
         NetConfig::new(self.backbone, head, self.dim, self.input)
-    }
-}
-
-fn parse_minutes(s: &str) -> std::result::Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(m) if m.is_finite() && m > 0.0 => Ok(m),
-        _ => Err(format!("{s:?} is not a positive number of minutes")),
     }
 }
 
