@@ -43,6 +43,15 @@ pub fn four_numbers<T: std::str::FromStr>(text: &str) -> Result<[T; 4], String> 
     <[T; 4]>::try_from(values).map_err(|v| format!("expected four numbers `a,b,c,d`, got {}", v.len()))
 }
 
+/// A probability, in [0, 1].
+pub fn share(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        Ok(v) => Err(format!("{v} is not a share in [0, 1]")),
+        Err(_) => Err(format!("{text:?} is not a number")),
+    }
+}
+
 /// Parses a finite number above 0 (lengths and depths, whose 0 or negative values would be
 /// accepted by a plain `f64` and fail later, blamed on a file).
 pub fn positive_number(text: &str) -> Result<f64, String> {

@@ -229,3 +229,57 @@ fn two_scenes_train_together_with_their_cross_pairs_as_zero_overlap() {
     ]));
     assert!(err.contains("2 --train-scene for 2 --train-gt"), "{err}");
 }
+
+#[test]
+fn crops_train_from_the_grids_of_overlap_and_are_refused_without_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (scene, gt, plain) = (tmp.path().join("scene"), tmp.path().join("gt"), tmp.path().join("plain"));
+    synth(&scene, 8, [64, 48]);
+    let log =
+        ok(&boxoverlap(&["overlap", s(&scene), "--points", "300", "--crop-grid", "8x10", "--out", s(&gt)]));
+    assert!(log.contains("crop grids (8×10 cells)"), "{log}");
+    assert!(gt.join("crops.safetensors").exists() && !gt.join("overlap.partial.jsonl").exists());
+    ok(&boxoverlap(&["overlap", s(&scene), "--points", "300", "--out", s(&plain)]));
+    let small = ["--backbone", "small", "--input", "32x48", "--batch", "6", "--group", "3", "--dim", "8"];
+    let train = |gt: &Path, out: &str, extra: &[&str]| {
+        let out = tmp.path().join(out);
+        let mut args = vec!["train", s(&scene), "--train-gt", s(gt), "--steps", "2", "--out", s(&out)];
+        args.extend_from_slice(&small);
+        args.extend_from_slice(extra);
+        (boxoverlap(&args), out)
+    };
+    let config = |run: &Path| -> serde_json::Value {
+        let text = std::fs::read_to_string(run.join("last/state.json")).unwrap();
+        serde_json::from_str::<serde_json::Value>(&text).unwrap()["config"]["crops"].clone()
+    };
+    // Grids beside the ground truth: crops by default, a quarter of the images, 2× zooms at most.
+    let (out, run) = train(&gt, "default", &[]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    assert_eq!(config(&run), serde_json::json!({"share": 0.25, "min_rows": 4}));
+    let (out, run) = train(&gt, "more", &["--crops", "0.75", "--crop-rows", "6"]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    assert_eq!(config(&run), serde_json::json!({"share": 0.75, "min_rows": 6}));
+    let (out, run) = train(&gt, "off", &["--crops", "0"]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    assert!(config(&run).is_null(), "--crops 0: a plain run");
+    // No grids: a plain run by default, and --crops says what to compute.
+    let (out, run) = train(&plain, "none", &[]);
+    assert!(out.status.success() && config(&run).is_null(), "{}", common::stderr(&out));
+    let (out, run) = train(&plain, "asked", &["--crops", "0.5"]);
+    let err = fails(&out);
+    assert!(err.contains("--crop-grid") && err.contains(s(&plain)), "{err}");
+    assert!(!run.exists(), "nothing written");
+    let err = fails(&boxoverlap(&[
+        "overlap",
+        s(&scene),
+        "--crop-grid",
+        "8x10",
+        "--shard",
+        "0/2",
+        "--out",
+        s(&run),
+    ]));
+    assert!(err.contains("--shard"), "{err}");
+    let err = fails(&boxoverlap(&["overlap", s(&scene), "--crop-grid", "8by10", "--out", s(&run)]));
+    assert!(err.contains("ROWSxCOLS"), "{err}");
+}

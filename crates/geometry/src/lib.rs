@@ -12,6 +12,7 @@
 #![warn(clippy::unwrap_used, clippy::expect_used)]
 
 mod camera;
+mod cells;
 mod cloud;
 mod depth;
 mod error;
@@ -25,6 +26,7 @@ mod scale;
 mod surface;
 
 pub use camera::{Camera, Intrinsics};
+pub use cells::{CellGrid, CellOverlap, SIDES};
 pub use cloud::{CloudOptions, PointSampling, SurfaceCloud};
 pub use depth::DepthMap;
 pub use error::{GeometryError, Result};

@@ -400,6 +400,37 @@ pub(crate) fn overlaps_onto_many(
     y_index: &impl NeighbourIndex,
     params: &NsoParams,
 ) -> Result<Vec<DirectedOverlap>> {
+    let mut out = Vec::with_capacity(xs.len());
+    search_onto_many(xs, y_normals, y_len, y_index, params, false, |x, weights, _| {
+        out.push(summed(weights, x.len()));
+    })?;
+    Ok(out)
+}
+
+/// A cloud's overlap from its points' weights (NaN: no neighbour), summed per
+/// [`fold_neighbours`] chunk and then over chunks, as [`overlap_onto`] sums them.
+pub(crate) fn summed(weights: &[f64], points: usize) -> DirectedOverlap {
+    let (weighted, hits) = weights
+        .chunks(CHUNK)
+        .map(|c| c.iter().filter(|w| !w.is_nan()).fold((0.0f64, 0u32), |(s, h), &w| (s + w, h + 1)))
+        .fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    DirectedOverlap { weighted, hits, points: points as u32 }
+}
+
+/// Searches the points of every cloud of `xs` in the indexed cloud (see
+/// [`overlaps_onto_many`]) and hands each cloud, in order, to `per_cloud` with its points'
+/// weights (NaN: no neighbour within the radius) and, when `neighbours`, the index of each
+/// point's nearest neighbour (undefined where the weight is NaN; empty otherwise).
+#[allow(clippy::too_many_arguments, reason = "the searched cloud's parts, and what to report")]
+pub(crate) fn search_onto_many(
+    xs: &[&SurfaceCloud],
+    y_normals: &[Point3],
+    y_len: usize,
+    y_index: &impl NeighbourIndex,
+    params: &NsoParams,
+    neighbours: bool,
+    mut per_cloud: impl FnMut(&SurfaceCloud, &[f64], &[u32]),
+) -> Result<()> {
     params.validate()?;
     let weighting = params.weighting;
     if weighting.needs_normals()
@@ -410,7 +441,6 @@ pub(crate) fn overlaps_onto_many(
         )));
     }
     let radii: Vec<Radii<'_>> = xs.iter().map(|x| Radii::of(params.radius, x)).collect::<Result<_>>()?;
-    let mut out = Vec::with_capacity(xs.len());
     let mut first = 0;
     while first < xs.len() {
         // A batch of whole clouds of at most BATCH_QUERIES points (at least one cloud).
@@ -430,8 +460,8 @@ pub(crate) fn overlaps_onto_many(
             })
             .collect();
         let ordered = ordered_queries(batch, batch_radii, y_index);
-        // Each query's weight (NaN: no neighbour), found in locality order.
-        let found: Vec<Vec<(u32, f64)>> = ordered
+        // Each query's neighbour and weight, found in locality order.
+        let found: Vec<Vec<(u32, u32, f64)>> = ordered
             .par_chunks(CHUNK)
             .map(|chunk| {
                 let mut run = SearchRun::new();
@@ -447,27 +477,27 @@ pub(crate) fn overlaps_onto_many(
                                 kind.weight(&batch[k].normals[i], &y_normals[j as usize])
                             }
                         };
-                        Some((q.flat, w))
+                        Some((q.flat, j, w))
                     })
                     .collect()
             })
             .collect();
         drop(ordered);
         let mut weights = vec![f64::NAN; size];
-        for (flat, w) in found.into_iter().flatten() {
+        let mut nearest = if neighbours { vec![u32::MAX; size] } else { Vec::new() };
+        for (flat, j, w) in found.into_iter().flatten() {
             weights[flat as usize] = w;
+            if neighbours {
+                nearest[flat as usize] = j;
+            }
         }
         for (x, &o) in batch.iter().zip(&offsets) {
-            let mine = &weights[o..o + x.len()];
-            let (weighted, hits) = mine
-                .chunks(CHUNK)
-                .map(|c| c.iter().filter(|w| !w.is_nan()).fold((0.0f64, 0u32), |(s, h), &w| (s + w, h + 1)))
-                .fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-            out.push(DirectedOverlap { weighted, hits, points: x.len() as u32 });
+            let mine = if neighbours { &nearest[o..o + x.len()] } else { &[][..] };
+            per_cloud(x, &weights[o..o + x.len()], mine);
         }
         first = last;
     }
-    Ok(out)
+    Ok(())
 }
 
 /// Overlap of `x` onto `y`, where `y_index` indexes `y.points`. Parallel over x's points.
@@ -725,6 +755,64 @@ mod tests {
             }
             assert!(together[0].nso() > 0.3 && together[0].nso() < 0.99, "{}", together[0].nso());
         }
+    }
+
+    #[test]
+    fn per_cell_overlaps_bin_each_points_brute_force_neighbour_and_keep_the_overlaps() {
+        // A wall tilted about the x axis, seen by two cameras 0.2 apart along x, on a grid
+        // whose cells do not divide the 80×60 image evenly.
+        use crate::{CellGrid, DepthMap, IndexedSurface};
+        let wall = |cam: &crate::Camera, sampling| {
+            let values: Vec<f32> = (0..60)
+                .flat_map(|v| (0..80).map(move |u| (u, v)))
+                .map(|(_, v)| 1.0 + 0.004 * v as f32)
+                .collect();
+            let depth = DepthMap::new(80, 60, values).unwrap();
+            let options = crate::CloudOptions { sampling, normals: Some(crate::NormalSupport::Pixels3x3) };
+            SurfaceCloud::from_depth(&depth, cam, &options).unwrap()
+        };
+        let grid = CellGrid::new(7, 9).unwrap();
+        let x = wall(&camera(0.0), crate::PointSampling::Random { count: 1500, seed: 3 });
+        let y_cloud = wall(&camera(0.2), crate::PointSampling::All);
+        let y = IndexedSurface::new(y_cloud.clone(), &camera(0.2));
+        for weighting in [NormalWeighting::None, NormalWeighting::Cos01] {
+            let params = NsoParams { radius: Radius::Metric(0.03), weighting };
+            let cells = y.cell_overlaps_of(&[(&x, (80, 60)), (&y_cloud, (80, 60))], &params, grid).unwrap();
+            let plain = y.overlaps_of(&[&x, &y_cloud], &params).unwrap();
+            for (c, p) in cells.iter().zip(&plain) {
+                assert_eq!(c.overlap, *p, "the overlaps are unchanged");
+            }
+            let mut source = vec![0.0f64; grid.cells()];
+            let mut target = vec![0.0f64; grid.cells()];
+            let brute = BruteForce { points: &y_cloud.points };
+            for (i, p) in x.points.iter().enumerate() {
+                if let Some(n) = brute.nearest_within(p, 0.03 * 0.03) {
+                    let w = match weighting {
+                        NormalWeighting::None => 1.0,
+                        kind => kind.weight(&x.normals[i], &y_cloud.normals[n.index as usize]),
+                    };
+                    source[grid.cell_of(x.pixels[i], 80, 60)] += w;
+                    target[grid.cell_of(y_cloud.pixels[n.index as usize], 80, 60)] += w;
+                }
+            }
+            for (got, want) in [(&cells[0].source, &source), (&cells[0].target, &target)] {
+                for (g, w) in got.iter().zip(want) {
+                    assert!((g - w).abs() < 1e-9, "{weighting:?}: {g} vs {w}");
+                }
+            }
+            assert!(source.iter().filter(|&&v| v > 0.0).count() > 20, "the wall spans many cells");
+            assert!(cells[0].overlap.nso() > 0.2 && cells[0].overlap.nso() < 0.95);
+            // Each point of y finds itself: its cells hold its own points, unweighted.
+            if weighting == NormalWeighting::None {
+                let own = grid.counts(&y_cloud, 80, 60).unwrap();
+                for (k, &n) in own.iter().enumerate() {
+                    assert_eq!((cells[1].source[k], cells[1].target[k]), (n as f64, n as f64), "cell {k}");
+                }
+            }
+        }
+        let sparse = SurfaceCloud { pixels: Vec::new(), ..x.clone() };
+        let params = NsoParams::default();
+        assert!(y.cell_overlaps_of(&[(&sparse, (80, 60))], &params, grid).is_err(), "pixels are required");
     }
 
     #[test]

@@ -10,6 +10,7 @@
 pub mod algebra;
 pub mod backbone;
 pub mod checkpoint;
+pub mod crops;
 pub mod data;
 pub mod efficientnet;
 pub mod error;

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use tch::{Device, Kind, Tensor};
 
 use crate::checkpoint::{self, OPTIMIZER_FILE, STATE_FILE};
+use crate::crops::{CropAugment, CropSet};
 use crate::data::{Augment, ImageSet};
 use crate::error::{ModelError, Result};
 use crate::infer::{embed_images, pair_predictions, retrieval_quality};
@@ -45,6 +46,10 @@ pub struct TrainConfig {
     /// The validation score that picks `best/` (absent in runs from before it existed: Acc<0.1).
     #[serde(default)]
     pub select: Selection,
+    /// Crops of whole grid cells with their exact overlaps (absent: none, as in runs from
+    /// before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crops: Option<CropAugment>,
 }
 
 /// Which validation score decides the `best/` checkpoint.
@@ -91,11 +96,13 @@ impl EvalSet {
     }
 }
 
-/// Training images with their targets, in the same order.
+/// Training images with their targets, in the same order, and what crops are cut from.
 #[derive(Debug)]
 pub struct TrainSet {
     pub images: ImageSet,
     pub targets: OverlapTargets,
+    /// Needed when the config crops ([`TrainConfig::crops`]).
+    pub crops: Option<CropSet>,
 }
 
 /// One row of `curves.csv`.
@@ -173,6 +180,23 @@ impl TrainConfig {
         }
         if train.targets.known_pairs() == 0 {
             return Err(ModelError::Data("the training split has no labelled pairs".into()));
+        }
+        if let Some(crops) = &self.crops {
+            let Some(set) = &train.crops else {
+                return Err(ModelError::Config(
+                    "cropping needs the ground truth's crop grids (`overlap --crop-grid`)".into(),
+                ));
+            };
+            if self.target != Target::Nso {
+                return Err(ModelError::Config("crop grids hold NSO: crop only when learning NSO".into()));
+            }
+            if !(0.0..=1.0).contains(&crops.share) || crops.min_rows == 0 {
+                return Err(ModelError::Config(format!(
+                    "crop share {} / smallest crop {} rows: need a share in [0, 1] and at least one row",
+                    crops.share, crops.min_rows
+                )));
+            }
+            set.check(&train.targets.names, train.targets.matrix(Target::Nso))?;
         }
         Ok(())
     }
@@ -352,9 +376,20 @@ pub fn train(
         let epoch = state.step / steps_per_epoch;
         let lr = config.lr * config.decay.powi(epoch as i32);
         let (idx, mut rng) = sampler.batch(config, state.step);
-        let index = Tensor::from_slice(&idx);
-        let truth = full.index_select(0, &index).index_select(1, &index).to_device(device);
-        let pixels = config.augment.apply(&train_set.images.batch(&idx, device), &mut rng);
+        let images = train_set.images.batch(&idx, device);
+        let (pixels, truth) = match (&config.crops, &train_set.crops) {
+            (Some(augment), Some(crops)) => {
+                let plan = crops.plan(&idx, augment, &mut rng);
+                let b = idx.len() as i64;
+                let truth = crops.truth(&idx, &plan, train_set.targets.matrix(config.target), n as usize);
+                (crops.apply(&images, &idx, &plan), Tensor::from_slice(&truth).view([b, b]).to_device(device))
+            }
+            _ => {
+                let index = Tensor::from_slice(&idx);
+                (images, full.index_select(0, &index).index_select(1, &index).to_device(device))
+            }
+        };
+        let pixels = config.augment.apply(&pixels, &mut rng);
         let (loss, acc) = train_step(&net, &mut adam, &pixels, &truth, lr);
         if !loss.is_finite() {
             return Err(ModelError::Data(format!("the loss became {loss} at step {}", state.step)));

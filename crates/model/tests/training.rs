@@ -32,6 +32,7 @@ fn train_config(steps: u64) -> TrainConfig {
         val_every: 3,
         seed: 7,
         select: Selection::Acc,
+        crops: None,
     }
 }
 
@@ -162,7 +163,7 @@ fn small_problem(
 ) -> (tempfile::TempDir, TrainSet, EvalSet) {
     let dir = tempfile::tempdir().unwrap();
     let targets = common::ground_truth(dir.path(), n);
-    let set = TrainSet { images: common::random_images(n, INPUT, seed), targets };
+    let set = TrainSet { images: common::random_images(n, INPUT, seed), targets, crops: None };
     let val = EvalSet::new(common::random_images(n, INPUT, seed), set.targets.clone(), val_pairs, 0, trained)
         .unwrap();
     (dir, set, val)
@@ -275,7 +276,7 @@ fn retrieval_selection_keeps_the_checkpoint_with_the_best_top1() {
 fn bad_training_data_is_refused_before_training() {
     let dir = tempfile::tempdir().unwrap();
     let targets = common::ground_truth(dir.path(), 6);
-    let set = TrainSet { images: common::random_images(5, INPUT, 4), targets };
+    let set = TrainSet { images: common::random_images(5, INPUT, 4), targets, crops: None };
     let val = EvalSet::new(common::random_images(6, INPUT, 4), set.targets.clone(), 0, 0, &[]).unwrap();
     let err = EvalSet::new(common::random_images(5, INPUT, 4), set.targets.clone(), 3, 0, &[]).unwrap_err();
     assert!(err.to_string().contains("validation images and targets"), "{err}");
@@ -290,7 +291,7 @@ fn bad_training_data_is_refused_before_training() {
     )
     .unwrap_err();
     assert!(err.to_string().contains("different frames"), "{err}");
-    let set = TrainSet { images: common::random_images(6, INPUT, 4), targets: set.targets };
+    let set = TrainSet { images: common::random_images(6, INPUT, 4), targets: set.targets, crops: None };
     let err = train::train(
         &train_config(3),
         &set,

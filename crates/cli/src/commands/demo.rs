@@ -70,6 +70,7 @@ pub fn run(args: &Args) -> Result<()> {
         memory: None,
         outputs: overlap::Outputs::Dense,
         shard: None,
+        crop_grid: None,
         no_prune: false,
     };
     overlap::run(&overlap_args)?;
@@ -120,7 +121,7 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
     let input = [96, 128];
     let cache = args.out.join("models/cache");
     let images = |t: &model::OverlapTargets| train::load_images(&scene, &t.names, input, &cache);
-    let train_set = TrainSet { images: images(&train_targets)?, targets: train_targets };
+    let train_set = TrainSet { images: images(&train_targets)?, targets: train_targets, crops: None };
     let val = EvalSet::new(images(&val_targets)?, val_targets, 500, args.seed, &train_set.targets.names)?;
     let mut nets = Vec::new();
     let mut checkpoints = Vec::new();
@@ -141,6 +142,7 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
             val_every: 100,
             seed: args.seed,
             select: model::train::Selection::Acc,
+            crops: None,
         };
         let out = args.out.join("models").join(head.name());
         let _ = std::fs::remove_dir_all(&out);

@@ -121,10 +121,24 @@ pub struct Args {
     /// Compute only part I of N (0-based) into --out; join the parts with `overlap-merge`.
     #[arg(long, value_name = "I/N")]
     pub shard: Option<Shard>,
+    /// Also write crops.safetensors: every overlapping directed pair accounted per cell of a
+    /// ROWSxCOLS grid, so that `train --crops` can train on crops of whole cells (zooms) with
+    /// their exact overlaps (a second pass over the pairs, about as long as the first;
+    /// `16x20` suits 4:3 frames). Not with --shard.
+    #[arg(long, value_name = "ROWSxCOLS", value_parser = parse_grid, conflicts_with = "shard")]
+    pub crop_grid: Option<geometry::CellGrid>,
     /// Search every pair, also those the footprints prove disjoint (the same numbers, slower;
     /// for checking the pruning).
     #[arg(long, hide_short_help = true)]
     pub no_prune: bool,
+}
+
+fn parse_grid(s: &str) -> Result<geometry::CellGrid, String> {
+    let (rows, cols) =
+        s.split_once(['x', '×']).ok_or_else(|| format!("{s:?}: expected ROWSxCOLS, e.g. 16x20"))?;
+    let number =
+        |t: &str| t.trim().parse::<u16>().map_err(|e| format!("{s:?}: {t:?} is not a cell count ({e})"));
+    geometry::CellGrid::new(number(rows)?, number(cols)?).map_err(|e| e.to_string())
 }
 
 fn parse_normal_support(s: &str) -> Result<NormalSupport, String> {
@@ -436,8 +450,26 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
     let listed = args.outputs.listed(truth.names.len());
     let mut summary = summarise(meta, job.config().clone(), &truth, listed, report(vec![stats]))?;
     write_outputs(&args.out, &truth, &mut summary)?;
-    log.finish()?;
     print_summary(&summary, &args.out);
+    if let Some(grid) = args.crop_grid {
+        // Before the resume log goes: a failed pass reruns without the first one.
+        let started = Instant::now();
+        let with_hits = truth.results.values().filter(|d| d.hits > 0).count() as u64;
+        let bar = ui::progress(with_hits, "directed pairs, per cell");
+        let grids = job.crop_grids(grid, &truth.results, &|n| bar.inc(n))?;
+        bar.finish_and_clear();
+        let path = args.out.join(scenes::ground_truth::CROPS_FILE);
+        grids.write(&path)?;
+        println!(
+            "crop grids ({}×{} cells) of {} directed pairs in {:.0} s: {}",
+            grid.rows,
+            grid.cols,
+            grids.pairs.len(),
+            started.elapsed().as_secs_f64(),
+            path.display()
+        );
+    }
+    log.finish()?;
     Ok(Some(summary))
 }
 

@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+use model::crops::{CropAugment, CropSet};
 use model::data::{Augment, ImageSet};
 use model::net::{HeadKind, NetConfig};
 use model::optim::AdamConfig;
@@ -106,6 +107,16 @@ pub struct Args {
     /// Seed of initialisation, batches and augmentation.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Probability that a batch image is replaced by a crop of whole cells of its frame
+    /// (resized to the input: a true zoom), trained with its exact overlaps from the ground
+    /// truth's crops.safetensors (`overlap --crop-grid 16x20`) [default: 0.25 when every
+    /// --train-gt has crop grids, else 0]. 0 turns crops off.
+    #[arg(long, value_name = "SHARE", value_parser = crate::ui::share)]
+    pub crops: Option<f64>,
+    /// The smallest crop in grid rows (columns keep the aspect ratio) [default: half the
+    /// grid's rows, a 2× zoom].
+    #[arg(long, value_name = "ROWS", value_parser = clap::value_parser!(u16).range(1..))]
+    pub crop_rows: Option<u16>,
     /// libtorch threads [default: all cores].
     #[arg(long, allow_negative_numbers = true, value_parser = clap::value_parser!(i32).range(1..))]
     pub threads: Option<i32>,
@@ -220,7 +231,12 @@ pub fn load_images(
 /// The training frames and targets of every --train-gt: the first of `scene`, the others of
 /// their --train-scene or the scene their overlap.json names. Frames of the later sets are
 /// named `<set>:<frame>` (the first set's keep their names, which validation compares with).
-fn training_set(args: &Args, scene: &scenes::Scene, input: [i64; 2], cache: &Path) -> Result<TrainSet> {
+fn training_set(
+    args: &Args,
+    scene: &scenes::Scene,
+    input: [i64; 2],
+    cache: &Path,
+) -> Result<(TrainSet, Option<CropAugment>)> {
     if args.train_scene.len() >= args.train_gt.len() {
         bail!(
             "{} --train-scene for {} --train-gt: the first --train-gt's scene is SCENE, --train-scene \
@@ -229,7 +245,23 @@ fn training_set(args: &Args, scene: &scenes::Scene, input: [i64; 2], cache: &Pat
             args.train_gt.len()
         );
     }
+    let missing: Vec<String> = args
+        .train_gt
+        .iter()
+        .filter(|gt| !gt.join(scenes::ground_truth::CROPS_FILE).is_file())
+        .map(|gt| gt.display().to_string())
+        .collect();
+    if args.crops.is_some_and(|share| share > 0.0) && !missing.is_empty() {
+        bail!(
+            "--crops needs crop grids beside every --train-gt ({} has none): compute them with `boxoverlap \
+             overlap … --crop-grid 16x20`",
+            missing.join(", ")
+        );
+    }
     let mut parts = Vec::with_capacity(args.train_gt.len());
+    let mut grids = Vec::new();
+    let mut big_images = Vec::new();
+    let mut first = 0;
     for (i, gt) in args.train_gt.iter().enumerate() {
         let targets = read_targets(gt).with_context(|| format!("training ground truth {}", gt.display()))?;
         let own;
@@ -244,13 +276,35 @@ fn training_set(args: &Args, scene: &scenes::Scene, input: [i64; 2], cache: &Pat
             &own
         };
         let images = load_images(set_scene, &targets.names, input, cache)?;
+        let crops_file = gt.join(scenes::ground_truth::CROPS_FILE);
+        if args.crops != Some(0.0) && missing.is_empty() {
+            grids.push((first, scenes::ground_truth::CropGrids::read(&crops_file)?));
+            big_images.push(load_images(set_scene, &targets.names, [2 * input[0], 2 * input[1]], cache)?);
+        }
+        first += targets.len();
         // Scenes are told apart by their folder: two sets of one scene may overlap.
         let place = std::fs::canonicalize(&set_scene.root).unwrap_or_else(|_| set_scene.root.clone());
         parts.push((targets, images, if i == 0 { String::new() } else { format!("{i}:") }, place));
     }
+    // Grids were read for every set, or for none (see `missing`).
+    let crops = match args.crops {
+        Some(0.0) => None,
+        _ if grids.is_empty() => None,
+        share => {
+            let rows = grids.iter().map(|(_, g)| g.grid.rows).min().unwrap_or(2);
+            let augment = CropAugment {
+                share: share.unwrap_or(0.25),
+                min_rows: args.crop_rows.unwrap_or(rows / 2).max(1),
+            };
+            let pixels = tch::Tensor::cat(&big_images.iter().map(|i| &i.pixels).collect::<Vec<_>>(), 0);
+            let names = big_images.into_iter().flat_map(|i| i.names).collect();
+            Some((augment, CropSet { parts: grids, images: ImageSet { names, pixels } }))
+        }
+    };
+    let (augment, crops) = crops.map_or((None, None), |(a, c)| (Some(a), Some(c)));
     if parts.len() == 1 {
         let (targets, images, _, _) = parts.remove(0);
-        return Ok(TrainSet { images, targets });
+        return Ok((TrainSet { images, targets, crops }, augment));
     }
     let mut places: Vec<&PathBuf> = Vec::new();
     let mut combine = Vec::with_capacity(parts.len());
@@ -279,7 +333,7 @@ fn training_set(args: &Args, scene: &scenes::Scene, input: [i64; 2], cache: &Pat
             .collect::<Vec<_>>()
             .join(", ")
     );
-    Ok(TrainSet { images: ImageSet { names, pixels }, targets })
+    Ok((TrainSet { images: ImageSet { names, pixels }, targets, crops }, augment))
 }
 
 /// The scene an `overlap` output folder was computed on (its overlap.json's `scene`).
@@ -342,7 +396,7 @@ pub fn run(args: &Args) -> Result<()> {
         tch::set_num_threads(t);
     }
     let device = tch::Device::cuda_if_available();
-    let config = TrainConfig {
+    let mut config = TrainConfig {
         net: args.net.config(),
         target: match args.target {
             TargetArg::Nso => Target::Nso,
@@ -363,12 +417,14 @@ pub fn run(args: &Args) -> Result<()> {
             SelectArg::Acc => Selection::Acc,
             SelectArg::Retrieval => Selection::Retrieval,
         },
+        crops: None,
     };
     config.net.check()?;
     // Everything is read and checked before the first step.
     let scene = open_scene_or_default(args.scene.as_deref(), &args.scene_options)?;
     let cache = args.out.join("cache");
-    let train_set = training_set(args, &scene, config.net.input, &cache)?;
+    let (train_set, crops) = training_set(args, &scene, config.net.input, &cache)?;
+    config.crops = crops;
     let train_targets = &train_set.targets;
     let val = match &args.val_gt {
         Some(v) => {
@@ -380,7 +436,7 @@ pub fn run(args: &Args) -> Result<()> {
         None => None,
     };
     eprintln!(
-        "training a {} {} (D = {}, input {}×{}) on {} frames, {} labelled directed pairs, {} steps per epoch, on {device:?}",
+        "training a {} {} (D = {}, input {}×{}) on {} frames, {} labelled directed pairs, {} steps per epoch{}, on {device:?}",
         config.net.backbone,
         config.net.head.name(),
         config.net.dim,
@@ -389,6 +445,11 @@ pub fn run(args: &Args) -> Result<()> {
         train_set.targets.len(),
         train_set.targets.known_pairs(),
         config.steps_per_epoch(&train_set),
+        config.crops.map_or(String::new(), |c| format!(
+            ", {:.0}% of the images cropped ({} grid rows or more)",
+            100.0 * c.share,
+            c.min_rows
+        )),
     );
     let start = match (&args.weights, args.resume) {
         (Some(_), true) => bail!("--weights and --resume: a resumed run continues from its own checkpoint"),

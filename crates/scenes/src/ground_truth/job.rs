@@ -9,6 +9,7 @@ use rand::SeedableRng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::crops::CropGrids;
 use super::frames::{self, fnv1a, FrameSurvey, FNV_OFFSET};
 use super::log::{Column, ResultLog};
 use super::plan::{assign_shards, current_rss, human_bytes, MemoryBudget, Shard};
@@ -556,6 +557,99 @@ impl<'a> OverlapJob<'a> {
         }
         stats.target_builds = builds.into_inner();
         Ok((done, stats))
+    }
+
+    /// The crop grids of a finished job ([`CropGrids`]): every directed pair of `results`
+    /// with a hit searched again, accounted per cell of `grid` (`tick(n)`: n more directed
+    /// pairs). The sources must be resident (the default sampled source); each pair's
+    /// overlap must come out as `results` holds it.
+    pub fn crop_grids(
+        &self,
+        grid: geometry::CellGrid,
+        results: &DirectedResults,
+        tick: &(dyn Fn(u64) + Sync),
+    ) -> Result<CropGrids> {
+        let sources: Vec<&SurfaceCloud> =
+            self.surveys.iter().map(|s| s.source.as_ref()).collect::<Option<_>>().ok_or_else(|| {
+                ScenesError::invalid(
+                    "<crop grids>",
+                    "the measured points do not fit in memory at once (every pixel measured?): crop grids \
+                     need them resident; raise --memory or measure a sample (--points)",
+                )
+            })?;
+        let size = |x: u32| (self.frames[x as usize].camera.width, self.frames[x as usize].camera.height);
+        let mut columns: Vec<Vec<u32>> = vec![Vec::new(); self.frames.len()];
+        for (&(x, y), d) in results {
+            if d.hits > 0 {
+                columns[y as usize].push(x);
+            }
+        }
+        let todo: Vec<(u32, Vec<u32>)> = columns
+            .into_iter()
+            .enumerate()
+            .filter(|(_, xs)| !xs.is_empty())
+            .map(|(y, mut xs)| {
+                xs.sort_unstable();
+                (y as u32, xs)
+            })
+            .collect();
+        let directed: u64 = todo.iter().map(|(_, xs)| xs.len() as u64).sum();
+        let column_queries = todo
+            .iter()
+            .map(|(_, xs)| xs.iter().map(|&x| self.surveys[x as usize].source_points as u64).sum::<u64>())
+            .max()
+            .unwrap_or(0);
+        let (wave, _) = self.plan_memory(directed, column_queries)?;
+        let mut overlaps = Vec::with_capacity(directed as usize);
+        self.walk(
+            &todo,
+            wave,
+            &AtomicU64::new(0),
+            |y, xs, target| {
+                let clouds: Vec<(&SurfaceCloud, (u32, u32))> =
+                    xs.iter().map(|&x| (sources[x as usize], size(x))).collect();
+                let found = target
+                    .cell_overlaps_of(&clouds, &self.config.nso, grid)
+                    .map_err(|e| ScenesError::geometry(self.frames[y as usize].depth.path(), e))?;
+                tick(xs.len() as u64);
+                Ok(found)
+            },
+            |wave_columns| {
+                for column in wave_columns {
+                    for (x, cell) in column.results {
+                        let known = results.get(&(x, column.target)).map(|d| (d.hits, d.weighted));
+                        if known != Some((cell.overlap.hits, cell.overlap.weighted)) {
+                            return Err(ScenesError::invalid(
+                                "<crop grids>",
+                                format!(
+                                    "{} → {} searched again gave {:?}, the job {known:?}: the inputs changed",
+                                    self.frames[x as usize].name,
+                                    self.frames[column.target as usize].name,
+                                    (cell.overlap.hits, cell.overlap.weighted)
+                                ),
+                            ));
+                        }
+                        overlaps.push(((x, column.target), cell));
+                    }
+                }
+                Ok(())
+            },
+        )?;
+        let frames = sources
+            .par_iter()
+            .enumerate()
+            .map(|(x, s)| {
+                let frame = self.frames[x];
+                let error = |e| ScenesError::geometry(frame.depth.path(), e);
+                let (w, h) = size(x as u32);
+                let points = grid.counts(s, w, h).map_err(error)?;
+                let halo = grid
+                    .halo_shares(&frame.load_depth()?, &frame.camera, s, self.config.nso.radius)
+                    .map_err(error)?;
+                Ok((points, halo))
+            })
+            .collect::<Result<_>>()?;
+        CropGrids::new(grid, self.names(), frames, overlaps)
     }
 
     fn frustum(&self, x: u32, y: u32) -> f64 {

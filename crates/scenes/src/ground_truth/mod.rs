@@ -17,6 +17,7 @@
 //! ([`geometry::Footprint`]) get exactly 0 without a search. Shards split the target columns
 //! by expected cost; shards merge into the same outputs as one run ([`read_shards`]).
 
+mod crops;
 mod frames;
 mod job;
 mod log;
@@ -30,6 +31,7 @@ use geometry::{
 };
 use serde::{Deserialize, Serialize};
 
+pub use crops::{CropGrids, CropWindow, CROPS_FILE};
 pub use frames::{build_target, survey, FrameSurvey};
 pub use job::{Directed, DirectedResults, GroundTruth, JobKey, JobOptions, JobStats, OverlapJob};
 pub use log::{read_shards, ColumnOf, MergedShards, ResultLog, ShardFiles, SHARD_FILE, SHARD_PAIRS_FILE};
