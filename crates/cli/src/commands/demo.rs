@@ -70,7 +70,7 @@ pub fn run(args: &Args) -> Result<()> {
         memory: None,
         outputs: overlap::Outputs::Dense,
         shard: None,
-        crop_grid: None,
+        crop_grid: Some(geometry::CellGrid::DEFAULT),
         no_prune: false,
     };
     overlap::run(&overlap_args)?;
@@ -121,7 +121,11 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
     let input = [96, 128];
     let cache = args.out.join("models/cache");
     let images = |t: &model::OverlapTargets| train::load_images(&scene, &t.names, input, &cache);
-    let train_set = TrainSet { images: images(&train_targets)?, targets: train_targets, crops: None };
+    // The box model also trains on crops (zooms with exact targets, `train --crops`).
+    let (grids, big) = train::crop_source(&scene, overlap_dir, &train_targets.names, input, &cache)?;
+    let crop_rows = grids.grid.rows / 2;
+    let crops = model::crops::CropSet { parts: vec![(0, grids)], images: big };
+    let train_set = TrainSet { images: images(&train_targets)?, targets: train_targets, crops: Some(crops) };
     let val = EvalSet::new(images(&val_targets)?, val_targets, 500, args.seed, &train_set.targets.names)?;
     let mut nets = Vec::new();
     let mut checkpoints = Vec::new();
@@ -142,7 +146,8 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
             val_every: 100,
             seed: args.seed,
             select: model::train::Selection::Acc,
-            crops: None,
+            crops: matches!(head, HeadKind::Box { .. })
+                .then_some(model::crops::CropAugment { share: 0.25, min_rows: crop_rows }),
         };
         let out = args.out.join("models").join(head.name());
         let _ = std::fs::remove_dir_all(&out);

@@ -23,7 +23,8 @@ use crate::{plot, ui};
     nso.npy        float32 matrix, row i = source frame i (NumPy .npy; NaN = not computed)\n  \
     nso.names.txt  the frame names of the matrix rows, one per line\n  \
     overlap.json   the parameters, counts, sampling error, histogram; under \"run\" timing, memory, pruning\n  \
-    nso.png/.svg   the matrix as a heat map; nso_hist.svg/.png its histogram\n\n\
+    nso.png/.svg   the matrix as a heat map; nso_hist.svg/.png its histogram\n  \
+    crops.safetensors  with --crop-grid: the per-cell overlaps that `train --crops` trains crops with\n\n\
     Exact by default: each frame's 5,000 sampled points (--points) are searched among every valid \
     pixel of the other frame (--target-points all), so NSO is an unbiased estimate of the \
     full-resolution value (its binomial standard error is in overlap.json).\n\n\
@@ -37,6 +38,7 @@ use crate::{plot, ui};
     (scripts/ray_overlap.py runs the shards on a Ray cluster).\n\n\
     Examples:\n  \
     boxoverlap overlap --split train --out runs/gt-train      # all 359,400 directed pairs\n  \
+    boxoverlap overlap --split train --crop-grid 16x20 --out runs/gt-train   # and its crop grids\n  \
     boxoverlap overlap --split val --pairs 100 --out runs/gt-val\n  \
     boxoverlap overlap --split test --against train --out runs/gt-test-train   # 200 × 600 pairs\n  \
     boxoverlap overlap runs/synth --out runs/synth-gt\n  \

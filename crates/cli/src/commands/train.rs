@@ -228,6 +228,22 @@ pub fn load_images(
     Ok(set)
 }
 
+/// The crop grids of `names`' frames from the ground-truth folder `gt` (its
+/// crops.safetensors), and the frames at twice `input` to cut the crops from.
+pub fn crop_source(
+    scene: &scenes::Scene,
+    gt: &Path,
+    names: &[String],
+    input: [i64; 2],
+    cache: &Path,
+) -> Result<(scenes::ground_truth::CropGrids, ImageSet)> {
+    let path = gt.join(scenes::ground_truth::CROPS_FILE);
+    let grids = scenes::ground_truth::CropGrids::read(&path)?
+        .select(names)
+        .with_context(|| path.display().to_string())?;
+    Ok((grids, load_images(scene, names, [2 * input[0], 2 * input[1]], cache)?))
+}
+
 /// The training frames and targets of every --train-gt: the first of `scene`, the others of
 /// their --train-scene or the scene their overlap.json names. Frames of the later sets are
 /// named `<set>:<frame>` (the first set's keep their names, which validation compares with).
@@ -276,10 +292,10 @@ fn training_set(
             &own
         };
         let images = load_images(set_scene, &targets.names, input, cache)?;
-        let crops_file = gt.join(scenes::ground_truth::CROPS_FILE);
         if args.crops != Some(0.0) && missing.is_empty() {
-            grids.push((first, scenes::ground_truth::CropGrids::read(&crops_file)?));
-            big_images.push(load_images(set_scene, &targets.names, [2 * input[0], 2 * input[1]], cache)?);
+            let (set_grids, images) = crop_source(set_scene, gt, &targets.names, input, cache)?;
+            grids.push((first, set_grids));
+            big_images.push(images);
         }
         first += targets.len();
         // Scenes are told apart by their folder: two sets of one scene may overlap.

@@ -193,6 +193,42 @@ impl CropGrids {
         &values[row * cells..(row + 1) * cells]
     }
 
+    /// The grids of the frames `names` (in that order; e.g. one split of a job over all
+    /// frames), with the pairs among them; an unknown name is an error.
+    pub fn select(&self, names: &[String]) -> Result<Self> {
+        let position: HashMap<&str, u32> =
+            self.names.iter().enumerate().map(|(i, n)| (n.as_str(), i as u32)).collect();
+        let old: Vec<u32> = names
+            .iter()
+            .map(|n| {
+                position.get(n.as_str()).copied().ok_or_else(|| {
+                    ScenesError::invalid("<crop grids>", format!("frame {n:?} has no crop grids"))
+                })
+            })
+            .collect::<Result<_>>()?;
+        let new_of: HashMap<u32, u32> = old.iter().enumerate().map(|(new, &o)| (o, new as u32)).collect();
+        let (cells, sides) = (self.grid.cells(), 4 * self.grid.cells());
+        let points =
+            old.iter().flat_map(|&o| self.cells_of(&self.points, o as usize).iter().copied()).collect();
+        let halo = old
+            .iter()
+            .flat_map(|&o| self.halo[o as usize * sides..(o as usize + 1) * sides].iter().copied())
+            .collect();
+        let mut kept: Vec<((u32, u32), usize)> = self
+            .pairs
+            .iter()
+            .enumerate()
+            .filter_map(|(row, (x, y))| Some(((*new_of.get(x)?, *new_of.get(y)?), row)))
+            .collect();
+        kept.sort_unstable();
+        let rows = |values: &[u16]| -> Vec<u16> {
+            kept.iter().flat_map(|&(_, row)| values[row * cells..(row + 1) * cells].iter().copied()).collect()
+        };
+        let (source, target) = (rows(&self.source), rows(&self.target));
+        let pairs = kept.iter().map(|&(p, _)| p).collect();
+        Ok(Self::assemble(self.grid, names.to_vec(), (points, halo), pairs, self.scale, (source, target)))
+    }
+
     /// Frame x's measured points inside `window`.
     pub fn window_points(&self, x: u32, window: &CropWindow) -> u32 {
         let counts = self.cells_of(&self.points, x as usize);
@@ -424,6 +460,13 @@ mod tests {
         assert_eq!(g.parent_onto_crop(0, &left), (4.0 + 0.5 * 4.0) / 10.0);
         assert_eq!(g.crop_onto(0, &CropWindow::full(g.grid), 2), 0.0, "no hit: 0");
         assert!(g.crop_onto(2, &left, 0).is_nan(), "no points in the window");
+        // Frames b and a, in that order: the pair b→a is now 0→1, with the same grids.
+        let picked = g.select(&["b".into(), "a".into()]).unwrap();
+        assert_eq!(picked.pairs, vec![(0, 1), (1, 0)]);
+        assert_eq!(picked.crop_onto(0, &top, 1), g.crop_onto(1, &top, 0));
+        assert_eq!(picked.onto_crop(1, 0, &top), g.onto_crop(0, 1, &top));
+        assert_eq!(picked.parent_onto_crop(1, &left), g.parent_onto_crop(0, &left));
+        assert!(g.select(&["z".into()]).is_err());
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join(CROPS_FILE);
         g.write(&path).unwrap();
