@@ -74,7 +74,8 @@ impl CropSet {
                     + grids.grid.cells() as f64
                         / (2.0 * f64::from(grids.scale))
                         / f64::from(grids.frame_points(x).max(1));
-                if !((from_grid - target).abs() <= tolerance) {
+                let off = (from_grid - target).abs();
+                if off.is_nan() || off > tolerance {
                     return Err(ModelError::Data(format!(
                         "the crop grids give NSO({} → {}) = {from_grid:.4} where the ground truth has \
                          {target:.4}: they belong to another computation (recompute them with `overlap \

@@ -1,4 +1,6 @@
 //! Helpers shared by the overlap-job tests: a small synthetic scene and one whole run.
+// Each test binary uses a part of these.
+#![allow(dead_code)]
 
 use std::collections::HashMap;
 use std::path::Path;
