@@ -50,6 +50,11 @@ pub struct TrainConfig {
     /// before it existed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub crops: Option<CropAugment>,
+    /// Also keep the weights of every validation step that is a multiple of this, in
+    /// `step-NNNNNN/` (for choosing or comparing checkpoints afterwards). Like the limits,
+    /// it may change between resumed runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub keep_every: Option<u64>,
 }
 
 /// Which validation score decides the `best/` checkpoint.
@@ -351,7 +356,7 @@ pub fn train(
         let state: TrainState = serde_json::from_str(&text)
             .map_err(|e| ModelError::file(&state_path, format!("malformed training state: {e}")))?;
         // The limits may change between runs (train longer); nothing else may.
-        let limits = |c: &TrainConfig| TrainConfig { steps: 0, minutes: None, ..c.clone() };
+        let limits = |c: &TrainConfig| TrainConfig { steps: 0, minutes: None, keep_every: None, ..c.clone() };
         if limits(&state.config) != limits(config) || state.data_hash != data_hash {
             return Err(ModelError::file(
                 &state_path,
@@ -441,6 +446,10 @@ pub fn train(
                     state.best_step = Some(state.step);
                     checkpoint::save(&best, &net, Some(summary.clone()), metrics_json.clone(), &|_| Ok(()))?;
                 }
+            }
+            if config.keep_every.is_some_and(|k| k > 0 && state.step % k == 0) {
+                let kept = out.join(format!("step-{:06}", state.step));
+                checkpoint::save(&kept, &net, Some(summary.clone()), metrics_json.clone(), &|_| Ok(()))?;
             }
             #[allow(clippy::expect_used, reason = "a derived Serialize of plain fields cannot fail")]
             let state_json = serde_json::to_vec_pretty(&state).expect("state serialises");

@@ -33,6 +33,7 @@ fn train_config(steps: u64) -> TrainConfig {
         seed: 7,
         select: Selection::Acc,
         crops: None,
+        keep_every: None,
     }
 }
 
@@ -183,15 +184,26 @@ fn run(
 fn resume_continues_bit_for_bit() {
     tch::set_num_threads(1);
     let (dir, set, val) = small_problem(10, 2, 20, &[]);
-    let straight = run(&train_config(6), &set, &val, &dir.path().join("a"), &Start::Fresh { weights: None });
+    // Keeping checkpoints changes nothing else, and may change when resuming.
+    let keep = |k, c: TrainConfig| TrainConfig { keep_every: Some(k), ..c };
+    let straight =
+        run(&keep(3, train_config(6)), &set, &val, &dir.path().join("a"), &Start::Fresh { weights: None });
     assert_eq!(straight.state.step, 6);
     let first = run(&train_config(3), &set, &val, &dir.path().join("b"), &Start::Fresh { weights: None });
     assert_eq!(first.state.step, 3);
-    let resumed = run(&train_config(6), &set, &val, &dir.path().join("b"), &Start::Resume);
+    let resumed = run(&keep(6, train_config(6)), &set, &val, &dir.path().join("b"), &Start::Resume);
     assert_eq!(resumed.state.step, 6);
     let a = checkpoint::load(&straight.last, Device::Cpu).unwrap().0;
     let b = checkpoint::load(&resumed.last, Device::Cpu).unwrap().0;
     assert_eq!(weights(&a), weights(&b), "resumed weights differ from an uninterrupted run");
+    let kept =
+        |run: &str, step: &str| checkpoint::load(&dir.path().join(run).join(step), Device::Cpu).map(|c| c.0);
+    assert_eq!(weights(&kept("a", "step-000006").unwrap()), weights(&a), "the kept step is the last");
+    assert_ne!(weights(&kept("a", "step-000003").unwrap()), weights(&a));
+    assert!(
+        kept("b", "step-000003").is_err() && kept("b", "step-000006").is_ok(),
+        "kept from when it was asked"
+    );
     let untimed = |o: &train::TrainOutcome| {
         o.state.curves.iter().map(|c| train::CurvePoint { elapsed_s: 0.0, ..c.clone() }).collect::<Vec<_>>()
     };

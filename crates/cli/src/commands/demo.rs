@@ -148,6 +148,7 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
             select: model::train::Selection::Acc,
             crops: matches!(head, HeadKind::Box { .. })
                 .then_some(model::crops::CropAugment { share: 0.25, min_rows: crop_rows }),
+            keep_every: None,
         };
         let out = args.out.join("models").join(head.name());
         let _ = std::fs::remove_dir_all(&out);

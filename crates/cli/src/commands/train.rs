@@ -20,6 +20,7 @@ use crate::{plot, ui};
     Outputs in --out:\n  \
     last/          model.safetensors + config.json + optimizer.safetensors + state.json (for --resume)\n  \
     best/          the checkpoint with the best validation score (--select)\n  \
+    step-NNNNNN/   with --keep-every N: the weights at that validation step\n  \
     curves.csv     step, epoch, lr, elapsed_s, train_loss, train_acc, val_l1, val_rmse, val_acc,\n                 val_retrieval (top-1 retrieval quality, see --select)\n  \
     curves.png / curves.svg  the same as pictures\n  \
     cache/         the decoded, resized images (reused by the next run)\n\n\
@@ -99,6 +100,10 @@ pub struct Args {
     /// Validate and checkpoint every N steps.
     #[arg(long, default_value_t = 100)]
     pub val_every: u64,
+    /// Also keep the weights at every validation step that is a multiple of N, in
+    /// OUT/step-NNNNNN/ (to compare checkpoints afterwards with eval and localize).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub keep_every: Option<u64>,
     /// Initial weights: any compatible state dict (.safetensors; torch.save .pth/.pt/.pth.tar,
     /// also legacy pickles and checkpoints that nest it, such as the authors' released ones,
     /// converted through the project's Python); unmatched keys are reported.
@@ -434,6 +439,7 @@ pub fn run(args: &Args) -> Result<()> {
             SelectArg::Retrieval => Selection::Retrieval,
         },
         crops: None,
+        keep_every: args.keep_every,
     };
     config.net.check()?;
     // Everything is read and checked before the first step.
