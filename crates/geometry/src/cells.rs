@@ -13,8 +13,6 @@
 //!   The gap is confined to points within a radius of V's border.
 use serde::{Deserialize, Serialize};
 
-use nalgebra::Vector3;
-
 use crate::camera::Camera;
 use crate::cloud::SurfaceCloud;
 use crate::depth::DepthMap;
@@ -78,11 +76,8 @@ impl CellGrid {
     }
 }
 
-/// The four sides of a cell, in the order [`CellGrid::halo_shares`] reports them.
-pub const SIDES: [(i32, i32); 4] = [(-1, 0), (1, 0), (0, -1), (0, 1)];
-
 impl CellGrid {
-    /// Per side (up, down, left, right: [`SIDES`]) and cell, the share of `cloud`'s points in
+    /// Per side (in this order: up, down, left, right) and cell, the share of `cloud`'s points in
     /// the cell whose neighbourhood of `radius` reaches across that side onto the surface of
     /// the next cell: the pixel straight across the side, within the point's radius in pixels
     /// (f·r/z) of it, holds a point within the radius in 3D. `[4 × cells]`, side-major.
@@ -101,10 +96,7 @@ impl CellGrid {
         depth.check_size(w, h)?;
         check_pixels(cloud, w, h)?;
         let k = camera.intrinsics;
-        let point = |u: u32, v: u32| -> Option<Vector3<f64>> {
-            let z = depth.get(u, v)?;
-            (z.is_finite() && z > 0.0).then(|| camera.back_project_pixel(u, v, z as f64))
-        };
+        let point = |u: u32, v: u32| depth.get(u, v).map(|z| camera.back_project_pixel(u, v, z as f64));
         let cells = self.cells();
         let mut reach = vec![0u32; 4 * cells];
         let mut counts = vec![0u32; cells];
@@ -147,8 +139,14 @@ impl CellGrid {
 
 /// A cloud's pixels must name pixels of its image.
 pub(crate) fn check_pixels(cloud: &SurfaceCloud, width: u32, height: u32) -> Result<()> {
+    check_pixel_list(&cloud.pixels, cloud.len(), width, height)
+}
+
+/// `pixels` must be one per point of a cloud of `points` points, each inside the `width` ×
+/// `height` image.
+pub(crate) fn check_pixel_list(pixels: &[u32], points: usize, width: u32, height: u32) -> Result<()> {
     let size = width as u64 * height as u64;
-    if cloud.pixels.len() != cloud.len() || cloud.pixels.iter().any(|&p| p as u64 >= size) || size == 0 {
+    if pixels.len() != points || pixels.iter().any(|&p| p as u64 >= size) || size == 0 {
         return Err(GeometryError::InvalidParameter(format!(
             "per-cell overlaps need a cloud built from a {width}×{height} depth map (each point's pixel)"
         )));

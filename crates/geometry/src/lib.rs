@@ -26,7 +26,7 @@ mod scale;
 mod surface;
 
 pub use camera::{Camera, Intrinsics};
-pub use cells::{CellGrid, CellOverlap, SIDES};
+pub use cells::{CellGrid, CellOverlap};
 pub use cloud::{CloudOptions, PointSampling, SurfaceCloud};
 pub use depth::DepthMap;
 pub use error::{GeometryError, Result};

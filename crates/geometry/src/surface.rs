@@ -2,9 +2,8 @@
 //! points (the index holds its own, laid out for searching).
 
 use crate::camera::Camera;
-use crate::cells::{check_pixels, CellGrid, CellOverlap};
+use crate::cells::{check_pixel_list, check_pixels, CellGrid, CellOverlap};
 use crate::cloud::SurfaceCloud;
-use crate::error::GeometryError;
 use crate::error::Result;
 use crate::neighbours::CloudIndex;
 use crate::nso::{overlap_onto, overlaps_onto_many, search_onto_many, summed, DirectedOverlap, NsoParams};
@@ -83,11 +82,7 @@ impl IndexedSurface {
             check_pixels(x, w, h)?;
         }
         let (yw, yh) = self.size;
-        if self.pixels.len() != self.len || self.pixels.iter().any(|&p| p as u64 >= yw as u64 * yh as u64) {
-            return Err(GeometryError::InvalidParameter(format!(
-                "per-cell overlaps need the searched cloud's pixels in its {yw}×{yh} depth map"
-            )));
-        }
+        check_pixel_list(&self.pixels, self.len, yw, yh)?;
         let clouds: Vec<&SurfaceCloud> = xs.iter().map(|(x, _)| *x).collect();
         let mut out = Vec::with_capacity(xs.len());
         search_onto_many(

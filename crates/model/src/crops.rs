@@ -3,9 +3,10 @@
 //! parent), whose overlaps with the batch's other frames come from the ground truth's crop
 //! grids ([`scenes::ground_truth::CropGrids`]) instead of being guessed.
 //!
-//! A crop x_W against a full frame y: NSO(x_W→y) exact, NSO(y→x_W) the grids' lower bound;
-//! against its own parent: NSO(x_W→x) = 1 and NSO(x→x_W) the share of x's points inside W;
-//! two crops in one batch are not supervised against each other.
+//! A crop x_W against a full frame y: NSO(x_W→y) exact, NSO(y→x_W) the grids' estimate with
+//! the crop's halo; against its own parent: NSO(x_W→x) = 1 and NSO(x→x_W) the share of x's
+//! points inside W, with the halo; two crops in one batch are not supervised against each
+//! other.
 use rand::Rng;
 use scenes::ground_truth::{CropGrids, CropWindow};
 use serde::{Deserialize, Serialize};

@@ -152,7 +152,7 @@ impl CropGrids {
     }
 
     /// The cells bordering `window` outside it, each with the side that faces the window
-    /// (an index of [`geometry::cells::SIDES`] order: up, down, left, right).
+    /// (an index in [`geometry::CellGrid::halo_shares`]' order: up, down, left, right).
     fn ring(&self, window: &CropWindow) -> Vec<(usize, usize)> {
         let (rows, cols) = (self.grid.rows as usize, self.grid.cols as usize);
         let (r0, r1) = (window.row as usize, (window.row + window.rows) as usize);
@@ -238,11 +238,6 @@ impl CropGrids {
     /// Frame x's measured points.
     pub fn frame_points(&self, x: u32) -> u32 {
         self.cells_of(&self.points, x as usize).iter().sum()
-    }
-
-    /// Whether x→y had a hit (the stored pairs; every other pair of the job is 0).
-    pub fn has(&self, x: u32, y: u32) -> bool {
-        self.rows_of.contains_key(&(x, y))
     }
 
     fn summed(&self, values: &[u16], x: u32, y: u32, window: &CropWindow) -> f64 {
