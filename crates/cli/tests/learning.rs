@@ -283,3 +283,54 @@ fn crops_train_from_the_grids_of_overlap_and_are_refused_without_them() {
     let err = fails(&boxoverlap(&["overlap", s(&scene), "--crop-grid", "8by10", "--out", s(&run)]));
     assert!(err.contains("ROWSxCOLS"), "{err}");
 }
+
+/// `bench train` runs both trainers and splits each step into the same four phases, which
+/// add up (to the printed precision) to the step time each side's images/s implies.
+#[test]
+fn bench_train_times_the_phases_of_both_trainers() {
+    let out = ok(&boxoverlap(&[
+        "bench",
+        "train",
+        "--backbone",
+        "small",
+        "--input",
+        "32x40",
+        "--batch",
+        "8",
+        "--steps",
+        "3",
+        "--warmup",
+        "1",
+        "--rounds",
+        "1",
+        "--threads",
+        "1",
+    ]));
+    let cells = |row: &str| -> Vec<String> {
+        let line =
+            out.lines().find(|l| l.contains(row)).unwrap_or_else(|| panic!("no row `{row}` in\n{out}"));
+        line.split(['│', '┆']).map(|c| c.trim().to_owned()).filter(|c| !c.is_empty()).collect()
+    };
+    let number = |c: &str| -> f64 { c.parse().unwrap_or_else(|_| panic!("`{c}` in\n{out}")) };
+    let rates = [number(&cells("PyTorch 2.15")[5]), number(&cells("boxoverlap (tch)")[5])];
+    let mut sums = [0.0; 2];
+    for phase in ["forward", "loss", "backward", "optimizer (zero_grad + Adam)"] {
+        let row = cells(phase);
+        for side in 0..2 {
+            let ms = number(&row[1 + side]);
+            assert!(ms >= 0.0, "{phase}: {ms}");
+            sums[side] += ms;
+        }
+        assert!((number(&row[3]) - (number(&row[2]) - number(&row[1]))).abs() < 0.11, "{row:?}");
+    }
+    let total = cells("sum");
+    for side in 0..2 {
+        assert!((number(&total[1 + side]) - sums[side]).abs() < 0.21, "{total:?}");
+        // The phases cover the step: 8 images per step at the printed rate.
+        let step_ms = 1000.0 * 8.0 / rates[side];
+        assert!(
+            sums[side] <= step_ms * 1.05 + 0.2 && sums[side] >= step_ms * 0.8 - 0.2,
+            "{sums:?} vs {step_ms}"
+        );
+    }
+}

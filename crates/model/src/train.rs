@@ -281,16 +281,61 @@ fn batch_loss(embedding: &Embedding, head: &HeadKind, truth: &Tensor) -> (Tensor
     (loss, hits)
 }
 
+/// Wall-clock seconds of the phases of one training step. On the CPU every op runs
+/// synchronously, so the phases add up to the step; `bench train` compares them with
+/// PyTorch's, phase by phase.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepTimes {
+    /// Normalisation, backbone and head.
+    pub forward: f64,
+    /// Pairwise overlaps, the masked loss and the accuracy.
+    pub loss: f64,
+    pub backward: f64,
+    /// Clearing the gradients and the Adam update.
+    pub optimizer: f64,
+}
+
+/// What one training step returns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutcome {
+    pub loss: f64,
+    /// The share of supervised pairs predicted within 0.1.
+    pub acc: f64,
+    pub times: StepTimes,
+}
+
 /// One optimisation step on a batch of float pixels `[B, 3, H, W]` with its directed
-/// targets `[B, B]` (NaN = unknown); returns the loss and the share of supervised pairs
-/// predicted within 0.1.
-pub fn train_step(net: &OverlapNet, adam: &mut Adam, pixels: &Tensor, truth: &Tensor, lr: f64) -> (f64, f64) {
+/// targets `[B, B]` (NaN = unknown).
+pub fn train_step(
+    net: &OverlapNet,
+    adam: &mut Adam,
+    pixels: &Tensor,
+    truth: &Tensor,
+    lr: f64,
+) -> StepOutcome {
+    let mut clock = Instant::now();
+    let mut lap = || {
+        let now = Instant::now();
+        let seconds = now.duration_since(clock).as_secs_f64();
+        clock = now;
+        seconds
+    };
     let embedding = net.forward(pixels, true);
+    let forward = lap();
     let (loss, acc) = batch_loss(&embedding, &net.config.head, truth);
+    let loss_value = loss.double_value(&[]);
+    let loss_time = lap();
     adam.zero_grad();
+    let zero_grad = lap();
     loss.backward();
+    let backward = lap();
     adam.step(lr);
-    (loss.double_value(&[]), acc.double_value(&[]))
+    let optimizer = zero_grad + lap();
+    StepOutcome {
+        loss: loss_value,
+        acc: acc.double_value(&[]),
+        times: StepTimes { forward, loss: loss_time, backward, optimizer },
+    }
 }
 
 /// Trains into `out` (`last/`, `best/`, `curves.csv`).
@@ -395,7 +440,7 @@ pub fn train(
             }
         };
         let pixels = config.augment.apply(&pixels, &mut rng);
-        let (loss, acc) = train_step(&net, &mut adam, &pixels, &truth, lr);
+        let StepOutcome { loss, acc, .. } = train_step(&net, &mut adam, &pixels, &truth, lr);
         if !loss.is_finite() {
             return Err(ModelError::Data(format!("the loss became {loss} at step {}", state.step)));
         }

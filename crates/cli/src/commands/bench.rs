@@ -188,7 +188,8 @@ fn train(args: &TrainBenchArgs) -> Result<()> {
     let b = args.batch as i64;
     let pixels = tch::Tensor::rand([b, 3, h, w], tch::kind::FLOAT_CPU);
     let truth = tch::Tensor::rand([b, b], tch::kind::FLOAT_CPU);
-    let (mut rust, mut torch) = (Vec::new(), Vec::new());
+    // Per round: images/s and the mean milliseconds per step of each phase.
+    let (mut rust, mut torch): (Vec<(f64, [f64; 4])>, Vec<(f64, [f64; 4])>) = (Vec::new(), Vec::new());
     for round in 0..args.rounds {
         let out = std::process::Command::new(&python)
             .arg(script.path())
@@ -202,32 +203,44 @@ fn train(args: &TrainBenchArgs) -> Result<()> {
             .output()
             .with_context(|| format!("running {}", python.display()))?;
         let text = String::from_utf8_lossy(&out.stdout);
+        let failed = || format!("PyTorch run failed: {}", String::from_utf8_lossy(&out.stderr));
         let rate: f64 = text
             .lines()
             .find_map(|l| l.strip_prefix("images_per_s "))
             .and_then(|v| v.trim().parse().ok())
-            .with_context(|| format!("PyTorch run failed: {}", String::from_utf8_lossy(&out.stderr)))?;
-        torch.push(rate);
+            .with_context(failed)?;
+        let phases: Vec<f64> = text
+            .lines()
+            .find_map(|l| l.strip_prefix("phases_ms "))
+            .map(|v| v.split_whitespace().filter_map(|p| p.parse().ok()).collect())
+            .unwrap_or_default();
+        let phases: [f64; 4] = phases.try_into().ok().with_context(failed)?;
+        torch.push((rate, phases));
         for _ in 0..args.warmup {
             model::train::train_step(&net, &mut adam, &pixels, &truth, 1e-4);
         }
         let start = Instant::now();
+        let mut phases = [0.0; 4];
         for _ in 0..args.steps {
-            model::train::train_step(&net, &mut adam, &pixels, &truth, 1e-4);
+            let t = model::train::train_step(&net, &mut adam, &pixels, &truth, 1e-4).times;
+            for (sum, seconds) in phases.iter_mut().zip([t.forward, t.loss, t.backward, t.optimizer]) {
+                *sum += 1000.0 * seconds / args.steps as f64;
+            }
         }
-        rust.push((args.batch * args.steps) as f64 / start.elapsed().as_secs_f64());
+        rust.push(((args.batch * args.steps) as f64 / start.elapsed().as_secs_f64(), phases));
         eprintln!(
             "round {}: PyTorch {:.1} img/s, boxoverlap {:.1} img/s",
             round + 1,
-            torch[round],
-            rust[round]
+            torch[round].0,
+            rust[round].0
         );
     }
-    let median = |v: &mut Vec<f64>| {
+    let median = |v: Vec<f64>| {
+        let mut v = v;
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    let (r, t) = (median(&mut rust), median(&mut torch));
+    let (r, t) = (median(rust.iter().map(|x| x.0).collect()), median(torch.iter().map(|x| x.0).collect()));
     let mut table = ui::table(["trainer", "backbone", "input", "batch", "threads", "images/s", "ratio"]);
     let input = format!("{h}×{w}");
     table.add_row(vec![
@@ -249,6 +262,30 @@ fn train(args: &TrainBenchArgs) -> Result<()> {
         format!("{:.2}", r / t),
     ]);
     println!("{table}");
+    // Where the difference is: the same phases timed on both sides (medians over rounds).
+    let mut phases =
+        ui::table(["phase (ms per step, median)", "PyTorch", "boxoverlap", "boxoverlap − PyTorch"]);
+    let names = ["forward", "loss", "backward", "optimizer (zero_grad + Adam)"];
+    let (mut rust_total, mut torch_total) = (0.0, 0.0);
+    for (k, name) in names.iter().enumerate() {
+        let rust_ms = median(rust.iter().map(|x| x.1[k]).collect());
+        let torch_ms = median(torch.iter().map(|x| x.1[k]).collect());
+        rust_total += rust_ms;
+        torch_total += torch_ms;
+        phases.add_row(vec![
+            (*name).into(),
+            format!("{torch_ms:.1}"),
+            format!("{rust_ms:.1}"),
+            format!("{:+.1}", rust_ms - torch_ms),
+        ]);
+    }
+    phases.add_row(vec![
+        "sum".into(),
+        format!("{torch_total:.1}"),
+        format!("{rust_total:.1}"),
+        format!("{:+.1}", rust_total - torch_total),
+    ]);
+    println!("{phases}");
     Ok(())
 }
 

@@ -2,7 +2,8 @@
 Rust trainer (crates/model), timed on the same synthetic batch shape.
 
 Usage: python bench_train.py BACKBONE H W BATCH STEPS WARMUP THREADS DIM
-Prints one line: `images_per_s <value>`.
+Prints `images_per_s <value>` and `phases_ms <forward> <loss> <backward> <optimizer>` (mean per
+timed step).
 """
 import sys
 import time
@@ -132,16 +133,28 @@ def main():
     truth = torch.rand(batch, batch)
     mask = ~torch.eye(batch, dtype=torch.bool)
     net.train()
+    # Phases as the Rust trainer's StepTimes: forward, loss, backward, optimizer (zero_grad + step).
+    phases = [0.0] * 4
     for i in range(warmup + steps):
         if i == warmup:
             start = time.perf_counter()
+            phases = [0.0] * 4
+        t0 = time.perf_counter()
         lo, hi = net(x)
+        t1 = time.perf_counter()
         loss = ((pairwise_nbo(lo, hi) - truth)[mask] ** 2).mean()
+        loss.item()
+        t2 = time.perf_counter()
         opt.zero_grad()
+        t3 = time.perf_counter()
         loss.backward()
+        t4 = time.perf_counter()
         opt.step()
+        t5 = time.perf_counter()
+        for k, dt in enumerate((t1 - t0, t2 - t1, t4 - t3, (t3 - t2) + (t5 - t4))):
+            phases[k] += dt
     print(f"images_per_s {batch * steps / (time.perf_counter() - start):.3f}")
-
+    print("phases_ms " + " ".join(f"{1000 * p / steps:.3f}" for p in phases))
 
 if __name__ == "__main__":
     main()
