@@ -188,8 +188,9 @@ fn train(args: &TrainBenchArgs) -> Result<()> {
     let b = args.batch as i64;
     let pixels = tch::Tensor::rand([b, 3, h, w], tch::kind::FLOAT_CPU);
     let truth = tch::Tensor::rand([b, b], tch::kind::FLOAT_CPU);
-    // Per round: images/s and the mean milliseconds per step of each phase.
-    let (mut rust, mut torch): (Vec<(f64, [f64; 4])>, Vec<(f64, [f64; 4])>) = (Vec::new(), Vec::new());
+    // Per round and side: images/s and the mean milliseconds per step of each phase.
+    type Round = (f64, [f64; 4]);
+    let (mut rust, mut torch): (Vec<Round>, Vec<Round>) = (Vec::new(), Vec::new());
     for round in 0..args.rounds {
         let out = std::process::Command::new(&python)
             .arg(script.path())
