@@ -183,8 +183,6 @@ fn train(args: &TrainBenchArgs) -> Result<()> {
         args.dim,
         args.input,
     );
-    let net = OverlapNet::new(config, tch::Device::Cpu)?;
-    let mut adam = model::optim::Adam::new(&net.vs, model::optim::AdamConfig::default());
     let b = args.batch as i64;
     let pixels = tch::Tensor::rand([b, 3, h, w], tch::kind::FLOAT_CPU);
     let truth = tch::Tensor::rand([b, b], tch::kind::FLOAT_CPU);
@@ -217,6 +215,10 @@ fn train(args: &TrainBenchArgs) -> Result<()> {
             .unwrap_or_default();
         let phases: [f64; 4] = phases.try_into().ok().with_context(failed)?;
         torch.push((rate, phases));
+        // A fresh network and optimizer every round, as the PyTorch side builds them.
+        tch::manual_seed(0);
+        let net = OverlapNet::new(config.clone(), tch::Device::Cpu)?;
+        let mut adam = model::optim::Adam::new(&net.vs, model::optim::AdamConfig::default());
         for _ in 0..args.warmup {
             model::train::train_step(&net, &mut adam, &pixels, &truth, 1e-4);
         }
