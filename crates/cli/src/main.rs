@@ -1,6 +1,7 @@
 //! `boxoverlap`: predict how much two photos of the same place overlap, in both directions.
 //! A thin binary over the workspace crates: argument parsing, progress, tables, plots.
 
+mod allocator;
 mod commands;
 mod data;
 mod plot;
@@ -57,6 +58,11 @@ enum Command {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    if matches!(cli.command, Command::Train(_)) {
+        if let Some(code) = allocator::rerun_keeping_memory() {
+            return code;
+        }
+    }
     let result = match cli.command {
         Command::Synth(args) => commands::synth::run(&args),
         Command::Overlap(args) => commands::overlap::run(&args).map(|_| ()),

@@ -17,6 +17,9 @@ use crate::{plot, ui};
 #[command(after_long_help = "Every directed pair inside a batch is supervised: a batch of B images gives \
     B(B−1) labelled pairs, drawn as B/group anchors each with group−1 frames that overlap it, so batches \
     mix high and zero overlaps.\n\n\
+    On Linux with glibc, train runs itself again with MALLOC_MMAP_THRESHOLD_, MALLOC_TRIM_THRESHOLD_ and \
+    MALLOC_TOP_PAD_ set so that malloc keeps its memory between steps (11% more steps per hour on the CPU, \
+    README); set any of them yourself, or BOXOVERLAP_MALLOC=default, to keep your own.\n\n\
     Outputs in --out:\n  \
     last/          model.safetensors + config.json + optimizer.safetensors + state.json (for --resume)\n  \
     best/          the checkpoint with the best validation score (--select)\n  \
