@@ -238,8 +238,7 @@ fn train(args: &TrainBenchArgs) -> Result<()> {
             rust[round].0
         );
     }
-    let median = |v: Vec<f64>| {
-        let mut v = v;
+    let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };

@@ -156,5 +156,6 @@ def main():
     print(f"images_per_s {batch * steps / (time.perf_counter() - start):.3f}")
     print("phases_ms " + " ".join(f"{1000 * p / steps:.3f}" for p in phases))
 
+
 if __name__ == "__main__":
     main()
