@@ -50,6 +50,7 @@ __all__ = [
     "BoxVolume",
     "Boxes",
     "NetConfig",
+    "SCALE_MIN_OVERLAP",
     "box_loss",
     "cross_distance",
     "cross_nbo",
@@ -164,12 +165,29 @@ def _supervised(truth: Tensor) -> Tuple[Tensor, Tensor]:
     return torch.isfinite(truth) & off_diagonal, torch.nan_to_num(truth, nan=0.0)
 
 
-def box_loss(boxes: BoxPair, truth: Tensor, volume: VolumeLike = 5.0) -> Tensor:
+#: The smallest NSO, both ways, of a pair that the relative-scale term of :func:`box_loss`
+#: supervises (the pairs ``eval --scale`` scores).
+SCALE_MIN_OVERLAP = 0.1
+
+
+def box_loss(boxes: BoxPair, truth: Tensor, volume: VolumeLike = 5.0, scale_weight: float = 0.0) -> Tensor:
     """The box training loss of a batch: mean (NBO(i→j) − NSO(i→j))² over every directed pair
-    i ≠ j whose target ``truth[i, j]`` (``[B, B]``, NaN = unknown) is known."""
+    i ≠ j whose target ``truth[i, j]`` (``[B, B]``, NaN = unknown) is known; with
+    ``scale_weight`` w > 0 (``train --scale-weight``), plus w times the mean of
+    |ln NBO(i→j)/NBO(j→i) − ln NSO(i→j)/NSO(j→i)| over the pairs with NSO ≥
+    :data:`SCALE_MIN_OVERLAP` both ways (the box ratio is vol(j)/vol(i))."""
     mask, target = _supervised(truth)
     residual = cross_nbo(boxes, boxes, volume) - target
-    return (residual.square() * mask.float()).sum() / mask.float().sum().clamp_min(1.0)
+    loss = (residual.square() * mask.float()).sum() / mask.float().sum().clamp_min(1.0)
+    if scale_weight > 0.0:
+        logv = log_volume(boxes[0], boxes[1], volume)
+        predicted = logv.unsqueeze(0) - logv.unsqueeze(1)  # [i, j] = ln vol(j) − ln vol(i)
+        measured = mask & (target >= SCALE_MIN_OVERLAP)
+        both = (measured & measured.T).float()
+        log_truth = target.clamp_min(SCALE_MIN_OVERLAP).log()
+        ratio = ((predicted - (log_truth - log_truth.T)).abs() * both).sum() / both.sum().clamp_min(1.0)
+        loss = loss + scale_weight * ratio
+    return loss
 
 
 def vector_loss(vectors: Tensor, truth: Tensor) -> Tensor:
@@ -500,9 +518,9 @@ class BoxOverlapNet(nn.Module):
     FNV-1a hash that config.json records, which galleries name as their checkpoint).
     """
 
-    def __init__(self, config: NetConfig, checkpoint: str = "") -> None:
+    def __init__(self, config: NetConfig, checkpoint: str = "", scale_weight: float = 0.0) -> None:
         super().__init__()
-        self.config, self.checkpoint = config, checkpoint
+        self.config, self.checkpoint, self.scale_weight = config, checkpoint, scale_weight
         self.encoder = _backbone(config.backbone)
         self.fc = nn.Linear(self.encoder.features, HIDDEN)
         self.fc1 = nn.Linear(HIDDEN, config.dim)
@@ -565,11 +583,12 @@ class BoxOverlapNet(nn.Module):
     def loss(self, e: Embedding, truth: Tensor) -> Tensor:
         """The training loss of ``boxoverlap train`` on one batch's embedding and its directed
         targets ``truth`` ``[B, B]`` (NSO(i→j), NaN = unknown): :func:`box_loss` with the
-        checkpoint's volume, or :func:`vector_loss`."""
+        checkpoint's volume and the scale weight it was trained with (``scale_weight``), or
+        :func:`vector_loss`."""
         if self.config.volume is None:
             assert isinstance(e, Tensor)
             return vector_loss(e, truth)
-        return box_loss((e[0], e[1]), truth, self.config.volume)
+        return box_loss((e[0], e[1]), truth, self.config.volume, self.scale_weight)
 
 
 # ---------------------------------------------------------------------------------------
@@ -627,9 +646,10 @@ def load(path: PathLike, device: Union[str, torch.device] = "cpu") -> BoxOverlap
     try:
         document = json.loads(text)
         config = NetConfig.from_json(document["net"])
+        scale_weight = float(document.get("training", {}).get("config", {}).get("scale_weight", 0.0))
     except (ValueError, KeyError, TypeError, AssertionError) as error:
         raise ValueError(f"{config_path}: malformed or unsupported checkpoint config: {error}") from None
-    net = BoxOverlapNet(config, str(document.get("weights_fnv1a64", "")))
+    net = BoxOverlapNet(config, str(document.get("weights_fnv1a64", "")), scale_weight)
     weights_path = folder / MODEL_FILE
     found = _read_safetensors(weights_path)
     found = {k: v for k, v in found.items() if not k.endswith("num_batches_tracked")}

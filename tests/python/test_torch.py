@@ -202,6 +202,17 @@ def test_nbo_and_losses_against_numpy(scene: Tuple[Path, Path]) -> None:
     known = np.isfinite(truth) & ~np.eye(5, dtype=bool)
     want_box = np.mean((cross - np.nan_to_num(truth))[known] ** 2)
     assert abs(float(bot.box_loss(t, torch.from_numpy(truth))) - want_box) < 1e-6
+    # The relative-scale term: log-ratio errors of the pairs with NSO ≥ 0.1 both ways,
+    # from the NBO matrix itself (NBO(i→j)/NBO(j→i)), not from the volumes train.rs uses.
+    truth[1, 4] = 0.05
+    measured = known & (np.nan_to_num(truth) >= 0.1)
+    both = measured & measured.T
+    assert both.sum() >= 6 and not both[1, 4] and not both[4, 1]
+    ratio = np.log(cross / cross.T) - np.log(np.where(both, truth, 1.0) / np.where(both, truth, 1.0).T)
+    want_box = np.mean((cross - np.nan_to_num(truth))[known] ** 2)
+    for weight in (0.5, 2.0):
+        got = float(bot.box_loss(t, torch.from_numpy(truth), scale_weight=weight))
+        assert abs(got - (want_box + weight * np.mean(np.abs(ratio[both])))) < 1e-5, weight
     vectors = rng.normal(size=(5, 4)).astype(np.float32)
     d = np.linalg.norm(vectors[:, None] - vectors[None], axis=-1)
     both = known & known.T
@@ -212,7 +223,7 @@ def test_nbo_and_losses_against_numpy(scene: Tuple[Path, Path]) -> None:
                                np.clip(1 - d, 0, None), atol=1e-5)
 
 
-def test_fine_tuning_lowers_the_loss(scene: Tuple[Path, Path]) -> None:
+def test_fine_tuning_lowers_the_loss(scene: Tuple[Path, Path], tmp_path: Path) -> None:
     """Gradients reach every parameter and a small step lowers the training loss of a batch
     with the ground truth of `overlap` (the loss `train` minimises)."""
     checkpoint = train(scene, "small-box", "--backbone", "small")
@@ -230,6 +241,20 @@ def test_fine_tuning_lowers_the_loss(scene: Tuple[Path, Path]) -> None:
     with torch.no_grad():
         after = net.loss(net(images), truth)
     assert float(after) < float(before.detach())
+    # A checkpoint trained with the scale term (`train --scale-weight`) carries its weight,
+    # and `net.loss` is then the loss `train` minimised.
+    weighted = tmp_path / "scale-weighted"
+    shutil.copytree(checkpoint, weighted)
+    config = json.loads((weighted / "config.json").read_text())
+    assert "scale_weight" not in config["training"]["config"] and net.scale_weight == 0.0
+    config["training"]["config"]["scale_weight"] = 0.5
+    (weighted / "config.json").write_text(json.dumps(config))
+    net = bot.load(weighted)
+    with torch.no_grad():
+        e = net(images)
+        assert net.scale_weight == 0.5
+        assert float(net.loss(e, truth)) == float(bot.box_loss(e, truth, net.config.volume, 0.5))
+        assert float(net.loss(e, truth)) > float(bot.box_loss(e, truth, net.config.volume))
 
 
 def test_errors_name_the_file(scene: Tuple[Path, Path], tmp_path: Path) -> None:

@@ -52,6 +52,15 @@ pub fn share(text: &str) -> Result<f64, String> {
     }
 }
 
+/// Parses a finite number of at least 0 (weights, where 0 turns a term off).
+pub fn non_negative(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        Ok(v) => Err(format!("{v} is not a finite number ≥ 0")),
+        Err(_) => Err(format!("{text:?} is not a number")),
+    }
+}
+
 /// Parses a finite number above 0 (lengths and depths, whose 0 or negative values would be
 /// accepted by a plain `f64` and fail later, blamed on a file).
 pub fn positive_number(text: &str) -> Result<f64, String> {

@@ -55,7 +55,19 @@ pub struct TrainConfig {
     /// it may change between resumed runs.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub keep_every: Option<u64>,
+    /// Weight of the relative-scale term of the box loss ([`batch_loss`]); 0 (and absent in
+    /// runs from before it existed) is the paper's loss alone.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub scale_weight: f64,
 }
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
+/// The smallest NSO, both ways, of a pair that the relative-scale term supervises: the pairs
+/// `eval --scale` scores (a scale is only defined where both images see the shared surface).
+pub const SCALE_MIN_OVERLAP: f32 = 0.1;
 
 /// Which validation score decides the `best/` checkpoint.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -180,6 +192,17 @@ impl TrainConfig {
         if !(self.lr > 0.0 && self.decay > 0.0 && self.decay <= 1.0 && self.val_every > 0) {
             return Err(ModelError::Config("need lr > 0, 0 < decay ≤ 1, val-every > 0".into()));
         }
+        if !(self.scale_weight >= 0.0 && self.scale_weight.is_finite()) {
+            return Err(ModelError::Config(format!(
+                "scale weight {}: need a finite weight ≥ 0",
+                self.scale_weight
+            )));
+        }
+        if self.scale_weight > 0.0 && self.net.head == HeadKind::Vector {
+            return Err(ModelError::Config(
+                "the scale term reads the ratio of box volumes: a vector head has none".into(),
+            ));
+        }
         if train.images.names != train.targets.names {
             return Err(ModelError::Data("the training images and targets name different frames".into()));
         }
@@ -258,8 +281,25 @@ impl Sampler {
     }
 }
 
-/// The loss on one batch and the share of supervised pairs predicted within 0.1.
-fn batch_loss(embedding: &Embedding, head: &HeadKind, truth: &Tensor) -> (Tensor, Tensor) {
+/// The loss on one batch of embeddings against its directed targets `truth` `[B, B]`
+/// (NaN = unknown; the diagonal is ignored), and the share of supervised pairs predicted
+/// within 0.1.
+///
+/// Boxes: the mean of (NBO(a→b) − NSO(a→b))² over the supervised pairs, plus, with
+/// `scale_weight` w > 0, w times the mean over the pairs with NSO ≥ [`SCALE_MIN_OVERLAP`] both
+/// ways of |ln NBO(a→b)/NBO(b→a) − ln NSO(a→b)/NSO(b→a)|. The box ratio is vol(b)/vol(a) (the
+/// intersection cancels), so this term calibrates the log volumes, which are all that the
+/// relative scale sqrt(NBO(b→a)/NBO(a→b)) reads; the squared error alone weighs a 0.05 miss
+/// of a 0.2 overlap like one of a 0.9 overlap, though the first moves the scale five times
+/// as much. Absolute, not squared: the scale is judged by its median error, and a squared
+/// log ratio lets the few pairs with a sliver of overlap one way (ln 0.9/0.1 = 2.2) dominate
+/// (measured: weight 0.5 squared held validation Acc<0.1 at 52% after 1,800 steps). Vectors: the paper's |NSO_sym − 1 + ‖f(a) − f(b)‖|² over pairs known both ways.
+pub fn batch_loss(
+    embedding: &Embedding,
+    head: &HeadKind,
+    truth: &Tensor,
+    scale_weight: f64,
+) -> (Tensor, Tensor) {
     let b = truth.size()[0];
     let off_diagonal = Tensor::eye(b, (Kind::Bool, truth.device())).logical_not();
     let mask = truth.isfinite().logical_and(&off_diagonal);
@@ -267,15 +307,32 @@ fn batch_loss(embedding: &Embedding, head: &HeadKind, truth: &Tensor) -> (Tensor
     let count = mask.sum(Kind::Float).clamp_min(1.0);
     let residual = embedding.pairwise_overlap(head) - &truth;
     let maskf = mask.to_kind(Kind::Float);
-    let loss = match embedding {
-        Embedding::Vector(v) => {
+    let loss = match (embedding, head) {
+        (Embedding::Vector(v), _) => {
             // The paper's vector loss |NSO_sym − 1 + ‖f(x) − f(y)‖|², over pairs known both ways.
             let sym = (&truth + truth.transpose(0, 1)) * 0.5;
             let sym_mask = mask.logical_and(&mask.transpose(0, 1)).to_kind(Kind::Float);
             let d = crate::algebra::pairwise_distance(v);
             ((sym - 1.0 + d).square() * &sym_mask).sum(Kind::Float) / sym_mask.sum(Kind::Float).clamp_min(1.0)
         }
-        Embedding::Box { .. } => (residual.square() * &maskf).sum(Kind::Float) / &count,
+        (Embedding::Box { lower, upper }, HeadKind::Box { volume }) => {
+            let squared = (residual.square() * &maskf).sum(Kind::Float) / &count;
+            if scale_weight > 0.0 {
+                let log_volume = volume.log_volume(lower, upper);
+                // [a, b] = ln vol(b) − ln vol(a) = ln NBO(a→b) − ln NBO(b→a).
+                let predicted = log_volume.unsqueeze(0) - log_volume.unsqueeze(1);
+                let measured = truth.ge(f64::from(SCALE_MIN_OVERLAP)).logical_and(&mask);
+                let both = measured.logical_and(&measured.transpose(0, 1)).to_kind(Kind::Float);
+                let log_truth = truth.clamp_min(f64::from(SCALE_MIN_OVERLAP)).log();
+                let target = &log_truth - log_truth.transpose(0, 1);
+                let scale = ((predicted - target).abs() * &both).sum(Kind::Float)
+                    / both.sum(Kind::Float).clamp_min(1.0);
+                squared + scale * scale_weight
+            } else {
+                squared
+            }
+        }
+        (Embedding::Box { .. }, HeadKind::Vector) => unreachable!("a vector head makes vectors"),
     };
     let hits = (residual.abs().lt(0.1).logical_and(&mask)).sum(Kind::Float) / count;
     (loss, hits)
@@ -305,12 +362,13 @@ pub struct StepOutcome {
 }
 
 /// One optimisation step on a batch of float pixels `[B, 3, H, W]` with its directed
-/// targets `[B, B]` (NaN = unknown).
+/// targets `[B, B]` (NaN = unknown), on [`batch_loss`].
 pub fn train_step(
     net: &OverlapNet,
     adam: &mut Adam,
     pixels: &Tensor,
     truth: &Tensor,
+    scale_weight: f64,
     lr: f64,
 ) -> StepOutcome {
     let mut clock = Instant::now();
@@ -322,7 +380,7 @@ pub fn train_step(
     };
     let embedding = net.forward(pixels, true);
     let forward = lap();
-    let (loss, acc) = batch_loss(&embedding, &net.config.head, truth);
+    let (loss, acc) = batch_loss(&embedding, &net.config.head, truth, scale_weight);
     let loss_value = loss.double_value(&[]);
     let loss_time = lap();
     adam.zero_grad();
@@ -440,7 +498,8 @@ pub fn train(
             }
         };
         let pixels = config.augment.apply(&pixels, &mut rng);
-        let StepOutcome { loss, acc, .. } = train_step(&net, &mut adam, &pixels, &truth, lr);
+        let StepOutcome { loss, acc, .. } =
+            train_step(&net, &mut adam, &pixels, &truth, config.scale_weight, lr);
         if !loss.is_finite() {
             return Err(ModelError::Data(format!("the loss became {loss} at step {}", state.step)));
         }

@@ -34,6 +34,7 @@ fn train_config(steps: u64) -> TrainConfig {
         select: Selection::Acc,
         crops: None,
         keep_every: None,
+        scale_weight: 0.0,
     }
 }
 
@@ -320,4 +321,77 @@ fn bad_training_data_is_refused_before_training() {
     std::fs::write(&csv, "name_a,name_b,nso_ab,nso_ba,hits_ab,hits_ba,points_a,points_b,frustum_ab,frustum_ba\na,b,0.5,NaN,1,1,2,2,0,0\n").unwrap();
     let err = model::OverlapTargets::read_pair_csv(&csv).unwrap_err().to_string();
     assert!(err.contains("nan.csv") && err.contains("row 2"), "{err}");
+}
+
+/// The box loss against the same sums in plain f64 over the `boxes` crate's NBO: the
+/// squared error over the known off-diagonal pairs, plus w times the mean absolute error of
+/// the log ratios ln NBO(a→b)/NBO(b→a) against ln NSO(a→b)/NSO(b→a) over the pairs with
+/// NSO ≥ 0.1 both ways.
+#[test]
+fn the_scale_term_adds_the_log_ratio_error_of_the_pairs_measured_both_ways() {
+    let (lower, upper) = (
+        [[0.0f32, 0.0], [0.2, -0.1], [0.5, 0.4], [-0.3, 0.1]],
+        [[1.0f32, 0.8], [0.9, 1.2], [1.6, 1.0], [0.4, 0.7]],
+    );
+    let boxes: Vec<boxes::BoxEmbedding> = lower
+        .iter()
+        .zip(&upper)
+        .map(|(l, u)| boxes::BoxEmbedding::new(l.to_vec(), u.to_vec()).unwrap())
+        .collect();
+    let nan = f32::NAN;
+    // Row a, column b: NSO(a→b). Pair (0, 1) is measured both ways; (0, 2) and (1, 2) too;
+    // (0, 3) has a side below 0.1; (1, 3) is unknown one way; (2, 3) is unknown.
+    let truth = [[1.0, 0.6, 0.3, 0.05], [0.4, 1.0, 0.5, nan], [0.2, 0.7, 1.0, nan], [0.3, 0.2, nan, 1.0]];
+    let rho = boxes::algebra::DEFAULT_RHO;
+    let nbo = |a: usize, b: usize| f64::from(boxes::algebra::smooth_nbo(&boxes[a], &boxes[b], rho).unwrap());
+    let (mut squared, mut known, mut ratio, mut measured) = (0.0, 0.0, 0.0, 0.0);
+    for (a, row) in truth.iter().enumerate() {
+        for b in (0..4).filter(|&b| b != a) {
+            let (t, back) = (f64::from(row[b]), f64::from(truth[b][a]));
+            if t.is_finite() {
+                squared += (nbo(a, b) - t).powi(2);
+                known += 1.0;
+            }
+            if t >= 0.1 && back >= 0.1 {
+                ratio += ((nbo(a, b) / nbo(b, a)).ln() - (t / back).ln()).abs();
+                measured += 1.0;
+            }
+        }
+    }
+    assert_eq!((known, measured), (9.0, 6.0), "the hand-made mask");
+    let flat = |m: &[[f32; 2]; 4]| Tensor::from_slice(m.as_flattened()).view([4, 2]);
+    let embedding = Embedding::Box { lower: flat(&lower), upper: flat(&upper) };
+    let head = HeadKind::Box { volume: BoxVolume::default() };
+    let truth = Tensor::from_slice(truth.as_flattened()).view([4, 4]);
+    for weight in [0.0, 0.5, 2.0] {
+        let (loss, _) = train::batch_loss(&embedding, &head, &truth, weight);
+        let expected = squared / known + weight * ratio / measured;
+        assert!((loss.double_value(&[]) - expected).abs() < 1e-5 * expected.max(1.0), "w = {weight}");
+    }
+    // Boxes whose volume ratios are the truth's own get no scale term: here the truth is the
+    // boxes' NBO, so the loss is 0 (to float rounding) for any weight.
+    let own = embedding.pairwise_overlap(&head);
+    let (loss, _) = train::batch_loss(&embedding, &head, &own, 3.0);
+    assert!(loss.double_value(&[]).abs() < 1e-6, "{}", loss.double_value(&[]));
+}
+
+#[test]
+fn a_scale_term_without_boxes_is_refused() {
+    let (dir, set, val) = small_problem(6, 1, 10, &[]);
+    let vector = NetConfig::new(BackboneKind::Small, HeadKind::Vector, 8, INPUT);
+    for (net, weight) in [(vector, 1.0), (box_config(), -1.0), (box_config(), f64::NAN)] {
+        let config = TrainConfig { net, scale_weight: weight, ..train_config(2) };
+        let err = train::train(
+            &config,
+            &set,
+            Some(&val),
+            &dir.path().join("x"),
+            &Start::Fresh { weights: None },
+            Device::Cpu,
+            &mut |_| {},
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("scale"), "{err}");
+    }
 }

@@ -149,6 +149,7 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
             crops: matches!(head, HeadKind::Box { .. })
                 .then_some(model::crops::CropAugment { share: 0.25, min_rows: crop_rows }),
             keep_every: None,
+            scale_weight: 0.0,
         };
         let out = args.out.join("models").join(head.name());
         let _ = std::fs::remove_dir_all(&out);

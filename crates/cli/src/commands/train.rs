@@ -125,6 +125,11 @@ pub struct Args {
     /// grid's rows, a 2× zoom].
     #[arg(long, value_name = "ROWS", value_parser = clap::value_parser!(u16).range(1..))]
     pub crop_rows: Option<u16>,
+    /// Weight of the relative-scale term: w · |ln NBO(a→b)/NBO(b→a) − ln NSO(a→b)/NSO(b→a)|,
+    /// averaged over the pairs with NSO ≥ 0.1 both ways, added to the squared error. It trains
+    /// the box volumes that `scale` and `eval --scale` read. 0 is the paper's loss alone.
+    #[arg(long, value_name = "W", default_value_t = 0.0, value_parser = crate::ui::non_negative)]
+    pub scale_weight: f64,
     /// libtorch threads [default: all cores].
     #[arg(long, allow_negative_numbers = true, value_parser = clap::value_parser!(i32).range(1..))]
     pub threads: Option<i32>,
@@ -443,6 +448,7 @@ pub fn run(args: &Args) -> Result<()> {
         },
         crops: None,
         keep_every: args.keep_every,
+        scale_weight: args.scale_weight,
     };
     config.net.check()?;
     // Everything is read and checked before the first step.
@@ -461,7 +467,7 @@ pub fn run(args: &Args) -> Result<()> {
         None => None,
     };
     eprintln!(
-        "training a {} {} (D = {}, input {}×{}) on {} frames, {} labelled directed pairs, {} steps per epoch{}, on {device:?}",
+        "training a {} {} (D = {}, input {}×{}) on {} frames, {} labelled directed pairs, {} steps per epoch{}{}, on {device:?}",
         config.net.backbone,
         config.net.head.name(),
         config.net.dim,
@@ -475,6 +481,7 @@ pub fn run(args: &Args) -> Result<()> {
             100.0 * c.share,
             c.min_rows
         )),
+        if config.scale_weight > 0.0 { format!(", scale term weight {}", config.scale_weight) } else { String::new() },
     );
     let start = match (&args.weights, args.resume) {
         (Some(_), true) => bail!("--weights and --resume: a resumed run continues from its own checkpoint"),
