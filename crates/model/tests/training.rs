@@ -181,6 +181,19 @@ fn run(
     train::train(config, set, Some(val), out, start, Device::Cpu, &mut |_: Progress<'_>| {}).unwrap()
 }
 
+/// The error of a run that must be refused, as text.
+fn refusal(
+    config: &TrainConfig,
+    set: &TrainSet,
+    val: Option<&EvalSet>,
+    out: &std::path::Path,
+    start: &Start,
+) -> String {
+    train::train(config, set, val, out, start, Device::Cpu, &mut |_: Progress<'_>| {})
+        .unwrap_err()
+        .to_string()
+}
+
 #[test]
 fn resume_continues_bit_for_bit() {
     tch::set_num_threads(1);
@@ -211,28 +224,11 @@ fn resume_continues_bit_for_bit() {
     assert_eq!(untimed(&straight), untimed(&resumed));
     // Another setting refuses to resume this run, and a fresh start refuses to overwrite it.
     let other = TrainConfig { lr: 5e-4, ..train_config(9) };
-    let err = train::train(
-        &other,
-        &set,
-        Some(&val),
-        &dir.path().join("b"),
-        &Start::Resume,
-        Device::Cpu,
-        &mut |_| {},
-    )
-    .unwrap_err();
-    assert!(err.to_string().contains("other settings"), "{err}");
-    let err = train::train(
-        &train_config(6),
-        &set,
-        Some(&val),
-        &dir.path().join("b"),
-        &Start::Fresh { weights: None },
-        Device::Cpu,
-        &mut |_| {},
-    )
-    .unwrap_err();
-    assert!(err.to_string().contains("--resume"), "{err}");
+    let err = refusal(&other, &set, Some(&val), &dir.path().join("b"), &Start::Resume);
+    assert!(err.contains("other settings"), "{err}");
+    let err =
+        refusal(&train_config(6), &set, Some(&val), &dir.path().join("b"), &Start::Fresh { weights: None });
+    assert!(err.contains("--resume"), "{err}");
 }
 
 #[test]
@@ -293,29 +289,12 @@ fn bad_training_data_is_refused_before_training() {
     let val = EvalSet::new(common::random_images(6, INPUT, 4), set.targets.clone(), 0, 0, &[]).unwrap();
     let err = EvalSet::new(common::random_images(5, INPUT, 4), set.targets.clone(), 3, 0, &[]).unwrap_err();
     assert!(err.to_string().contains("validation images and targets"), "{err}");
-    let err = train::train(
-        &train_config(3),
-        &set,
-        None,
-        &dir.path().join("x"),
-        &Start::Fresh { weights: None },
-        Device::Cpu,
-        &mut |_| {},
-    )
-    .unwrap_err();
-    assert!(err.to_string().contains("different frames"), "{err}");
+    let err = refusal(&train_config(3), &set, None, &dir.path().join("x"), &Start::Fresh { weights: None });
+    assert!(err.contains("different frames"), "{err}");
     let set = TrainSet { images: common::random_images(6, INPUT, 4), targets: set.targets, crops: None };
-    let err = train::train(
-        &train_config(3),
-        &set,
-        Some(&val),
-        &dir.path().join("x"),
-        &Start::Fresh { weights: None },
-        Device::Cpu,
-        &mut |_| {},
-    )
-    .unwrap_err();
-    assert!(err.to_string().contains("no pairs"), "{err}");
+    let err =
+        refusal(&train_config(3), &set, Some(&val), &dir.path().join("x"), &Start::Fresh { weights: None });
+    assert!(err.contains("no pairs"), "{err}");
     // NaN in a pairs.csv names the row.
     let csv = dir.path().join("nan.csv");
     std::fs::write(&csv, "name_a,name_b,nso_ab,nso_ba,hits_ab,hits_ba,points_a,points_b,frustum_ab,frustum_ba\na,b,0.5,NaN,1,1,2,2,0,0\n").unwrap();
@@ -381,17 +360,7 @@ fn a_scale_term_without_boxes_is_refused() {
     let vector = NetConfig::new(BackboneKind::Small, HeadKind::Vector, 8, INPUT);
     for (net, weight) in [(vector, 1.0), (box_config(), -1.0), (box_config(), f64::NAN)] {
         let config = TrainConfig { net, scale_weight: weight, ..train_config(2) };
-        let err = train::train(
-            &config,
-            &set,
-            Some(&val),
-            &dir.path().join("x"),
-            &Start::Fresh { weights: None },
-            Device::Cpu,
-            &mut |_| {},
-        )
-        .unwrap_err()
-        .to_string();
+        let err = refusal(&config, &set, Some(&val), &dir.path().join("x"), &Start::Fresh { weights: None });
         assert!(err.contains("scale"), "{err}");
     }
 }
