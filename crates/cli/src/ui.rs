@@ -43,30 +43,27 @@ pub fn four_numbers<T: std::str::FromStr>(text: &str) -> Result<[T; 4], String> 
     <[T; 4]>::try_from(values).map_err(|v| format!("expected four numbers `a,b,c,d`, got {}", v.len()))
 }
 
-/// A probability, in [0, 1].
-pub fn share(text: &str) -> Result<f64, String> {
+/// Parses a number that `accept` allows; otherwise the error says it is not `what`.
+fn number_where(text: &str, accept: impl Fn(f64) -> bool, what: &str) -> Result<f64, String> {
     match text.trim().parse::<f64>() {
-        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
-        Ok(v) => Err(format!("{v} is not a share in [0, 1]")),
+        Ok(v) if accept(v) => Ok(v),
+        Ok(v) => Err(format!("{v} is not {what}")),
         Err(_) => Err(format!("{text:?} is not a number")),
     }
 }
 
+/// A probability, in [0, 1].
+pub fn share(text: &str) -> Result<f64, String> {
+    number_where(text, |v| (0.0..=1.0).contains(&v), "a share in [0, 1]")
+}
+
 /// Parses a finite number of at least 0 (weights, where 0 turns a term off).
 pub fn non_negative(text: &str) -> Result<f64, String> {
-    match text.trim().parse::<f64>() {
-        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
-        Ok(v) => Err(format!("{v} is not a finite number ≥ 0")),
-        Err(_) => Err(format!("{text:?} is not a number")),
-    }
+    number_where(text, |v| v.is_finite() && v >= 0.0, "a finite number ≥ 0")
 }
 
 /// Parses a finite number above 0 (lengths and depths, whose 0 or negative values would be
 /// accepted by a plain `f64` and fail later, blamed on a file).
 pub fn positive_number(text: &str) -> Result<f64, String> {
-    match text.trim().parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        Ok(v) => Err(format!("{v} is not a positive number")),
-        Err(_) => Err(format!("{text:?} is not a number")),
-    }
+    number_where(text, |v| v.is_finite() && v > 0.0, "a positive number")
 }

@@ -293,7 +293,9 @@ impl Sampler {
 /// of a 0.2 overlap like one of a 0.9 overlap, though the first moves the scale five times
 /// as much. Absolute, not squared: the scale is judged by its median error, and a squared
 /// log ratio lets the few pairs with a sliver of overlap one way (ln 0.9/0.1 = 2.2) dominate
-/// (measured: weight 0.5 squared held validation Acc<0.1 at 52% after 1,800 steps). Vectors: the paper's |NSO_sym − 1 + ‖f(a) − f(b)‖|² over pairs known both ways.
+/// (measured: weight 0.5 squared held validation Acc<0.1 at 52% after 1,800 steps).
+///
+/// Vectors: the paper's |NSO_sym − 1 + ‖f(a) − f(b)‖|² over pairs known both ways.
 pub fn batch_loss(
     embedding: &Embedding,
     head: &HeadKind,

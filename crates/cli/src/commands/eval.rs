@@ -65,7 +65,7 @@ pub struct Args {
     #[arg(long)]
     pub scale: bool,
     /// Pairs that share less than this (NSO, either direction) have no meaningful scale.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = model::train::SCALE_MIN_OVERLAP)]
     pub scale_min_overlap: f32,
     /// Decoded-image cache.
     #[arg(long, default_value = "runs/cache")]

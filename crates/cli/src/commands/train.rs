@@ -128,7 +128,7 @@ pub struct Args {
     /// Weight of the relative-scale term: w · |ln NBO(a→b)/NBO(b→a) − ln NSO(a→b)/NSO(b→a)|,
     /// averaged over the pairs with NSO ≥ 0.1 both ways, added to the squared error. It trains
     /// the box volumes that `scale` and `eval --scale` read. 0 is the paper's loss alone; at
-    /// 0.05 it cut the scale error by a fifth to two fifths, at a split-dependent cost in
+    /// 0.05 it cut the scale error by a fifth to a half, at a split-dependent cost in
     /// Acc<0.1 (README, "The relative-scale term").
     #[arg(long, value_name = "W", default_value_t = 0.0, value_parser = crate::ui::non_negative)]
     pub scale_weight: f64,
