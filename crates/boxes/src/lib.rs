@@ -18,6 +18,6 @@ pub use error::{BoxesError, Result};
 pub use gallery::{file_stamp, fnv1a64, EmbeddingKind, Gallery};
 pub use index::{GalleryIndex, Hit, Ranking, Strategy};
 pub use relation::{
-    relative_scale, Relation, RelationConfusion, RelationThresholds, RelativeScale, ScalePolicy,
+    relative_scale, Relation, RelationConfusion, RelationThresholds, RelativeScale, ScalePolicy, CLEAR_MARGIN,
 };
 pub use retrieve::vector_overlap;

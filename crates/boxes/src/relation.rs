@@ -96,7 +96,29 @@ impl RelationThresholds {
             (false, false) => Relation::CropOut,
         }
     }
+
+    /// How far the point (enclosure, concentration) lies inside its relation's region: the
+    /// relation stays the same while each direction moves by less than this (the L∞
+    /// distance to the nearest boundary). A recall over pairs near a boundary measures
+    /// errors smaller than the margin, not whether zooms are seen.
+    #[must_use]
+    pub fn margin(&self, enclosure: f32, concentration: f32) -> f32 {
+        let (e, c, h, f) = (enclosure, concentration, self.high, self.floor);
+        match self.classify(e, c) {
+            Relation::CloneLike => (e - h).min(c - h),
+            Relation::ZoomIn => (h - e).min(c - h),
+            Relation::ZoomOut => (e - h).min(h - c),
+            // The unrelated square [0, floor)² is the third boundary.
+            Relation::CropOut => (h - e).min(h - c).min((e - f).max(c - f)),
+            Relation::Unrelated => (f - e).min(f - c),
+        }
+    }
 }
+
+/// Pairs whose true relation has at least this [`RelationThresholds::margin`] are "clear":
+/// 0.05 is about the per-direction L1 of the trained box models on redkitchen (0.046–0.06),
+/// so a nearer pair flips with an ordinary error.
+pub const CLEAR_MARGIN: f32 = 0.05;
 
 /// Which image a scale correction may enlarge.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -157,6 +179,10 @@ pub fn relative_scale(
 pub struct RelationConfusion {
     /// `counts[truth][predicted]`.
     pub counts: [[usize; 5]; 5],
+    /// The same for the pairs whose true relation is clear (margin ≥ [`CLEAR_MARGIN`]);
+    /// counted by [`RelationConfusion::add_overlaps`] only.
+    #[serde(default)]
+    pub clear: [[usize; 5]; 5],
 }
 
 impl Relation {
@@ -170,6 +196,34 @@ impl Relation {
 impl RelationConfusion {
     pub fn add(&mut self, truth: Relation, predicted: Relation) {
         self.counts[truth.index()][predicted.index()] += 1;
+    }
+
+    /// Adds a pair from its true and predicted (enclosure, concentration), also to
+    /// [`RelationConfusion::clear`] when the true relation's margin is at least
+    /// [`CLEAR_MARGIN`].
+    pub fn add_overlaps(&mut self, thresholds: &RelationThresholds, truth: [f32; 2], predicted: [f32; 2]) {
+        let (t, p) =
+            (thresholds.classify(truth[0], truth[1]), thresholds.classify(predicted[0], predicted[1]));
+        self.add(t, p);
+        if thresholds.margin(truth[0], truth[1]) >= CLEAR_MARGIN {
+            self.clear[t.index()][p.index()] += 1;
+        }
+    }
+
+    /// Of the pairs truly `r`, the share that are clear (None when there are none).
+    #[must_use]
+    pub fn clear_share(&self, r: Relation) -> Option<f64> {
+        let (all, clear) =
+            (self.counts[r.index()].iter().sum::<usize>(), self.clear[r.index()].iter().sum::<usize>());
+        (all > 0).then(|| clear as f64 / all as f64)
+    }
+
+    /// Of the clear pairs truly `r`, the share predicted `r` (None when there are none).
+    #[must_use]
+    pub fn clear_recall(&self, r: Relation) -> Option<f64> {
+        let row = &self.clear[r.index()];
+        let n: usize = row.iter().sum();
+        (n > 0).then(|| row[r.index()] as f64 / n as f64)
     }
 
     #[must_use]
@@ -205,6 +259,45 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_margin_is_the_largest_move_of_both_directions_that_keeps_the_relation() {
+        let t = RelationThresholds::default();
+        // Hand-worked: (enclosure, concentration) → margin.
+        for ((e, c), want) in [
+            ((0.9, 0.7), 0.2),    // clone-like, nearest boundary concentration = 0.5
+            ((0.2, 0.62), 0.12),  // zoom-in
+            ((0.58, 0.44), 0.06), // zoom-out
+            ((0.3, 0.45), 0.05),  // crop-out, high is 0.05 away
+            ((0.07, 0.06), 0.02), // crop-out, the unrelated square is 0.02 away
+            ((0.01, 0.03), 0.02), // unrelated
+        ] {
+            assert!((t.margin(e, c) - want).abs() < 1e-6, "({e}, {c}): {} ≠ {want}", t.margin(e, c));
+        }
+        // Against brute force: no move of both directions by less than the margin changes
+        // the relation, and some move by a little more does.
+        let steps = 40;
+        for i in 0..=100 {
+            for j in 0..=100 {
+                let (e, c) = (i as f32 / 100.0, j as f32 / 100.0);
+                let (m, r) = (t.margin(e, c), t.classify(e, c));
+                assert!(m >= 0.0);
+                let moves = |scale: f32| {
+                    (0..=steps).flat_map(move |a| {
+                        (0..=steps).map(move |b| {
+                            let d = |k: i32| scale * (2.0 * k as f32 / steps as f32 - 1.0);
+                            (e + d(a), c + d(b))
+                        })
+                    })
+                };
+                assert!(moves(m * 0.999).all(|(x, y)| t.classify(x, y) == r), "({e}, {c}) margin {m}");
+                assert!(
+                    moves(m + 0.011).any(|(x, y)| t.classify(x, y) != r),
+                    "({e}, {c}): the relation survives more than its margin {m}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn confusion_counts_agreement_recall_and_precision() {
         let t = RelationThresholds::default();
         let mut c = RelationConfusion::default();
@@ -226,5 +319,27 @@ mod tests {
         for (i, r) in Relation::ALL.iter().enumerate() {
             assert_eq!(r.index(), i);
         }
+        assert_eq!(c.clear, [[0; 5]; 5], "`add` knows no margins");
+    }
+
+    #[test]
+    fn clear_pairs_are_counted_apart() {
+        let t = RelationThresholds::default();
+        let mut c = RelationConfusion::default();
+        for (truth, pred) in [
+            ([0.58, 0.46], [0.52, 0.51]), // zoom-out 0.04 from a boundary, read as clone-like
+            ([0.7, 0.3], [0.6, 0.4]),     // clear zoom-out, right
+            ([0.7, 0.3], [0.45, 0.4]),    // clear zoom-out, read as crop-out
+            ([0.2, 0.9], [0.3, 0.8]),     // clear zoom-in, right
+        ] {
+            c.add_overlaps(&t, truth, pred);
+        }
+        assert_eq!(c.total(), 4);
+        assert_eq!(c.recall(Relation::ZoomOut), Some(1.0 / 3.0));
+        assert_eq!(c.clear_share(Relation::ZoomOut), Some(2.0 / 3.0));
+        assert_eq!(c.clear_recall(Relation::ZoomOut), Some(0.5));
+        assert_eq!(c.clear[Relation::ZoomOut.index()][Relation::CropOut.index()], 1);
+        assert_eq!(c.clear_recall(Relation::ZoomIn), Some(1.0));
+        assert_eq!(c.clear_share(Relation::CloneLike), None);
     }
 }

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use boxes::{Relation, RelationConfusion, RelationThresholds};
+use boxes::{Relation, RelationConfusion, RelationThresholds, CLEAR_MARGIN};
 use model::data::ImageSet;
 use model::metrics::{top1_retrieval, Metrics, PairPrediction};
 use model::{infer, OverlapNet, OverlapTargets, Target};
@@ -326,10 +326,7 @@ fn relation_confusion(predictions: &[PairPrediction]) -> RelationConfusion {
     let thresholds = RelationThresholds::default();
     let mut confusion = RelationConfusion::default();
     for p in predictions {
-        confusion.add(
-            thresholds.classify(p.truth[0], p.truth[1]),
-            thresholds.classify(p.predicted[0], p.predicted[1]),
-        );
+        confusion.add_overlaps(&thresholds, p.truth, p.predicted);
     }
     confusion
 }
@@ -338,21 +335,23 @@ fn relation_confusion(predictions: &[PairPrediction]) -> RelationConfusion {
 pub fn print_confusion(name: &str, c: &RelationConfusion) {
     let mut header = vec!["true \\ predicted".to_owned()];
     header.extend(Relation::ALL.iter().map(|r| r.name().to_owned()));
-    header.push("recall".into());
+    header.extend(["recall".into(), format!("margin ≥ {CLEAR_MARGIN}"), "their recall".into()]);
     let mut table = ui::table(header);
     let share = |v: Option<f64>| v.map_or("–".into(), |v| format!("{:.0}%", 100.0 * v));
     for r in Relation::ALL {
         let mut line = vec![r.name().to_owned()];
         line.extend(c.counts[r.index()].iter().map(usize::to_string));
-        line.push(share(c.recall(r)));
+        line.extend([share(c.recall(r)), share(c.clear_share(r)), share(c.clear_recall(r))]);
         table.add_row(line);
     }
     let mut line = vec!["precision".to_owned()];
     line.extend(Relation::ALL.iter().map(|&r| share(c.precision(r))));
-    line.push(String::new());
+    line.extend([String::new(), String::new(), String::new()]);
     table.add_row(line);
     println!(
-        "relations of {name} (thresholds high {}, floor {}): {:.1}% of {} pairs agree with the true relation\n{table}",
+        "relations of {name} (thresholds high {}, floor {}): {:.1}% of {} pairs agree with the true relation\n{table}\n\
+         margin ≥ {CLEAR_MARGIN}: the share of the true pairs whose relation survives an error of {CLEAR_MARGIN} in \
+         each direction, and the recall over them (near a threshold, recall measures small errors)",
         RelationThresholds::default().high,
         RelationThresholds::default().floor,
         100.0 * c.agreement(),
