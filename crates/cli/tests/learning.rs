@@ -84,11 +84,14 @@ fn train_eval_embed_query_scale() {
         s(&gt),
         "--cache",
         s(&tmp.path().join("cache")),
+        "--json",
+        s(&tmp.path().join("eval.json")),
     ]));
     assert!(
         table.contains("NSO_sym") && table.contains("constant") && table.contains("small box D=8"),
         "{table}"
     );
+    assert_clear_pairs_match_a_brute_force_count(&gt.join("pairs.csv"), &tmp.path().join("eval.json"));
     // top-1 retrieval: ranking by the truth is the ceiling; the constant cannot rank.
     let nso_row = table.lines().find(|l| l.contains("NSO_sym")).unwrap();
     assert!(table.contains("top-1") && nso_row.trim_end_matches(['│', ' ']).ends_with("100.0%"), "{table}");
@@ -332,5 +335,33 @@ fn bench_train_times_the_phases_of_both_trainers() {
             sums[side] <= step_ms * 1.05 + 0.2 && sums[side] >= step_ms * 0.8 - 0.2,
             "{sums:?} vs {step_ms}"
         );
+    }
+}
+
+/// The 12-frame scene has fewer pairs than `eval` samples, so it scores them all: the clear
+/// pairs per true relation in its JSON must be those whose relation no move of both overlaps
+/// by up to 0.0499 changes, counted here by trying such moves on a grid.
+fn assert_clear_pairs_match_a_brute_force_count(pairs_csv: &Path, eval_json: &Path) {
+    let thresholds = boxes::RelationThresholds::default();
+    let mut want = [0usize; 5];
+    for line in std::fs::read_to_string(pairs_csv).unwrap().lines().skip(1) {
+        let field: Vec<f32> = line.split(',').skip(2).take(2).map(|v| v.parse().unwrap()).collect();
+        let relation = thresholds.classify(field[0], field[1]);
+        let step = |k: i32| 0.0499 * (k as f32 / 10.0 - 1.0);
+        let stays = (0..=20).all(|a| {
+            (0..=20).all(|b| thresholds.classify(field[0] + step(a), field[1] + step(b)) == relation)
+        });
+        if stays {
+            want[relation.index()] += 1;
+        }
+    }
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(eval_json).unwrap()).unwrap();
+    let relations = &json["rows"][0]["relations"];
+    let clear: [[usize; 5]; 5] = serde_json::from_value(relations["clear"].clone()).unwrap();
+    let counts: [[usize; 5]; 5] = serde_json::from_value(relations["counts"].clone()).unwrap();
+    assert_eq!(clear.map(|row| row.iter().sum::<usize>()), want, "{relations}");
+    assert!(want.iter().sum::<usize>() > 0, "some pair is clear");
+    for (c, all) in clear.iter().zip(&counts) {
+        assert!(c.iter().zip(all).all(|(c, a)| c <= a), "{relations}");
     }
 }
