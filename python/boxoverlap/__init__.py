@@ -50,6 +50,7 @@ __all__ = [
     "overlap_matrix",
     "read_scene_info",
     "relation",
+    "relation_margin",
     "relative_scale",
     "surface_scales",
     "write_scene_info",
@@ -274,6 +275,13 @@ def relation(enclosure: float, concentration: float, high: float = 0.5, floor: f
     NBO(r→q): ``"clone-like"`` (both ≥ high), ``"zoom-in"`` (r shows a part of q, enlarged),
     ``"zoom-out"``, ``"crop-out"`` (partial both ways) or ``"unrelated"`` (both < floor)."""
     return _boxoverlap._relation(float(enclosure), float(concentration), float(high), float(floor))
+
+
+def relation_margin(enclosure: float, concentration: float, high: float = 0.5, floor: float = 0.05) -> float:
+    """How far both overlaps may move (each by less than this) without changing
+    :func:`relation`'s answer: the distance to the nearest threshold. ``eval`` calls a true
+    relation *clear* at a margin of 0.05 or more."""
+    return _boxoverlap._relation_margin(float(enclosure), float(concentration), float(high), float(floor))
 
 
 def relative_scale(

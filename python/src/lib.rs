@@ -530,6 +530,14 @@ fn _relation(enclosure: f32, concentration: f32, high: f32, floor: f32) -> PyRes
     Ok(thresholds.classify(enclosure, concentration).name())
 }
 
+/// How far both directions may move without changing the relation ([`RelationThresholds::margin`]).
+#[pyfunction]
+fn _relation_margin(enclosure: f32, concentration: f32, high: f32, floor: f32) -> PyResult<f32> {
+    let thresholds = RelationThresholds { high, floor };
+    thresholds.validate().map_err(boxes_error)?;
+    Ok(thresholds.margin(enclosure, concentration))
+}
+
 /// (raw s, factor for x, factor for y) from the two overlaps and pixel counts.
 #[pyfunction]
 fn _relative_scale(
@@ -735,6 +743,7 @@ fn _boxoverlap(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_surface_scales, m)?)?;
     m.add_function(wrap_pyfunction!(_nbo, m)?)?;
     m.add_function(wrap_pyfunction!(_relation, m)?)?;
+    m.add_function(wrap_pyfunction!(_relation_margin, m)?)?;
     m.add_function(wrap_pyfunction!(_relative_scale, m)?)?;
     m.add_class::<Scene>()?;
     m.add_class::<Frame>()?;

@@ -277,6 +277,14 @@ def test_box_algebra_matches_numpy() -> None:
     assert bo.relation(0.9, 0.8) == "clone-like" and bo.relation(0.2, 0.7) == "zoom-in"
     assert bo.relation(0.7, 0.2) == "zoom-out" and bo.relation(0.2, 0.3) == "crop-out"
     assert bo.relation(0.01, 0.02) == "unrelated"
+    # The margin against a brute-force search of moves of both overlaps.
+    moves = np.linspace(-1.0, 1.0, 21)
+    for e, c in [(0.9, 0.7), (0.2, 0.62), (0.58, 0.44), (0.3, 0.45), (0.07, 0.06), (0.01, 0.03)]:
+        m = bo.relation_margin(e, c)
+        kept = lambda r: all(bo.relation(e + r * a, c + r * b) == bo.relation(e, c) for a in moves for b in moves)  # noqa: E731
+        assert m > 0 and kept(0.999 * m) and not kept(m + 0.011), (e, c, m)
+    with pytest.raises(ValueError):
+        bo.relation_margin(0.5, 0.5, high=0.1, floor=0.2)
     s, fx, fy = bo.relative_scale(0.2, 0.8, 1000, 1000)
     assert s == pytest.approx(2.0) and (fx, fy) == (1.0, pytest.approx(0.5))
     with pytest.raises(ValueError):
