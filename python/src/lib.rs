@@ -525,17 +525,20 @@ fn _nbo(
 /// The relation of image r to query q from enclosure NBO(q→r) and concentration NBO(r→q).
 #[pyfunction]
 fn _relation(enclosure: f32, concentration: f32, high: f32, floor: f32) -> PyResult<&'static str> {
-    let thresholds = RelationThresholds { high, floor };
-    thresholds.validate().map_err(boxes_error)?;
-    Ok(thresholds.classify(enclosure, concentration).name())
+    Ok(relation_thresholds(high, floor)?.classify(enclosure, concentration).name())
 }
 
 /// How far both directions may move without changing the relation ([`RelationThresholds::margin`]).
 #[pyfunction]
 fn _relation_margin(enclosure: f32, concentration: f32, high: f32, floor: f32) -> PyResult<f32> {
+    Ok(relation_thresholds(high, floor)?.margin(enclosure, concentration))
+}
+
+/// Thresholds from Python's arguments, checked.
+fn relation_thresholds(high: f32, floor: f32) -> PyResult<RelationThresholds> {
     let thresholds = RelationThresholds { high, floor };
     thresholds.validate().map_err(boxes_error)?;
-    Ok(thresholds.margin(enclosure, concentration))
+    Ok(thresholds)
 }
 
 /// (raw s, factor for x, factor for y) from the two overlaps and pixel counts.

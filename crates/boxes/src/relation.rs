@@ -221,9 +221,7 @@ impl RelationConfusion {
     /// Of the clear pairs truly `r`, the share predicted `r` (None when there are none).
     #[must_use]
     pub fn clear_recall(&self, r: Relation) -> Option<f64> {
-        let row = &self.clear[r.index()];
-        let n: usize = row.iter().sum();
-        (n > 0).then(|| row[r.index()] as f64 / n as f64)
+        row_recall(&self.clear, r)
     }
 
     #[must_use]
@@ -241,9 +239,7 @@ impl RelationConfusion {
     /// Of the pairs truly `r`, the share predicted `r` (None when there are none).
     #[must_use]
     pub fn recall(&self, r: Relation) -> Option<f64> {
-        let row = &self.counts[r.index()];
-        let n: usize = row.iter().sum();
-        (n > 0).then(|| row[r.index()] as f64 / n as f64)
+        row_recall(&self.counts, r)
     }
 
     /// Of the pairs predicted `r`, the share truly `r` (None when there are none).
@@ -252,6 +248,13 @@ impl RelationConfusion {
         let n: usize = self.counts.iter().map(|row| row[r.index()]).sum();
         (n > 0).then(|| self.counts[r.index()][r.index()] as f64 / n as f64)
     }
+}
+
+/// Of the pairs in `counts[truth][predicted]` truly `r`, the share predicted `r`.
+fn row_recall(counts: &[[usize; 5]; 5], r: Relation) -> Option<f64> {
+    let row = &counts[r.index()];
+    let n: usize = row.iter().sum();
+    (n > 0).then(|| row[r.index()] as f64 / n as f64)
 }
 
 #[cfg(test)]
