@@ -188,6 +188,41 @@ impl CropSet {
     }
 }
 
+impl CropSet {
+    /// How much larger the crop shows its frame's surface than the full frame does, both at
+    /// the input size: the geometric mean of the vertical and horizontal zooms (as the focal
+    /// length √(fx·fy) of `geometry::surface_scale`), from the window's pixels in the
+    /// double-size frames that [`CropSet::apply`] cuts.
+    fn zoom(&self, crop: &Crop) -> f64 {
+        let (big_h, big_w) = (self.images.pixels.size()[2], self.images.pixels.size()[3]);
+        let (u0, v0, u1, v1) = crop.window.pixels(self.parts[crop.part].1.grid, big_w as u32, big_h as u32);
+        (big_h as f64 / f64::from(v1 - v0) * big_w as f64 / f64::from(u1 - u0)).sqrt()
+    }
+
+    /// The `[B, B]` log geometric scales ln s(a→b) of the batch (row-major, NaN = unknown):
+    /// `full` is the dense `[n × n]` matrix of the training frames. A crop with zoom z shows
+    /// everything z times larger than its parent, so s(x_W→y) = s(x→y)/z, s(y→x_W) =
+    /// z·s(y→x), and against its parent s(x_W→x) = 1/z exactly. The first two take the
+    /// parent's median magnification for the crop's, whose shared points are a subset of the
+    /// parent's. Two crops are not supervised against each other, as in [`CropSet::truth`].
+    pub fn log_scales(&self, frames: &[i64], plan: &[Option<Crop>], full: &[f32], n: usize) -> Vec<f32> {
+        let b = frames.len();
+        let log_zoom: Vec<f32> = plan.iter().map(|c| c.map_or(0.0, |c| self.zoom(&c).ln() as f32)).collect();
+        let mut out = vec![f32::NAN; b * b];
+        for a in 0..b {
+            for c in 0..b {
+                let (x, y) = (frames[a] as usize, frames[c] as usize);
+                out[a * b + c] = match (plan[a], plan[c]) {
+                    (Some(_), Some(_)) => f32::NAN,
+                    _ if x == y => log_zoom[c] - log_zoom[a],
+                    _ => full[x * n + y] + log_zoom[c] - log_zoom[a],
+                };
+            }
+        }
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use geometry::{CellGrid, CellOverlap, DirectedOverlap};
@@ -249,6 +284,36 @@ mod tests {
             2,
         );
         assert!(two[1].is_nan() && two[2].is_nan(), "two crops are not supervised against each other");
+    }
+
+    #[test]
+    fn batch_log_scales_of_crops_shift_by_their_zoom() {
+        let set = set();
+        let nan = f32::NAN;
+        // ln s(a→b) = 0.2, ln s(b→a) = −0.1.
+        let full = [0.0, 0.2, -0.1, 0.0];
+        // The left column of a 2×2 grid: 2 of 4 columns, all rows of the 4×4 frames, so the
+        // zoom is √(1 · 2).
+        let left = CropWindow { row: 0, col: 0, rows: 2, cols: 1 };
+        let cell = CropWindow { row: 1, col: 1, rows: 1, cols: 1 };
+        let plan = [
+            Some(Crop { part: 0, local: 0, window: left }),
+            None,
+            None,
+            Some(Crop { part: 0, local: 1, window: cell }),
+        ];
+        let got = set.log_scales(&[0, 1, 0, 1], &plan, &full, 2);
+        // Two crops, and a crop with itself, are unsupervised.
+        let ln_zoom = 2f32.sqrt().ln();
+        let expected = [
+            [nan, 0.2 - ln_zoom, -ln_zoom, nan],
+            [-0.1 + ln_zoom, 0.0, -0.1, 2f32.ln()],
+            [ln_zoom, 0.2, 0.0, 0.2 + 2f32.ln()],
+            [nan, -2f32.ln(), -0.1 - 2f32.ln(), nan],
+        ];
+        for (g, e) in got.iter().zip(expected.as_flattened()) {
+            assert!((g.is_nan() && e.is_nan()) || (g - e).abs() < 1e-6, "{got:?}");
+        }
     }
 
     #[test]

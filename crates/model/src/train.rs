@@ -59,10 +59,33 @@ pub struct TrainConfig {
     /// runs from before it existed) is the paper's loss alone.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub scale_weight: f64,
+    /// What the scale term calibrates the box volumes against (absent in runs from before it
+    /// existed: the NSO ratio).
+    #[serde(default, skip_serializing_if = "ScaleTarget::is_nso")]
+    pub scale_target: ScaleTarget,
 }
 
 fn is_zero(x: &f64) -> bool {
     *x == 0.0
+}
+
+/// The log volume ratio that the relative-scale term of [`batch_loss`] trains towards.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ScaleTarget {
+    /// ln NSO(a→b)/NSO(b→a): the ratio that the overlaps themselves imply. The scale it gives
+    /// is itself 0.045 (median |log2|) from the geometric scale on the redkitchen test pairs.
+    #[default]
+    Nso,
+    /// −2 ln s(a→b), the geometric relative scale from depth and poses
+    /// ([`TrainSet::log_scales`]): what `eval --scale` scores the volumes against.
+    Geometric,
+}
+
+impl ScaleTarget {
+    fn is_nso(&self) -> bool {
+        *self == Self::Nso
+    }
 }
 
 /// The smallest NSO, both ways, of a pair that the relative-scale term supervises: the pairs
@@ -120,6 +143,10 @@ pub struct TrainSet {
     pub targets: OverlapTargets,
     /// Needed when the config crops ([`TrainConfig::crops`]).
     pub crops: Option<CropSet>,
+    /// ln s(x→y), the geometric relative scale of every training pair the scale term
+    /// supervises (`scenes::ground_truth::scene_pair_scales`), dense row-major `[N × N]`,
+    /// NaN where unknown. Needed for [`ScaleTarget::Geometric`].
+    pub log_scales: Option<Vec<f32>>,
 }
 
 /// One row of `curves.csv`.
@@ -202,6 +229,19 @@ impl TrainConfig {
             return Err(ModelError::Config(
                 "the scale term reads the ratio of box volumes: a vector head has none".into(),
             ));
+        }
+        if self.scale_target == ScaleTarget::Geometric {
+            let n = train.targets.len();
+            if self.scale_weight == 0.0 {
+                return Err(ModelError::Config(
+                    "a geometric scale target needs the scale term (a scale weight > 0)".into(),
+                ));
+            }
+            if train.log_scales.as_ref().is_none_or(|s| s.len() != n * n) {
+                return Err(ModelError::Data(format!(
+                    "a geometric scale target needs the log scales of the {n} × {n} training pairs"
+                )));
+            }
         }
         if train.images.names != train.targets.names {
             return Err(ModelError::Data("the training images and targets name different frames".into()));
@@ -295,12 +335,17 @@ impl Sampler {
 /// log ratio lets the few pairs with a sliver of overlap one way (ln 0.9/0.1 = 2.2) dominate
 /// (measured: weight 0.5 squared held validation Acc<0.1 at 52% after 1,800 steps).
 ///
+/// With `log_scales` (`[B, B]`, ln s(a→b) of the geometric scale, NaN = unknown) the term's
+/// target is −2 ln s(a→b) instead of the NSO ratio, over the same pairs where it is known:
+/// the ratio sqrt(vol(a)/vol(b)) is the scale `eval --scale` compares with s(a→b).
+///
 /// Vectors: the paper's |NSO_sym − 1 + ‖f(a) − f(b)‖|² over pairs known both ways.
 pub fn batch_loss(
     embedding: &Embedding,
     head: &HeadKind,
     truth: &Tensor,
     scale_weight: f64,
+    log_scales: Option<&Tensor>,
 ) -> (Tensor, Tensor) {
     let b = truth.size()[0];
     let off_diagonal = Tensor::eye(b, (Kind::Bool, truth.device())).logical_not();
@@ -324,9 +369,17 @@ pub fn batch_loss(
                 // [a, b] = ln vol(b) − ln vol(a) = ln NBO(a→b) − ln NBO(b→a).
                 let predicted = log_volume.unsqueeze(0) - log_volume.unsqueeze(1);
                 let measured = truth.ge(f64::from(SCALE_MIN_OVERLAP)).logical_and(&mask);
-                let both = measured.logical_and(&measured.transpose(0, 1)).to_kind(Kind::Float);
-                let log_truth = truth.clamp_min(f64::from(SCALE_MIN_OVERLAP)).log();
-                let target = &log_truth - log_truth.transpose(0, 1);
+                let both = measured.logical_and(&measured.transpose(0, 1));
+                let (target, both) = match log_scales {
+                    Some(log_s) => {
+                        (log_s.nan_to_num(0.0, None, None) * -2.0, both.logical_and(&log_s.isfinite()))
+                    }
+                    None => {
+                        let log_truth = truth.clamp_min(f64::from(SCALE_MIN_OVERLAP)).log();
+                        (&log_truth - log_truth.transpose(0, 1), both)
+                    }
+                };
+                let both = both.to_kind(Kind::Float);
                 let scale = ((predicted - target).abs() * &both).sum(Kind::Float)
                     / both.sum(Kind::Float).clamp_min(1.0);
                 squared + scale * scale_weight
@@ -371,6 +424,7 @@ pub fn train_step(
     pixels: &Tensor,
     truth: &Tensor,
     scale_weight: f64,
+    log_scales: Option<&Tensor>,
     lr: f64,
 ) -> StepOutcome {
     let mut clock = Instant::now();
@@ -382,7 +436,7 @@ pub fn train_step(
     };
     let embedding = net.forward(pixels, true);
     let forward = lap();
-    let (loss, acc) = batch_loss(&embedding, &net.config.head, truth, scale_weight);
+    let (loss, acc) = batch_loss(&embedding, &net.config.head, truth, scale_weight, log_scales);
     let loss_value = loss.double_value(&[]);
     let loss_time = lap();
     adam.zero_grad();
@@ -476,6 +530,11 @@ pub fn train(
     };
     let n = train_set.targets.len() as i64;
     let full = Tensor::from_slice(train_set.targets.matrix(config.target)).view([n, n]);
+    let dense_log_scales = match config.scale_target {
+        ScaleTarget::Geometric => train_set.log_scales.as_deref(),
+        ScaleTarget::Nso => None,
+    };
+    let log_scales = dense_log_scales.map(|s| Tensor::from_slice(s).view([n, n]));
     let sampler = Sampler::new(&train_set.targets, config.target, config.partner_overlap);
     let steps_per_epoch = config.steps_per_epoch(train_set);
     let started = Instant::now();
@@ -487,21 +546,25 @@ pub fn train(
         let lr = config.lr * config.decay.powi(epoch as i32);
         let (idx, mut rng) = sampler.batch(config, state.step);
         let images = train_set.images.batch(&idx, device);
-        let (pixels, truth) = match (&config.crops, &train_set.crops) {
+        let b = idx.len() as i64;
+        let (pixels, truth, log_scales) = match (&config.crops, &train_set.crops) {
             (Some(augment), Some(crops)) => {
                 let plan = crops.plan(&idx, augment, &mut rng);
-                let b = idx.len() as i64;
                 let truth = crops.truth(&idx, &plan, train_set.targets.matrix(config.target), n as usize);
-                (crops.apply(&images, &idx, &plan), Tensor::from_slice(&truth).view([b, b]).to_device(device))
+                let batch = |m: Vec<f32>| Tensor::from_slice(&m).view([b, b]).to_device(device);
+                let log_scales =
+                    dense_log_scales.map(|s| batch(crops.log_scales(&idx, &plan, s, n as usize)));
+                (crops.apply(&images, &idx, &plan), batch(truth), log_scales)
             }
             _ => {
                 let index = Tensor::from_slice(&idx);
-                (images, full.index_select(0, &index).index_select(1, &index).to_device(device))
+                let batch = |m: &Tensor| m.index_select(0, &index).index_select(1, &index).to_device(device);
+                (images, batch(&full), log_scales.as_ref().map(batch))
             }
         };
         let pixels = config.augment.apply(&pixels, &mut rng);
         let StepOutcome { loss, acc, .. } =
-            train_step(&net, &mut adam, &pixels, &truth, config.scale_weight, lr);
+            train_step(&net, &mut adam, &pixels, &truth, config.scale_weight, log_scales.as_ref(), lr);
         if !loss.is_finite() {
             return Err(ModelError::Data(format!("the loss became {loss} at step {}", state.step)));
         }

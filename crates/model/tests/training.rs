@@ -6,7 +6,7 @@ use model::data::Augment;
 use model::infer::embed_images;
 use model::net::{Embedding, HeadKind, NetConfig, OverlapNet};
 use model::optim::AdamConfig;
-use model::train::{self, EvalSet, Progress, Selection, Start, TrainConfig, TrainSet};
+use model::train::{self, EvalSet, Progress, ScaleTarget, Selection, Start, TrainConfig, TrainSet};
 use model::{BackboneKind, BoxVolume, Target};
 use tch::{Device, Tensor};
 
@@ -35,6 +35,7 @@ fn train_config(steps: u64) -> TrainConfig {
         crops: None,
         keep_every: None,
         scale_weight: 0.0,
+        scale_target: ScaleTarget::Nso,
     }
 }
 
@@ -165,7 +166,8 @@ fn small_problem(
 ) -> (tempfile::TempDir, TrainSet, EvalSet) {
     let dir = tempfile::tempdir().unwrap();
     let targets = common::ground_truth(dir.path(), n);
-    let set = TrainSet { images: common::random_images(n, INPUT, seed), targets, crops: None };
+    let set =
+        TrainSet { images: common::random_images(n, INPUT, seed), targets, crops: None, log_scales: None };
     let val = EvalSet::new(common::random_images(n, INPUT, seed), set.targets.clone(), val_pairs, 0, trained)
         .unwrap();
     (dir, set, val)
@@ -285,13 +287,18 @@ fn retrieval_selection_keeps_the_checkpoint_with_the_best_top1() {
 fn bad_training_data_is_refused_before_training() {
     let dir = tempfile::tempdir().unwrap();
     let targets = common::ground_truth(dir.path(), 6);
-    let set = TrainSet { images: common::random_images(5, INPUT, 4), targets, crops: None };
+    let set = TrainSet { images: common::random_images(5, INPUT, 4), targets, crops: None, log_scales: None };
     let val = EvalSet::new(common::random_images(6, INPUT, 4), set.targets.clone(), 0, 0, &[]).unwrap();
     let err = EvalSet::new(common::random_images(5, INPUT, 4), set.targets.clone(), 3, 0, &[]).unwrap_err();
     assert!(err.to_string().contains("validation images and targets"), "{err}");
     let err = refusal(&train_config(3), &set, None, &dir.path().join("x"), &Start::Fresh { weights: None });
     assert!(err.contains("different frames"), "{err}");
-    let set = TrainSet { images: common::random_images(6, INPUT, 4), targets: set.targets, crops: None };
+    let set = TrainSet {
+        images: common::random_images(6, INPUT, 4),
+        targets: set.targets,
+        crops: None,
+        log_scales: None,
+    };
     let err =
         refusal(&train_config(3), &set, Some(&val), &dir.path().join("x"), &Start::Fresh { weights: None });
     assert!(err.contains("no pairs"), "{err}");
@@ -343,15 +350,50 @@ fn the_scale_term_adds_the_log_ratio_error_of_the_pairs_measured_both_ways() {
     let head = HeadKind::Box { volume: BoxVolume::default() };
     let truth = Tensor::from_slice(truth.as_flattened()).view([4, 4]);
     for weight in [0.0, 0.5, 2.0] {
-        let (loss, _) = train::batch_loss(&embedding, &head, &truth, weight);
+        let (loss, _) = train::batch_loss(&embedding, &head, &truth, weight, None);
         let expected = squared / known + weight * ratio / measured;
         assert!((loss.double_value(&[]) - expected).abs() < 1e-5 * expected.max(1.0), "w = {weight}");
     }
     // Boxes whose volume ratios are the truth's own get no scale term: here the truth is the
     // boxes' NBO, so the loss is 0 (to float rounding) for any weight.
     let own = embedding.pairwise_overlap(&head);
-    let (loss, _) = train::batch_loss(&embedding, &head, &own, 3.0);
+    let (loss, _) = train::batch_loss(&embedding, &head, &own, 3.0, None);
     assert!(loss.double_value(&[]).abs() < 1e-6, "{}", loss.double_value(&[]));
+
+    // A geometric target: |ln NBO(a→b)/NBO(b→a) + 2 ln s(a→b)| over the same measured pairs
+    // where s is known ((2, 0) and (0, 2) are not).
+    let log_s = [[0.0, 0.3, nan, 0.1], [-0.25, 0.0, 0.4, 0.2], [nan, -0.5, 0.0, nan], [0.0, 0.1, nan, 0.0]];
+    let (mut geometric, mut counted) = (0.0, 0.0);
+    let truth_rows: Vec<f32> = Vec::try_from(truth.flatten(0, -1)).unwrap();
+    for a in 0..4 {
+        for b in (0..4).filter(|&b| b != a) {
+            let (t, back, s) = (truth_rows[a * 4 + b], truth_rows[b * 4 + a], f64::from(log_s[a][b]));
+            if t >= 0.1 && back >= 0.1 && s.is_finite() {
+                geometric += ((nbo(a, b) / nbo(b, a)).ln() + 2.0 * s).abs();
+                counted += 1.0;
+            }
+        }
+    }
+    assert_eq!(counted, 4.0, "the hand-made mask");
+    let log_s = Tensor::from_slice(log_s.as_flattened()).view([4, 4]);
+    let (loss, _) = train::batch_loss(&embedding, &head, &truth, 0.5, Some(&log_s));
+    let expected = squared / known + 0.5 * geometric / counted;
+    assert!((loss.double_value(&[]) - expected).abs() < 1e-5 * expected, "{}", loss.double_value(&[]));
+}
+
+#[test]
+fn a_geometric_scale_target_needs_its_scales_and_a_weight() {
+    let (dir, set, val) = small_problem(6, 1, 10, &[]);
+    let geometric = |weight| TrainConfig {
+        net: box_config(),
+        scale_weight: weight,
+        scale_target: ScaleTarget::Geometric,
+        ..train_config(2)
+    };
+    for (config, wanted) in [(geometric(0.5), "log scales"), (geometric(0.0), "scale weight > 0")] {
+        let err = refusal(&config, &set, Some(&val), &dir.path().join("x"), &Start::Fresh { weights: None });
+        assert!(err.contains(wanted), "{err}");
+    }
 }
 
 #[test]

@@ -220,12 +220,12 @@ fn train(args: &TrainBenchArgs) -> Result<()> {
         let net = OverlapNet::new(config.clone(), tch::Device::Cpu)?;
         let mut adam = model::optim::Adam::new(&net.vs, model::optim::AdamConfig::default());
         for _ in 0..args.warmup {
-            model::train::train_step(&net, &mut adam, &pixels, &truth, 0.0, 1e-4);
+            model::train::train_step(&net, &mut adam, &pixels, &truth, 0.0, None, 1e-4);
         }
         let start = Instant::now();
         let mut phases = [0.0; 4];
         for _ in 0..args.steps {
-            let t = model::train::train_step(&net, &mut adam, &pixels, &truth, 0.0, 1e-4).times;
+            let t = model::train::train_step(&net, &mut adam, &pixels, &truth, 0.0, None, 1e-4).times;
             for (sum, seconds) in phases.iter_mut().zip([t.forward, t.loss, t.backward, t.optimizer]) {
                 *sum += 1000.0 * seconds / args.steps as f64;
             }

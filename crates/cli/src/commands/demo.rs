@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use model::net::{HeadKind, NetConfig};
-use model::train::{EvalSet, Progress, Start, TrainConfig, TrainSet};
+use model::train::{EvalSet, Progress, ScaleTarget, Start, TrainConfig, TrainSet};
 use model::BackboneKind;
 use scenes::synth::FrameKind;
 
@@ -125,7 +125,12 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
     let (grids, big) = train::crop_source(&scene, overlap_dir, &train_targets.names, input, &cache)?;
     let crop_rows = grids.grid.rows / 2;
     let crops = model::crops::CropSet { parts: vec![(0, grids)], images: big };
-    let train_set = TrainSet { images: images(&train_targets)?, targets: train_targets, crops: Some(crops) };
+    let train_set = TrainSet {
+        images: images(&train_targets)?,
+        targets: train_targets,
+        crops: Some(crops),
+        log_scales: None,
+    };
     let val = EvalSet::new(images(&val_targets)?, val_targets, 500, args.seed, &train_set.targets.names)?;
     let mut nets = Vec::new();
     let mut checkpoints = Vec::new();
@@ -150,6 +155,7 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
                 .then_some(model::crops::CropAugment { share: 0.25, min_rows: crop_rows }),
             keep_every: None,
             scale_weight: 0.0,
+            scale_target: ScaleTarget::Nso,
         };
         let out = args.out.join("models").join(head.name());
         let _ = std::fs::remove_dir_all(&out);

@@ -266,43 +266,24 @@ pub fn frames_of_pairs(
     (used, slot)
 }
 
-/// The geometric scale ([`scenes::ground_truth::pair_scales`]) of each pair whose NSO is at
-/// least `min_overlap` both ways (None otherwise), from the frames' depth.
+/// The geometric scale ([`scenes::ground_truth::scene_pair_scales`]) of each pair whose NSO
+/// is at least `min_overlap` both ways (None otherwise), from the frames' depth.
 pub fn geometric_scales(
     scene: &scenes::Scene,
     names: &[String],
     pairs: &[(usize, usize, [f32; 2])],
     min_overlap: f32,
 ) -> Result<Vec<Option<f64>>> {
-    let by_name: std::collections::HashMap<&str, &scenes::Frame> =
-        scene.frames.iter().map(|f| (f.name.as_str(), f)).collect();
     let kept = |p: &(usize, usize, [f32; 2])| p.2[0] >= min_overlap && p.2[1] >= min_overlap;
-    let kept_pairs: Vec<_> = pairs.iter().filter(|p| kept(p)).copied().collect();
-    let (used, slot) = frames_of_pairs(&kept_pairs);
-    let frames = used
-        .iter()
-        .map(|&i| {
-            by_name
-                .get(names[i].as_str())
-                .copied()
-                .with_context(|| format!("frame {} is not in the scene", names[i]))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    // A median magnification needs no exact hit share: 5,000 searched points per frame keep
-    // every surface of the test split in memory at once (the full-resolution targets would
-    // take ~10 MB each).
-    let defaults = scenes::ground_truth::OverlapConfig::default();
-    let config = scenes::ground_truth::OverlapConfig { target_sampling: defaults.sampling, ..defaults };
-    let by_slot: Vec<(usize, usize)> = kept_pairs.iter().map(|p| (slot[&p.0], slot[&p.1])).collect();
-    let bar = ui::progress(frames.len() as u64, "surfaces");
-    let scales = scenes::ground_truth::pair_scales(&frames, &by_slot, &config, &|| bar.inc(1))?;
+    let kept_pairs: Vec<(usize, usize)> = pairs.iter().filter(|p| kept(p)).map(|p| (p.0, p.1)).collect();
+    let used: std::collections::HashSet<usize> = kept_pairs.iter().flat_map(|&(x, y)| [x, y]).collect();
+    let bar = ui::progress(used.len() as u64, "surfaces");
+    let scales = scenes::ground_truth::scene_pair_scales(scene, names, &kept_pairs, &|| bar.inc(1))?;
     bar.finish_and_clear();
     let mut scales = scales.into_iter();
     Ok(pairs
         .iter()
-        .map(
-            |p| if kept(p) { scales.next().expect("one scale per kept pair").map(|s| s.scale) } else { None },
-        )
+        .map(|p| if kept(p) { scales.next().expect("one scale per kept pair") } else { None })
         .collect())
 }
 

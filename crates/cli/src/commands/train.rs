@@ -7,7 +7,7 @@ use model::crops::{CropAugment, CropSet};
 use model::data::{Augment, ImageSet};
 use model::net::{HeadKind, NetConfig};
 use model::optim::AdamConfig;
-use model::train::{self, EvalSet, Progress, Selection, Start, TrainConfig, TrainSet};
+use model::train::{self, EvalSet, Progress, ScaleTarget, Selection, Start, TrainConfig, TrainSet};
 use model::{BackboneKind, BoxVolume, OverlapTargets, Target};
 
 use crate::data::{open_scene_or_default, SceneOptions};
@@ -132,6 +132,12 @@ pub struct Args {
     /// Acc<0.1 (README, "The relative-scale term").
     #[arg(long, value_name = "W", default_value_t = 0.0, value_parser = crate::ui::non_negative)]
     pub scale_weight: f64,
+    /// What the scale term calibrates the volume ratio against: nso, the ratio of the overlaps
+    /// (ln NSO(a→b)/NSO(b→a)), or geometric, the relative scale from depth and poses that
+    /// `eval --scale` scores (−2 ln s(a→b); computed for every training pair with NSO ≥ 0.1
+    /// both ways before the first step; crops take their parent's scale times their zoom).
+    #[arg(long, value_enum, default_value_t = ScaleTargetArg::Nso)]
+    pub scale_target: ScaleTargetArg,
     /// libtorch threads [default: all cores].
     #[arg(long, allow_negative_numbers = true, value_parser = clap::value_parser!(i32).range(1..))]
     pub threads: Option<i32>,
@@ -182,6 +188,12 @@ pub enum BoxKindArg {
 pub enum SelectArg {
     Acc,
     Retrieval,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ScaleTargetArg {
+    Nso,
+    Geometric,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -292,6 +304,7 @@ fn training_set(
     let mut parts = Vec::with_capacity(args.train_gt.len());
     let mut grids = Vec::new();
     let mut big_images = Vec::new();
+    let mut log_scales = Vec::new();
     let mut first = 0;
     for (i, gt) in args.train_gt.iter().enumerate() {
         let targets = read_targets(gt).with_context(|| format!("training ground truth {}", gt.display()))?;
@@ -307,6 +320,11 @@ fn training_set(
             &own
         };
         let images = load_images(set_scene, &targets.names, input, cache)?;
+        if args.scale_target == ScaleTargetArg::Geometric {
+            let part = training_log_scales(set_scene, &targets)
+                .with_context(|| format!("the geometric scales of {}", gt.display()))?;
+            log_scales.push((first, part));
+        }
         if args.crops != Some(0.0) && missing.is_empty() {
             let (set_grids, images) = crop_source(set_scene, gt, &targets.names, input, cache)?;
             grids.push((first, set_grids));
@@ -333,9 +351,19 @@ fn training_set(
         }
     };
     let (augment, crops) = crops.map_or((None, None), |(a, c)| (Some(a), Some(c)));
+    // Frames of different sets share no surface, so no scale: the blocks off the diagonal stay NaN.
+    let log_scales = (!log_scales.is_empty()).then(|| {
+        let mut dense = vec![f32::NAN; first * first];
+        for (offset, part) in &log_scales {
+            for &(x, y, log_s) in part {
+                dense[(offset + x) * first + offset + y] = log_s;
+            }
+        }
+        dense
+    });
     if parts.len() == 1 {
         let (targets, images, _, _) = parts.remove(0);
-        return Ok((TrainSet { images, targets, crops }, augment));
+        return Ok((TrainSet { images, targets, crops, log_scales }, augment));
     }
     let mut places: Vec<&PathBuf> = Vec::new();
     let mut combine = Vec::with_capacity(parts.len());
@@ -364,7 +392,40 @@ fn training_set(
             .collect::<Vec<_>>()
             .join(", ")
     );
-    Ok((TrainSet { images: ImageSet { names, pixels }, targets, crops }, augment))
+    Ok((TrainSet { images: ImageSet { names, pixels }, targets, crops, log_scales }, augment))
+}
+
+/// `(x, y, ln s(x→y))`: the geometric relative scale of every directed pair of `targets`' frames
+/// that the scale term supervises (NSO ≥ [`train::SCALE_MIN_OVERLAP`] both ways), and
+/// ln s(x→x) = 0, from `scene`'s depth. Pairs that share no point are left out.
+fn training_log_scales(scene: &scenes::Scene, targets: &OverlapTargets) -> Result<Vec<(usize, usize, f32)>> {
+    let n = targets.len();
+    let nso = targets.matrix(Target::Nso);
+    let supervised = |x: usize, y: usize| {
+        let min = train::SCALE_MIN_OVERLAP;
+        x != y && nso[x * n + y] >= min && nso[y * n + x] >= min
+    };
+    let pairs: Vec<(usize, usize)> =
+        (0..n).flat_map(|x| (0..n).map(move |y| (x, y))).filter(|&(x, y)| supervised(x, y)).collect();
+    let used: std::collections::HashSet<usize> = pairs.iter().map(|p| p.0).collect();
+    let bar = ui::progress(used.len() as u64, "scales");
+    let started = std::time::Instant::now();
+    let scales = scenes::ground_truth::scene_pair_scales(scene, &targets.names, &pairs, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    eprintln!(
+        "geometric scales of {} of {} directed pairs (NSO ≥ {} both ways) in {:.0} s",
+        scales.iter().flatten().count(),
+        pairs.len(),
+        train::SCALE_MIN_OVERLAP,
+        started.elapsed().as_secs_f64()
+    );
+    let diagonal = (0..n).map(|x| (x, x, 0.0));
+    Ok(pairs
+        .iter()
+        .zip(scales)
+        .filter_map(|(&(x, y), s)| Some((x, y, s?.ln() as f32)))
+        .chain(diagonal)
+        .collect())
 }
 
 /// The scene an `overlap` output folder was computed on (its overlap.json's `scene`).
@@ -451,8 +512,15 @@ pub fn run(args: &Args) -> Result<()> {
         crops: None,
         keep_every: args.keep_every,
         scale_weight: args.scale_weight,
+        scale_target: match args.scale_target {
+            ScaleTargetArg::Nso => ScaleTarget::Nso,
+            ScaleTargetArg::Geometric => ScaleTarget::Geometric,
+        },
     };
     config.net.check()?;
+    if config.scale_target == ScaleTarget::Geometric && config.scale_weight == 0.0 {
+        bail!("--scale-target geometric trains the scale term: give it a --scale-weight > 0 (0.05 measured)");
+    }
     // Everything is read and checked before the first step.
     let scene = open_scene_or_default(args.scene.as_deref(), &args.scene_options)?;
     let cache = args.out.join("cache");

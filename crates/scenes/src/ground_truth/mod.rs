@@ -195,6 +195,36 @@ pub fn pair_scales(
         .collect())
 }
 
+/// The geometric relative scale ([`pair_scales`]) of the named frames `names[x]`, `names[y]`
+/// of `scene` for each pair `(x, y)`, `None` where x shares no point with y. The surfaces are
+/// sampled (`sampling` points searched per frame, as in the source): a median magnification
+/// needs no exact hit share, and 5,000 points keep the surfaces of a whole split in memory at
+/// once where full-resolution targets would take ~10 MB each.
+///
+/// # Panics
+/// If an index is not below `names.len()`.
+pub fn scene_pair_scales(
+    scene: &crate::Scene,
+    names: &[String],
+    pairs: &[(usize, usize)],
+    tick: &(dyn Fn() + Sync),
+) -> Result<Vec<Option<f64>>> {
+    let by_name: std::collections::HashMap<&str, &Frame> =
+        scene.frames.iter().map(|f| (f.name.as_str(), f)).collect();
+    let frames = names
+        .iter()
+        .map(|n| {
+            by_name
+                .get(n.as_str())
+                .copied()
+                .ok_or_else(|| ScenesError::invalid(&scene.root, format!("frame `{n}` is not in the scene")))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let defaults = OverlapConfig::default();
+    let config = OverlapConfig { target_sampling: defaults.sampling, ..defaults };
+    Ok(pair_scales(&frames, pairs, &config, tick)?.into_iter().map(|s| s.map(|s| s.scale)).collect())
+}
+
 /// One pair's record from two surfaces.
 pub fn compute_pair(
     names: (&str, &str),
