@@ -63,6 +63,11 @@ pub struct TrainConfig {
     /// existed: the NSO ratio).
     #[serde(default, skip_serializing_if = "ScaleTarget::is_nso")]
     pub scale_target: ScaleTarget,
+    /// The last share of the run in which the learning rate falls linearly to 0
+    /// ([`TrainConfig::learning_rate`]); 0 (and absent in runs from before it existed) keeps
+    /// the per-epoch decay to the end.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub anneal: f64,
 }
 
 fn is_zero(x: &f64) -> bool {
@@ -219,6 +224,12 @@ impl TrainConfig {
         if !(self.lr > 0.0 && self.decay > 0.0 && self.decay <= 1.0 && self.val_every > 0) {
             return Err(ModelError::Config("need lr > 0, 0 < decay ≤ 1, val-every > 0".into()));
         }
+        if !(0.0..=1.0).contains(&self.anneal) {
+            return Err(ModelError::Config(format!(
+                "anneal {}: need a share of the run in [0, 1]",
+                self.anneal
+            )));
+        }
         if !(self.scale_weight >= 0.0 && self.scale_weight.is_finite()) {
             return Err(ModelError::Config(format!(
                 "scale weight {}: need a finite weight ≥ 0",
@@ -267,6 +278,24 @@ impl TrainConfig {
             set.check(&train.targets.names, train.targets.matrix(Target::Nso))?;
         }
         Ok(())
+    }
+
+    /// The learning rate of step `step` (0-based) after `elapsed_s` seconds of training:
+    /// lr · decay^epoch, times (1 − p) / anneal once the run's progress p (the larger of
+    /// step / steps and elapsed / minutes) is in its last `anneal` share. A run that ends on
+    /// its minutes therefore ends at a learning rate near 0, whatever step that is; its
+    /// schedule then depends on the wall clock, so such a run resumes without repeating bit
+    /// for bit.
+    #[must_use]
+    pub fn learning_rate(&self, steps_per_epoch: u64, step: u64, elapsed_s: f64) -> f64 {
+        let decayed = self.lr * self.decay.powi((step / steps_per_epoch.max(1)) as i32);
+        if self.anneal == 0.0 {
+            return decayed;
+        }
+        let by_steps = step as f64 / self.steps.max(1) as f64;
+        let by_time = self.minutes.map_or(0.0, |m| elapsed_s / (60.0 * m));
+        let progress = by_steps.max(by_time).min(1.0);
+        decayed * ((1.0 - progress) / self.anneal).min(1.0)
     }
 
     /// Steps per epoch for `train`.
@@ -543,7 +572,7 @@ pub fn train(
     let out_of_time = |s: &TrainState| config.minutes.is_some_and(|m| s.elapsed_s >= m * 60.0);
     while state.step < config.steps && !out_of_time(&state) {
         let epoch = state.step / steps_per_epoch;
-        let lr = config.lr * config.decay.powi(epoch as i32);
+        let lr = config.learning_rate(steps_per_epoch, state.step, state.elapsed_s);
         let (idx, mut rng) = sampler.batch(config, state.step);
         let images = train_set.images.batch(&idx, device);
         let b = idx.len() as i64;

@@ -36,6 +36,7 @@ fn train_config(steps: u64) -> TrainConfig {
         keep_every: None,
         scale_weight: 0.0,
         scale_target: ScaleTarget::Nso,
+        anneal: 0.0,
     }
 }
 
@@ -405,4 +406,34 @@ fn a_scale_term_without_boxes_is_refused() {
         let err = refusal(&config, &set, Some(&val), &dir.path().join("x"), &Start::Fresh { weights: None });
         assert!(err.contains("scale"), "{err}");
     }
+}
+
+/// lr · decay^epoch until the last `anneal` share of the run, then linearly to 0: by steps
+/// for a step limit, by the clock for a time limit, whichever is further along.
+#[test]
+fn the_learning_rate_anneals_to_zero_over_the_last_share_of_the_run() {
+    let config = TrainConfig { lr: 1e-3, decay: 0.5, anneal: 0.2, ..train_config(100) };
+    let lr = |step, elapsed| config.learning_rate(10, step, elapsed);
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+    assert!(close(lr(0, 0.0), 1e-3) && close(lr(15, 0.0), 5e-4), "per-epoch decay");
+    // Step 79 of 100 is before the last fifth; 90 is half-way through it.
+    assert!(close(lr(79, 0.0), 1e-3 * 0.5f64.powi(7)));
+    assert!(close(lr(90, 0.0), 1e-3 * 0.5f64.powi(9) * 0.5));
+    assert!(close(lr(100, 0.0), 0.0));
+    let timed = TrainConfig { minutes: Some(10.0), steps: 1_000_000, ..config.clone() };
+    let lr = |step, elapsed| timed.learning_rate(10, step, elapsed);
+    assert!(close(lr(5, 450.0), 1e-3), "75% of the minutes");
+    assert!(close(lr(5, 540.0), 1e-3 * 0.5), "90% of the minutes");
+    assert!(close(lr(5, 700.0), 0.0), "past the limit");
+    let off = TrainConfig { anneal: 0.0, ..config };
+    assert!(close(off.learning_rate(10, 99, 0.0), 1e-3 * 0.5f64.powi(9)), "no anneal");
+    let (dir, set, val) = small_problem(6, 1, 10, &[]);
+    let err = refusal(
+        &TrainConfig { anneal: 1.5, ..train_config(2) },
+        &set,
+        Some(&val),
+        &dir.path().join("x"),
+        &Start::Fresh { weights: None },
+    );
+    assert!(err.contains("anneal"), "{err}");
 }

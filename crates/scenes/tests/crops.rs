@@ -1,15 +1,17 @@
 //! Crop grids against an independent computation: for random crops of real redkitchen
 //! frames, the overlaps the grids give equal `overlap`'s own computation on the cropped
 //! depth map with the shifted intrinsics (exactly, up to the stored quantization, for
-//! NSO(x_W→y); from below and within a measured bound for NSO(y→x_W)).
+//! NSO(x_W→y); from below and within a measured bound for NSO(y→x_W)); and the parent's
+//! geometric scale, which `train --scale-target geometric` gives a crop (divided by its zoom),
+//! within a measured bound of the crop's own.
 
 mod job;
 
 use std::path::PathBuf;
 
 use geometry::{
-    Camera, CellGrid, CloudOptions, DepthMap, IndexedSurface, Intrinsics, NormalSupport, PointSampling,
-    SurfaceCloud,
+    surface_scale, Camera, CellGrid, CloudOptions, DepthMap, IndexedSurface, Intrinsics, NormalSupport,
+    PointSampling, SurfaceCloud,
 };
 use rand::{Rng, SeedableRng};
 use scenes::ground_truth::{CropGrids, CropWindow, OverlapConfig, OverlapJob};
@@ -94,7 +96,10 @@ fn crop_overlaps_from_the_grids_match_overlap_on_the_cropped_depth_map() {
         .collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
     let mut worst_forward = 0.0f64;
-    let (mut lower_gaps, mut estimate_errors) = (Vec::new(), Vec::new());
+    let (mut lower_gaps, mut estimate_errors, mut scale_errors) = (Vec::new(), Vec::new(), Vec::new());
+    let scale = |points: &SurfaceCloud, camera: &Camera, onto: &IndexedSurface, onto_camera: &Camera| {
+        surface_scale(points, camera, onto.index(), onto_camera, config.nso.radius).map(|s| s.scale)
+    };
     for x in 0..3u32 {
         for _ in 0..4 {
             let rows = rng.random_range(8..=15u16);
@@ -130,6 +135,26 @@ fn crop_overlaps_from_the_grids_match_overlap_on_the_cropped_depth_map() {
                 assert!((estimate - exact).abs() <= 0.08, "{y}→{x}_W {window:?}: {estimate} vs {exact}");
                 lower_gaps.push(exact - bound);
                 estimate_errors.push((estimate - exact).abs());
+
+                // At the crop's own resolution its focal length is its parent's, so the zoom of
+                // resizing aside, the crop's scale is the parent's median over a subset of its
+                // shared points: |log2| of the ratio of the two, both ways.
+                let (xw, yw) = (&frames[x as usize].camera, &frames[y as usize].camera);
+                let pairs = [
+                    (
+                        scale(&crop, &camera, &targets[y as usize], yw),
+                        scale(&sources[x as usize], xw, &targets[y as usize], yw),
+                    ),
+                    (
+                        scale(&sources[y as usize], yw, &crop_target, &camera),
+                        scale(&sources[y as usize], yw, &targets[x as usize], xw),
+                    ),
+                ];
+                for (own, parent) in pairs {
+                    if let (Some(own), Some(parent)) = (own, parent) {
+                        scale_errors.push((own / parent).log2().abs());
+                    }
+                }
             }
             // The parent onto its crop.
             let exact = crop_target.overlap_of(&sources[x as usize], &config.nso).unwrap().nso();
@@ -150,4 +175,12 @@ fn crop_overlaps_from_the_grids_match_overlap_on_the_cropped_depth_map() {
         estimate_errors.last().unwrap()
     );
     assert!(error < gap / 4.0, "the halo must bring the estimate much closer than the bare sum");
+    let scale_worst = scale_errors.iter().copied().fold(0.0, f64::max);
+    let scale_median = median(&mut scale_errors);
+    eprintln!(
+        "the parent's scale for the crop's: |log2| off by {scale_median:.4} (median of {}, worst {scale_worst:.4})",
+        scale_errors.len()
+    );
+    assert!(scale_errors.len() >= 20, "{} crop scales", scale_errors.len());
+    assert!(scale_median <= 0.03 && scale_worst <= 0.25, "{scale_median} / {scale_worst}");
 }

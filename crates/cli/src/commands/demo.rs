@@ -156,6 +156,7 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
             keep_every: None,
             scale_weight: 0.0,
             scale_target: ScaleTarget::Nso,
+            anneal: 0.0,
         };
         let out = args.out.join("models").join(head.name());
         let _ = std::fs::remove_dir_all(&out);

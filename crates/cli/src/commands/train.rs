@@ -85,6 +85,11 @@ pub struct Args {
     /// Learning-rate factor per epoch (an epoch sees every training pair once).
     #[arg(long, default_value_t = 0.95)]
     pub decay: f64,
+    /// The last share of the run (of --minutes or --steps, whichever ends it first) in which
+    /// the learning rate falls linearly to 0, so that the last checkpoint is a settled one
+    /// rather than wherever the clock stopped. 0 keeps the per-epoch decay to the end.
+    #[arg(long, value_name = "SHARE", default_value_t = 0.0, value_parser = crate::ui::share)]
+    pub anneal: f64,
     /// Decoupled (AdamW) weight decay.
     #[arg(long, default_value_t = 0.0)]
     pub weight_decay: f64,
@@ -499,6 +504,7 @@ pub fn run(args: &Args) -> Result<()> {
         partner_overlap: args.partner_overlap,
         lr: args.lr,
         decay: args.decay,
+        anneal: args.anneal,
         adam: AdamConfig { weight_decay: args.weight_decay, ..AdamConfig::default() },
         augment: Augment { flip: args.flip, jitter: args.jitter },
         steps: args.steps,
