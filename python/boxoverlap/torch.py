@@ -170,12 +170,21 @@ def _supervised(truth: Tensor) -> Tuple[Tensor, Tensor]:
 SCALE_MIN_OVERLAP = 0.1
 
 
-def box_loss(boxes: BoxPair, truth: Tensor, volume: VolumeLike = 5.0, scale_weight: float = 0.0) -> Tensor:
+def box_loss(
+    boxes: BoxPair,
+    truth: Tensor,
+    volume: VolumeLike = 5.0,
+    scale_weight: float = 0.0,
+    log_scales: Optional[Tensor] = None,
+) -> Tensor:
     """The box training loss of a batch: mean (NBO(i→j) − NSO(i→j))² over every directed pair
     i ≠ j whose target ``truth[i, j]`` (``[B, B]``, NaN = unknown) is known; with
     ``scale_weight`` w > 0 (``train --scale-weight``), plus w times the mean of
     |ln NBO(i→j)/NBO(j→i) − ln NSO(i→j)/NSO(j→i)| over the pairs with NSO ≥
-    :data:`SCALE_MIN_OVERLAP` both ways (the box ratio is vol(j)/vol(i))."""
+    :data:`SCALE_MIN_OVERLAP` both ways (the box ratio is vol(j)/vol(i)). With ``log_scales``
+    (``[B, B]``, ln s(i→j) of the geometric relative scale, NaN = unknown; ``train
+    --scale-target geometric``) the term's target is −2 ln s(i→j) instead, over those pairs
+    where it is known."""
     mask, target = _supervised(truth)
     residual = cross_nbo(boxes, boxes, volume) - target
     loss = (residual.square() * mask.float()).sum() / mask.float().sum().clamp_min(1.0)
@@ -183,9 +192,15 @@ def box_loss(boxes: BoxPair, truth: Tensor, volume: VolumeLike = 5.0, scale_weig
         logv = log_volume(boxes[0], boxes[1], volume)
         predicted = logv.unsqueeze(0) - logv.unsqueeze(1)  # [i, j] = ln vol(j) − ln vol(i)
         measured = mask & (target >= SCALE_MIN_OVERLAP)
-        both = (measured & measured.T).float()
-        log_truth = target.clamp_min(SCALE_MIN_OVERLAP).log()
-        ratio = ((predicted - (log_truth - log_truth.T)).abs() * both).sum() / both.sum().clamp_min(1.0)
+        both = measured & measured.T
+        if log_scales is None:
+            log_truth = target.clamp_min(SCALE_MIN_OVERLAP).log()
+            wanted = log_truth - log_truth.T
+        else:
+            both = both & torch.isfinite(log_scales)
+            wanted = -2.0 * torch.nan_to_num(log_scales, nan=0.0)
+        both = both.float()
+        ratio = ((predicted - wanted).abs() * both).sum() / both.sum().clamp_min(1.0)
         loss = loss + scale_weight * ratio
     return loss
 
@@ -580,15 +595,16 @@ class BoxOverlapNet(nn.Module):
         """:meth:`overlap` between all members of one batch, ``[B, B]``."""
         return self.overlap(e, e)
 
-    def loss(self, e: Embedding, truth: Tensor) -> Tensor:
+    def loss(self, e: Embedding, truth: Tensor, log_scales: Optional[Tensor] = None) -> Tensor:
         """The training loss of ``boxoverlap train`` on one batch's embedding and its directed
         targets ``truth`` ``[B, B]`` (NSO(i→j), NaN = unknown): :func:`box_loss` with the
-        checkpoint's volume and the scale weight it was trained with (``scale_weight``), or
+        checkpoint's volume and the scale weight it was trained with (``scale_weight``; pass
+        the batch's ``log_scales`` for a run with ``--scale-target geometric``), or
         :func:`vector_loss`."""
         if self.config.volume is None:
             assert isinstance(e, Tensor)
             return vector_loss(e, truth)
-        return box_loss((e[0], e[1]), truth, self.config.volume, self.scale_weight)
+        return box_loss((e[0], e[1]), truth, self.config.volume, self.scale_weight, log_scales)
 
 
 # ---------------------------------------------------------------------------------------

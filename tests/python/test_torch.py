@@ -213,6 +213,15 @@ def test_nbo_and_losses_against_numpy(scene: Tuple[Path, Path]) -> None:
     for weight in (0.5, 2.0):
         got = float(bot.box_loss(t, torch.from_numpy(truth), scale_weight=weight))
         assert abs(got - (want_box + weight * np.mean(np.abs(ratio[both])))) < 1e-5, weight
+    # A geometric target: |ln NBO(i→j)/NBO(j→i) + 2 ln s(i→j)| where s is known.
+    log_s = rng.normal(scale=0.3, size=(5, 5)).astype(np.float32)
+    i, j = np.argwhere(both)[0]
+    log_s[i, j] = np.nan  # a measured pair without a scale is not supervised
+    geometric = both & np.isfinite(log_s)
+    assert 4 <= geometric.sum() == both.sum() - 1
+    got = float(bot.box_loss(t, torch.from_numpy(truth), scale_weight=0.5, log_scales=torch.from_numpy(log_s)))
+    want = want_box + 0.5 * np.mean(np.abs(np.log(cross / cross.T) + 2 * log_s)[geometric])
+    assert abs(got - want) < 1e-5
     vectors = rng.normal(size=(5, 4)).astype(np.float32)
     d = np.linalg.norm(vectors[:, None] - vectors[None], axis=-1)
     both = known & known.T

@@ -563,7 +563,7 @@ pub fn train(
         ScaleTarget::Geometric => train_set.log_scales.as_deref(),
         ScaleTarget::Nso => None,
     };
-    let log_scales = dense_log_scales.map(|s| Tensor::from_slice(s).view([n, n]));
+    let full_log_scales = dense_log_scales.map(|s| Tensor::from_slice(s).view([n, n]));
     let sampler = Sampler::new(&train_set.targets, config.target, config.partner_overlap);
     let steps_per_epoch = config.steps_per_epoch(train_set);
     let started = Instant::now();
@@ -588,7 +588,7 @@ pub fn train(
             _ => {
                 let index = Tensor::from_slice(&idx);
                 let batch = |m: &Tensor| m.index_select(0, &index).index_select(1, &index).to_device(device);
-                (images, batch(&full), log_scales.as_ref().map(batch))
+                (images, batch(&full), full_log_scales.as_ref().map(batch))
             }
         };
         let pixels = config.augment.apply(&pixels, &mut rng);

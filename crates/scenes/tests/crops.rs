@@ -100,6 +100,12 @@ fn crop_overlaps_from_the_grids_match_overlap_on_the_cropped_depth_map() {
     let scale = |points: &SurfaceCloud, camera: &Camera, onto: &IndexedSurface, onto_camera: &Camera| {
         surface_scale(points, camera, onto.index(), onto_camera, config.nso.radius).map(|s| s.scale)
     };
+    let parent_scales: Vec<Vec<Option<f64>>> = (0..3)
+        .map(|x| {
+            let parent = |y: usize| scale(&sources[x], &frames[x].camera, &targets[y], &frames[y].camera);
+            (0..3).map(|y| if y == x { None } else { parent(y) }).collect()
+        })
+        .collect();
     for x in 0..3u32 {
         for _ in 0..4 {
             let rows = rng.random_range(8..=15u16);
@@ -139,15 +145,12 @@ fn crop_overlaps_from_the_grids_match_overlap_on_the_cropped_depth_map() {
                 // At the crop's own resolution its focal length is its parent's, so the zoom of
                 // resizing aside, the crop's scale is the parent's median over a subset of its
                 // shared points: |log2| of the ratio of the two, both ways.
-                let (xw, yw) = (&frames[x as usize].camera, &frames[y as usize].camera);
+                let yw = &frames[y as usize].camera;
                 let pairs = [
-                    (
-                        scale(&crop, &camera, &targets[y as usize], yw),
-                        scale(&sources[x as usize], xw, &targets[y as usize], yw),
-                    ),
+                    (scale(&crop, &camera, &targets[y as usize], yw), parent_scales[x as usize][y as usize]),
                     (
                         scale(&sources[y as usize], yw, &crop_target, &camera),
-                        scale(&sources[y as usize], yw, &targets[x as usize], xw),
+                        parent_scales[y as usize][x as usize],
                     ),
                 ];
                 for (own, parent) in pairs {
