@@ -265,6 +265,19 @@ fn crops_train_from_the_grids_of_overlap_and_are_refused_without_them() {
     let (out, run) = train(&gt, "off", &["--crops", "0"]);
     assert!(out.status.success(), "{}", common::stderr(&out));
     assert!(config(&run).is_null(), "--crops 0: a plain run");
+    // The geometric scale target, with crops: the scales of the training pairs are computed
+    // first, and the run records its target; without the scale term it is refused at once.
+    let geometric = ["--scale-weight", "0.05", "--scale-target", "geometric", "--crops", "0.5"];
+    let (out, run) = train(&gt, "geometric", &geometric);
+    let log = common::stderr(&out);
+    assert!(out.status.success() && log.contains("geometric scales of"), "{log}");
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("last/state.json")).unwrap()).unwrap();
+    assert_eq!(state["config"]["scale_target"], "geometric");
+    let (out, run) = train(&gt, "unweighted", &["--scale-target", "geometric"]);
+    let err = fails(&out);
+    assert!(err.contains("--scale-weight"), "{err}");
+    assert!(!run.exists(), "nothing written");
     // No grids: a plain run by default, and --crops says what to compute.
     let (out, run) = train(&plain, "none", &[]);
     assert!(out.status.success() && config(&run).is_null(), "{}", common::stderr(&out));

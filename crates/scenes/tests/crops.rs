@@ -185,5 +185,6 @@ fn crop_overlaps_from_the_grids_match_overlap_on_the_cropped_depth_map() {
         scale_errors.len()
     );
     assert!(scale_errors.len() >= 20, "{} crop scales", scale_errors.len());
-    assert!(scale_median <= 0.03 && scale_worst <= 0.25, "{scale_median} / {scale_worst}");
+    // Measured: 0.0018 and 0.024, far below the 0.05 the scale bar allows a model.
+    assert!(scale_median <= 0.01 && scale_worst <= 0.05, "{scale_median} / {scale_worst}");
 }
