@@ -259,9 +259,7 @@ pub fn box_predictions(rows: &[Row]) -> Vec<(&str, &[PairPrediction])> {
 pub fn frames_of_pairs(
     pairs: &[(usize, usize, [f32; 2])],
 ) -> (Vec<usize>, std::collections::HashMap<usize, usize>) {
-    let mut used: Vec<usize> = pairs.iter().flat_map(|p| [p.0, p.1]).collect();
-    used.sort_unstable();
-    used.dedup();
+    let used = scenes::ground_truth::frames_of(&pairs.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>());
     let slot = used.iter().enumerate().map(|(k, &i)| (i, k)).collect();
     (used, slot)
 }
@@ -276,8 +274,7 @@ pub fn geometric_scales(
 ) -> Result<Vec<Option<f64>>> {
     let kept = |p: &(usize, usize, [f32; 2])| p.2[0] >= min_overlap && p.2[1] >= min_overlap;
     let kept_pairs: Vec<(usize, usize)> = pairs.iter().filter(|p| kept(p)).map(|p| (p.0, p.1)).collect();
-    let used: std::collections::HashSet<usize> = kept_pairs.iter().flat_map(|&(x, y)| [x, y]).collect();
-    let bar = ui::progress(used.len() as u64, "surfaces");
+    let bar = ui::progress(scenes::ground_truth::frames_of(&kept_pairs).len() as u64, "surfaces");
     let scales = scenes::ground_truth::scene_pair_scales(scene, names, &kept_pairs, &|| bar.inc(1))?;
     bar.finish_and_clear();
     let mut scales = scales.into_iter();

@@ -412,8 +412,7 @@ fn training_log_scales(scene: &scenes::Scene, targets: &OverlapTargets) -> Resul
     };
     let pairs: Vec<(usize, usize)> =
         (0..n).flat_map(|x| (0..n).map(move |y| (x, y))).filter(|&(x, y)| supervised(x, y)).collect();
-    let used: std::collections::HashSet<usize> = pairs.iter().map(|p| p.0).collect();
-    let bar = ui::progress(used.len() as u64, "scales");
+    let bar = ui::progress(scenes::ground_truth::frames_of(&pairs).len() as u64, "scales");
     let started = std::time::Instant::now();
     let scales = scenes::ground_truth::scene_pair_scales(scene, &targets.names, &pairs, &|| bar.inc(1))?;
     bar.finish_and_clear();
@@ -524,6 +523,7 @@ pub fn run(args: &Args) -> Result<()> {
         },
     };
     config.net.check()?;
+    // `TrainConfig::check` refuses this too, but only after the scales took their minutes.
     if config.scale_target == ScaleTarget::Geometric && config.scale_weight == 0.0 {
         bail!("--scale-target geometric trains the scale term: give it a --scale-weight > 0 (0.05 measured)");
     }

@@ -168,6 +168,14 @@ pub fn build_surfaces(
         .collect()
 }
 
+/// The distinct frames of `pairs`, ascending: those [`pair_scales`] builds (one `tick` each).
+pub fn frames_of(pairs: &[(usize, usize)]) -> Vec<usize> {
+    let mut used: Vec<usize> = pairs.iter().flat_map(|&(x, y)| [x, y]).collect();
+    used.sort_unstable();
+    used.dedup();
+    used
+}
+
 /// The geometric relative scale ([`FrameSurface::surface_scale`], with `config`'s radius) of
 /// each pair `(x, y)` of indices into `frames`, `None` where x shares no point with y. Only
 /// the frames some pair uses are built, all at once and in parallel (a sampled
@@ -182,9 +190,7 @@ pub fn pair_scales(
     tick: &(dyn Fn() + Sync),
 ) -> Result<Vec<Option<SurfaceScale>>> {
     use rayon::prelude::*;
-    let mut used: Vec<usize> = pairs.iter().flat_map(|&(x, y)| [x, y]).collect();
-    used.sort_unstable();
-    used.dedup();
+    let used = frames_of(pairs);
     let chosen: Vec<&Frame> = used.iter().map(|&i| frames[i]).collect();
     let surfaces = build_surfaces(&chosen, config, tick)?;
     #[allow(clippy::expect_used, reason = "`used` holds every index of the pairs")]
