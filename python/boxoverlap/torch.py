@@ -489,6 +489,9 @@ class NetConfig:
     mean: Tuple[float, float, float]
     std: Tuple[float, float, float]
     volume: Optional[BoxVolume]  # None for a vector head
+    #: In eval mode, the mean of the embeddings of each image and its mirror image
+    #: (``boxoverlap average --flip-average``).
+    flip_average: bool = False
 
     @staticmethod
     def from_json(net: Dict[str, object]) -> "NetConfig":
@@ -511,6 +514,7 @@ class NetConfig:
             mean=tuple(float(m) for m in norm["mean"]),  # type: ignore[arg-type]
             std=tuple(float(s) for s in norm["std"]),  # type: ignore[arg-type]
             volume=BoxVolume.from_json(head["volume"]) if kind == "box" else None,
+            flip_average=bool(net.get("flip_average", False)),
         )
 
 
@@ -529,8 +533,10 @@ class BoxOverlapNet(nn.Module):
 
     ``net(images)`` takes ``[B, 3, H, W]`` float pixels in [0, 1] at ``config.input`` and
     returns :class:`Boxes` (lower, upper) for a box head or ``[B, D]`` vectors for a vector
-    head. Attributes: ``config`` (:class:`NetConfig`) and ``checkpoint`` (the weights'
-    FNV-1a hash that config.json records, which galleries name as their checkpoint).
+    head; with ``config.flip_average``, in eval mode, the mean of each image's and its
+    mirror image's. Attributes: ``config`` (:class:`NetConfig`) and ``checkpoint`` (the
+    weights' FNV-1a hash that config.json records, with ``+flip`` for a flip-average network:
+    what galleries name as their checkpoint).
     """
 
     def __init__(self, config: NetConfig, checkpoint: str = "", scale_weight: float = 0.0) -> None:
@@ -557,6 +563,14 @@ class BoxOverlapNet(nn.Module):
                 f"images are {images.shape[2]}×{images.shape[3]} but the checkpoint embeds {h}×{w} "
                 "(H×W): resize them first (boxoverlap.torch.resize / net.load_images resize as the CLI does)"
             )
+        if self.config.flip_average and not self.training:
+            plain, mirrored = self._view(images), self._view(images.flip(3))
+            if isinstance(plain, Boxes):
+                return Boxes((plain.lower + mirrored[0]) / 2.0, (plain.upper + mirrored[1]) / 2.0)
+            return (plain + mirrored) / 2.0
+        return self._view(images)
+
+    def _view(self, images: Tensor) -> Embedding:
         hidden = F.relu(self.fc(self.encoder((images - self.mean) / self.std)))
         first = self.fc1(hidden)
         if self.fc2 is None:
@@ -665,7 +679,9 @@ def load(path: PathLike, device: Union[str, torch.device] = "cpu") -> BoxOverlap
         scale_weight = float(document.get("training", {}).get("config", {}).get("scale_weight", 0.0))
     except (ValueError, KeyError, TypeError, AssertionError) as error:
         raise ValueError(f"{config_path}: malformed or unsupported checkpoint config: {error}") from None
-    net = BoxOverlapNet(config, str(document.get("weights_fnv1a64", "")), scale_weight)
+    # The gallery identity `boxoverlap embed` records (CheckpointConfig::model_id).
+    model_id = str(document.get("weights_fnv1a64", "")) + ("+flip" if config.flip_average else "")
+    net = BoxOverlapNet(config, model_id, scale_weight)
     weights_path = folder / MODEL_FILE
     found = _read_safetensors(weights_path)
     found = {k: v for k, v in found.items() if not k.endswith("num_batches_tracked")}

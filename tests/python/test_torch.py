@@ -109,6 +109,23 @@ def test_small_box_checkpoint_gives_the_cli_embeddings(scene: Tuple[Path, Path])
     check_boxes_match(scene, train(scene, "small-box", "--backbone", "small"))
 
 
+def test_flip_average_checkpoint_gives_the_cli_embeddings(scene: Tuple[Path, Path]) -> None:
+    """`average --flip-average` of one checkpoint: the same weights, the mean of each frame's
+    and its mirror image's boxes, in Rust and here alike."""
+    best = train(scene, "small-box", "--backbone", "small")
+    flipped = best.parent.parent / "small-box-flip"
+    if not (flipped / "config.json").exists():
+        run_cli("average", str(best), "--flip-average", "--out", str(flipped))
+    check_boxes_match(scene, flipped)
+    net, plain = bot.load(flipped), bot.load(best)
+    assert net.config.flip_average and net.checkpoint == plain.checkpoint + "+flip"
+    images = net.load_images(frame_paths(scene, ["frame-000000", "frame-000001"]))
+    with torch.no_grad():
+        got, mirrored, one, other = net(images), net(images.flip(3)), plain(images), plain(images.flip(3))
+    assert torch.allclose(got.lower, mirrored.lower, atol=1e-5), "an image and its mirror get one box"
+    assert torch.allclose(got.upper, (one.upper + other.upper) / 2, atol=1e-6)
+
+
 def test_vector_checkpoint_gives_the_cli_embeddings(scene: Tuple[Path, Path]) -> None:
     checkpoint = train(scene, "small-vector", "--backbone", "small", "--head", "vector")
     gallery = embed_cli(scene, checkpoint)

@@ -38,6 +38,8 @@ enum Command {
     OverlapMerge(commands::overlap::MergeArgs),
     /// Train a box (or vector) embedding on ground-truth overlaps.
     Train(commands::train::Args),
+    /// Average a run's late checkpoints into one settled model (stochastic weight averaging).
+    Average(commands::average::Args),
     /// Table 1: L1, RMSE, Acc<0.1 of trained models on ground-truth pairs, with floors.
     Eval(commands::eval::Args),
     /// Embed images (a scene, a folder, a list) into a gallery file, or append to one.
@@ -68,6 +70,7 @@ fn main() -> std::process::ExitCode {
         Command::Overlap(args) => commands::overlap::run(&args).map(|_| ()),
         Command::OverlapMerge(args) => commands::overlap::merge(&args).map(|_| ()),
         Command::Train(args) => commands::train::run(&args),
+        Command::Average(args) => commands::average::run(&args),
         Command::Eval(args) => commands::eval::run(&args),
         Command::Embed(args) => commands::embed::embed(&args),
         Command::Query(args) => commands::embed::query(&args),

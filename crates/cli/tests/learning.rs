@@ -35,6 +35,19 @@ fn train_eval_embed_query_scale() {
     // The same folder again without --resume is refused; with it, training goes on.
     assert!(fails(&train(&["--steps", "6", "--val-every", "2"])).contains("--resume"));
     ok(&train(&["--steps", "6", "--val-every", "2", "--resume"]));
+    // `average` of a run's kept checkpoints: last/ is step 4, as step-000004/, so it counts once.
+    let kept = tmp.path().join("kept");
+    let keep = ["--steps", "4", "--val-every", "2", "--keep-every", "2"];
+    ok(&boxoverlap(
+        &[&["train", s(&scene), "--train-gt", s(&gt), "--out", s(&kept)], &small[..], &keep[..]].concat(),
+    ));
+    let averaged = tmp.path().join("averaged");
+    let said = ok(&boxoverlap(&["average", "--run", s(&kept), "--from-step", "2", "--out", s(&averaged)]));
+    assert!(said.contains("averaged 2 checkpoints") && said.contains("step-000004"), "{said}");
+    let (last, step4) = (kept.join("last"), kept.join("step-000004"));
+    let err = fails(&boxoverlap(&["average", s(&last), s(&step4), "--out", s(&tmp.path().join("twice"))]));
+    assert!(err.contains("same weights"), "{err}");
+    assert!(fails(&boxoverlap(&["average", "--out", s(&tmp.path().join("none"))])).contains("required"));
     let curves = std::fs::read_to_string(run.join("curves.csv")).unwrap();
     assert_eq!(curves.lines().count(), 1 + 3, "{curves}");
     assert!(curves.starts_with("step,") && curves.lines().next().unwrap().ends_with(",val_retrieval"));
@@ -80,6 +93,8 @@ fn train_eval_embed_query_scale() {
         s(&scene),
         "--model",
         s(&run.join("best")),
+        "--model",
+        s(&averaged),
         "--gt",
         s(&gt),
         "--cache",

@@ -28,6 +28,19 @@ pub struct CheckpointConfig {
     pub metrics: Option<serde_json::Value>,
 }
 
+impl CheckpointConfig {
+    /// What galleries record as the checkpoint that made their boxes: the weights' hash, with
+    /// `+flip` for a [`NetConfig::flip_average`] network (the same weights, other boxes).
+    #[must_use]
+    pub fn model_id(&self) -> String {
+        if self.net.flip_average {
+            format!("{}+flip", self.weights_fnv1a64)
+        } else {
+            self.weights_fnv1a64.clone()
+        }
+    }
+}
+
 /// Writes `net` as a checkpoint directory `dir`, replacing any old one only once the new
 /// one is complete. `extra` files (optimizer state, training state) are written beside.
 pub fn save(
@@ -146,6 +159,129 @@ pub fn load(dir: &Path, device: Device) -> Result<(OverlapNet, CheckpointConfig)
         return Err(ModelError::file(&weights, format!("does not fit its config.json: {report}")));
     }
     Ok((net, config))
+}
+
+/// One checkpoint of an [`average`]: where it was and what it held.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AveragedSource {
+    pub checkpoint: PathBuf,
+    pub weights_fnv1a64: String,
+    /// The training step it was written at, when `train` wrote it.
+    pub step: Option<u64>,
+}
+
+/// The mean of the weights of several checkpoints of one network (stochastic weight
+/// averaging, Izmailov et al. 2018, over a run's kept checkpoints): every variable,
+/// batch-norm running statistics included, is the plain mean of the sources'. Late
+/// checkpoints of one run lie in one basin, and their mean scores better and moves less than
+/// any of them; checkpoints of unrelated runs (other seeds, other initial weights) do not
+/// average into a working network. The sources must share one network config, and each may
+/// appear once. Returns the averaged network and the sources in the order given.
+pub fn average(dirs: &[PathBuf], device: Device) -> Result<(OverlapNet, Vec<AveragedSource>)> {
+    let Some((first, rest)) = dirs.split_first() else {
+        return Err(ModelError::Config("averaging needs at least one checkpoint".into()));
+    };
+    let (sum, config) = load(first, device)?;
+    let mut sources = vec![source(first, &config)];
+    let mut sum_vars = sum.vs.variables();
+    for dir in rest {
+        let (net, other) = load(dir, device)?;
+        if other.net != config.net {
+            return Err(ModelError::file(
+                dir,
+                format!("is another network than {} (its config.json's net differs)", first.display()),
+            ));
+        }
+        if let Some(same) = sources.iter().find(|s| s.weights_fnv1a64 == other.weights_fnv1a64) {
+            return Err(ModelError::file(
+                dir,
+                format!(
+                    "holds the same weights as {}: each checkpoint counts once",
+                    same.checkpoint.display()
+                ),
+            ));
+        }
+        let vars = net.vs.variables();
+        for (name, total) in &mut sum_vars {
+            // Same config, same variables: `load` checked every name and shape.
+            let Some(add) = vars.get(name) else {
+                return Err(ModelError::file(dir, format!("lacks the variable {name}")));
+            };
+            let _ = tch::no_grad(|| total.f_add_(add))?;
+        }
+        sources.push(source(dir, &other));
+    }
+    let n = sources.len() as f64;
+    for total in sum_vars.values_mut() {
+        let _ = tch::no_grad(|| total.f_div_scalar_(n))?;
+    }
+    Ok((sum, sources))
+}
+
+fn source(dir: &Path, config: &CheckpointConfig) -> AveragedSource {
+    let step = config.training.as_ref().and_then(|t| t.get("step")).and_then(serde_json::Value::as_u64);
+    AveragedSource { checkpoint: dir.to_owned(), weights_fnv1a64: config.weights_fnv1a64.clone(), step }
+}
+
+/// The checkpoints a training run folder holds from step `from_step` on: its kept
+/// `step-NNNNNN/` folders (`train --keep-every`) in step order, then `last/` when it is
+/// newer than all of them (a run that ended on a kept step has the same weights in both).
+pub fn run_checkpoints(run: &Path, from_step: u64) -> Result<Vec<PathBuf>> {
+    let entries = std::fs::read_dir(run)
+        .map_err(|e| ModelError::file(run, format!("not a training run folder ({e})")))?;
+    let mut kept: Vec<(u64, PathBuf)> = Vec::new();
+    for entry in entries {
+        let path = entry.map_err(|e| ModelError::file(run, e))?.path();
+        let step = path.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_prefix("step-"));
+        if let Some(step) = step.and_then(|n| n.parse::<u64>().ok()) {
+            if step >= from_step && complete(&path) {
+                kept.push((step, path));
+            }
+        }
+    }
+    kept.sort();
+    let last = run.join("last");
+    let last_step =
+        read_config(&last)?.training.as_ref().and_then(|t| t.get("step")).and_then(serde_json::Value::as_u64);
+    let newest = kept.last().map(|(step, _)| *step);
+    let mut dirs: Vec<PathBuf> = kept.into_iter().map(|(_, path)| path).collect();
+    if last_step.is_some_and(|l| l >= from_step && newest.is_none_or(|n| l > n)) {
+        dirs.push(last);
+    }
+    if dirs.is_empty() {
+        return Err(ModelError::file(
+            run,
+            format!("has no checkpoint from step {from_step} on (train with --keep-every N to keep some)"),
+        ));
+    }
+    Ok(dirs)
+}
+
+/// [`average`] written as the checkpoint `out`: its config.json's `training` is the last
+/// source's, with `averaged_from` (the [`AveragedSource`]s) added, and it has no metrics
+/// (`eval` them). `flip_average` sets [`NetConfig::flip_average`] on it. `out` may not be
+/// one of the sources.
+pub fn save_average(
+    dirs: &[PathBuf],
+    out: &Path,
+    flip_average: bool,
+    device: Device,
+) -> Result<CheckpointConfig> {
+    let out_real = out.canonicalize().ok();
+    let is_out = |d: &PathBuf| d == out || (out_real.is_some() && d.canonicalize().ok() == out_real);
+    if dirs.iter().any(is_out) {
+        return Err(ModelError::file(out, "is one of the averaged checkpoints: write the average elsewhere"));
+    }
+    let (mut net, sources) = average(dirs, device)?;
+    net.config.flip_average |= flip_average;
+    let last = dirs.last().map(|d| read_config(d)).transpose()?;
+    let mut training = match last.and_then(|c| c.training) {
+        Some(serde_json::Value::Object(map)) => map,
+        _ => serde_json::Map::new(),
+    };
+    #[allow(clippy::expect_used, reason = "a derived Serialize of plain fields cannot fail")]
+    training.insert("averaged_from".into(), serde_json::to_value(&sources).expect("sources serialise"));
+    save(out, &net, Some(serde_json::Value::Object(training)), None, &|_| Ok(()))
 }
 
 /// What [`load_weights`] did with a weights file.

@@ -48,13 +48,20 @@ pub struct NetConfig {
     /// Network input (height, width); images are resized to it anisotropically.
     pub input: [i64; 2],
     pub normalisation: Normalisation,
+    /// At inference, embed each image and its mirror image and take the mean of the two
+    /// embeddings (box corners, or vectors): NSO does not change under a horizontal flip, so
+    /// this is a two-view ensemble of one network, one box per image (`average
+    /// --flip-average`; README, "Averaging the last checkpoints"). Training is unchanged
+    /// (flips are an augmentation there). Absent from older config.json files: off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub flip_average: bool,
 }
 
 impl NetConfig {
     /// A config with the backbone's own normalisation.
     #[must_use]
     pub fn new(backbone: BackboneKind, head: HeadKind, dim: i64, input: [i64; 2]) -> Self {
-        NetConfig { backbone, head, dim, input, normalisation: backbone.normalisation() }
+        NetConfig { backbone, head, dim, input, normalisation: backbone.normalisation(), flip_average: false }
     }
 
     /// Refuses shapes that cannot work.
@@ -188,6 +195,21 @@ impl OverlapNet {
         Ok(OverlapNet { config, vs, encoder, fc, fc1, fc2 })
     }
 
+    /// Starts every image's box at one centre: the centre layer's weights (`fc1`) become 0,
+    /// its bias stays, and the size layer is untouched. A fresh head on a pretrained backbone
+    /// needs it: the backbone's features already tell images apart, so libtorch's default
+    /// initialisation scatters the boxes (EfficientNet-Lite0 on redkitchen: disjoint in a
+    /// third of the 32 dimensions, NBO around 1e-10), where the squared error has no gradient
+    /// and training stalls at predicting 0. A box head only: vectors at one point have no
+    /// distance gradient.
+    pub fn start_boxes_at_one_centre(&mut self) {
+        if self.fc2.is_some() {
+            tch::no_grad(|| {
+                let _ = self.fc1.ws.zero_();
+            });
+        }
+    }
+
     /// The device the variables live on.
     #[must_use]
     pub fn device(&self) -> Device {
@@ -195,9 +217,25 @@ impl OverlapNet {
     }
 
     /// Embeds a batch of images given as float pixels in [0, 1], `[B, 3, H, W]` at the
-    /// configured input size. `train` selects batch-norm's batch statistics.
+    /// configured input size. `train` selects batch-norm's batch statistics; at inference a
+    /// [`NetConfig::flip_average`] network gives the mean of the image's and its mirror's.
     #[must_use]
     pub fn forward(&self, pixels: &Tensor, train: bool) -> Embedding {
+        if train || !self.config.flip_average {
+            return self.forward_view(pixels, train);
+        }
+        let (plain, mirrored) =
+            (self.forward_view(pixels, false), self.forward_view(&pixels.flip([3]), false));
+        match (plain, mirrored) {
+            (Embedding::Box { lower, upper }, Embedding::Box { lower: l, upper: u }) => {
+                Embedding::Box { lower: (lower + l) / 2.0, upper: (upper + u) / 2.0 }
+            }
+            (Embedding::Vector(v), Embedding::Vector(w)) => Embedding::Vector((v + w) / 2.0),
+            _ => unreachable!("one head makes one kind of embedding"),
+        }
+    }
+
+    fn forward_view(&self, pixels: &Tensor, train: bool) -> Embedding {
         let x = self.config.normalisation.apply(pixels);
         let feature = self.encoder.forward_t(&x, train);
         let hidden = self.fc.forward(&feature).relu();

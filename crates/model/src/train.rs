@@ -524,6 +524,10 @@ pub fn train(
             if report.loaded == 0 {
                 return Err(ModelError::file(w, format!("no tensor fits this network: {report}")));
             }
+            // Pretrained features with a head the file lacks: boxes would start scattered.
+            if report.missing.iter().any(|k| k == "fc1.weight") {
+                net.start_boxes_at_one_centre();
+            }
             progress(Progress::Weights(&report));
         }
         let adam = Adam::new(&net.vs, config.adam);

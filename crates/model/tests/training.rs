@@ -157,6 +157,122 @@ fn checkpoints_round_trip_and_report_foreign_keys() {
     assert!(err.contains("model.safetensors") && err.contains("missing"), "{err}");
 }
 
+#[test]
+fn a_fresh_box_head_can_start_every_box_at_one_centre() {
+    let images = common::random_images(4, INPUT, 3);
+    let spread = |t: &Tensor| f64::try_from((t - t.get(0)).abs().max()).unwrap();
+    let mut net = OverlapNet::seeded(box_config(), 5, Device::Cpu).unwrap();
+    let Embedding::Box { lower, upper } = embed_images(&net, &images, 4) else { panic!("a box head") };
+    assert!(spread(&((&lower + &upper) / 2.0)) > 1e-4, "default initialisation: centres differ");
+    net.start_boxes_at_one_centre();
+    let Embedding::Box { lower, upper } = embed_images(&net, &images, 4) else { panic!("a box head") };
+    assert!(spread(&((&lower + &upper) / 2.0)) < 1e-6, "one centre");
+    assert!(spread(&(&upper - &lower)) > 1e-4, "the sizes still differ between images");
+    let mut vector =
+        OverlapNet::seeded(NetConfig { head: HeadKind::Vector, ..box_config() }, 5, Device::Cpu).unwrap();
+    let before = weights(&vector);
+    vector.start_boxes_at_one_centre();
+    assert_eq!(weights(&vector), before, "a vector head is left alone");
+}
+
+#[test]
+fn a_flip_average_network_embeds_an_image_as_its_mirror_image() {
+    let images = common::random_images(3, INPUT, 4);
+    let pixels = images.batch(&[0, 1, 2], Device::Cpu);
+    let plain = OverlapNet::seeded(box_config(), 6, Device::Cpu).unwrap();
+    let flip = OverlapNet::seeded(NetConfig { flip_average: true, ..box_config() }, 6, Device::Cpu).unwrap();
+    let corners = |e: Embedding| match e {
+        Embedding::Box { lower, upper } => Tensor::cat(&[lower, upper], 1),
+        Embedding::Vector(_) => panic!("a box head"),
+    };
+    let gap = |a: &Tensor, b: &Tensor| f64::try_from((a - b).abs().max()).unwrap();
+    let (straight, mirrored) = tch::no_grad(|| {
+        (corners(flip.forward(&pixels, false)), corners(flip.forward(&pixels.flip([3]), false)))
+    });
+    assert!(gap(&straight, &mirrored) < 1e-5, "an image and its mirror get one box");
+    let mean = tch::no_grad(|| {
+        (corners(plain.forward(&pixels, false)) + corners(plain.forward(&pixels.flip([3]), false))) / 2.0
+    });
+    assert!(gap(&straight, &mean) < 1e-6, "the mean of the two views' corners");
+    assert!(gap(&straight, &tch::no_grad(|| corners(plain.forward(&pixels, false)))) > 1e-4, "not one view");
+    // It is recorded with the checkpoint, and galleries tell the two apart.
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("plain"), dir.path().join("flip"));
+    let (plain_config, flip_config) = (
+        checkpoint::save(&a, &plain, None, None, &|_| Ok(())).unwrap(),
+        checkpoint::save(&b, &flip, None, None, &|_| Ok(())).unwrap(),
+    );
+    assert!(checkpoint::load(&b, Device::Cpu).unwrap().0.config.flip_average);
+    assert_eq!(flip_config.weights_fnv1a64, plain_config.weights_fnv1a64, "the same weights");
+    assert_eq!(flip_config.model_id(), format!("{}+flip", plain_config.weights_fnv1a64));
+    let text = std::fs::read_to_string(a.join("config.json")).unwrap();
+    assert!(!text.contains("flip_average"), "off is not written: older readers see the same file");
+}
+
+#[test]
+fn an_average_of_checkpoints_is_the_mean_of_their_weights() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let nets: Vec<_> =
+        (1..=3).map(|seed| OverlapNet::seeded(box_config(), seed, Device::Cpu).unwrap()).collect();
+    // A run folder as `train --keep-every 100` leaves it: step-000100, step-000200, last (step 250).
+    for (net, (name, step)) in nets.iter().zip([("step-000100", 100), ("step-000200", 200), ("last", 250)]) {
+        let training = serde_json::json!({ "config": {}, "step": step });
+        checkpoint::save(&run.join(name), net, Some(training), None, &|_| Ok(())).unwrap();
+    }
+    assert_eq!(
+        checkpoint::run_checkpoints(&run, 150).unwrap(),
+        [run.join("step-000200"), run.join("last")],
+        "kept steps from 150 on, then the newer last/"
+    );
+    let all = checkpoint::run_checkpoints(&run, 0).unwrap();
+    assert_eq!(all, [run.join("step-000100"), run.join("step-000200"), run.join("last")]);
+    let err = checkpoint::run_checkpoints(&run, 300).unwrap_err().to_string();
+    assert!(err.contains("no checkpoint from step 300") && err.contains("--keep-every"), "{err}");
+
+    let out = dir.path().join("average");
+    let config = checkpoint::save_average(&all, &out, false, Device::Cpu).unwrap();
+    let (averaged, read) = checkpoint::load(&out, Device::Cpu).unwrap();
+    assert_eq!(config, read);
+    let parts: Vec<_> = nets.iter().map(weights).collect();
+    for (i, (name, mean)) in weights(&averaged).into_iter().enumerate() {
+        assert_eq!(name, parts[0][i].0);
+        for (j, got) in mean.iter().enumerate() {
+            // In f64, independently of the f32 sums of `average`.
+            let want = parts.iter().map(|p| f64::from(p[i].1[j])).sum::<f64>() / 3.0;
+            assert!(
+                (f64::from(*got) - want).abs() <= 1e-6 * (1.0 + want.abs()),
+                "{name}[{j}]: {got} vs {want}"
+            );
+        }
+    }
+    // Batch-norm running statistics are averaged too (they are variables of the store).
+    assert!(parts[0].iter().any(|(k, _)| k.ends_with("running_mean")));
+    let training = config.training.unwrap();
+    let sources = training["averaged_from"].as_array().unwrap();
+    let steps: Vec<_> = sources.iter().map(|s| s["step"].as_u64().unwrap()).collect();
+    assert_eq!(steps, [100, 200, 250]);
+    assert_eq!(training["step"], 250, "the last source's training record is kept");
+    assert!(config.metrics.is_none(), "an average has not been validated");
+
+    // Refused: a source twice, another network, the output among the sources, nothing at all.
+    let twice = [run.join("last"), run.join("step-000100"), run.join("last")];
+    let err =
+        checkpoint::save_average(&twice, &dir.path().join("x"), false, Device::Cpu).unwrap_err().to_string();
+    assert!(err.contains("same weights") && err.contains("last"), "{err}");
+    let vector =
+        OverlapNet::seeded(NetConfig { head: HeadKind::Vector, ..box_config() }, 4, Device::Cpu).unwrap();
+    checkpoint::save(&dir.path().join("vector"), &vector, None, None, &|_| Ok(())).unwrap();
+    let mixed = [run.join("last"), dir.path().join("vector")];
+    let err =
+        checkpoint::save_average(&mixed, &dir.path().join("y"), false, Device::Cpu).unwrap_err().to_string();
+    assert!(err.contains("vector") && err.contains("another network"), "{err}");
+    let err = checkpoint::save_average(&all, &run.join("last"), false, Device::Cpu).unwrap_err().to_string();
+    assert!(err.contains("one of the averaged"), "{err}");
+    assert!(checkpoint::average(&[], Device::Cpu).is_err());
+    assert!(!dir.path().join("x").exists() && !dir.path().join("y").exists(), "nothing written on refusal");
+}
+
 /// `n` frames of ground truth with random images (`seed`), validated on the same frames:
 /// `val_pairs` pairs, and retrieval of the frames `trained` does not name.
 fn small_problem(

@@ -120,7 +120,7 @@ pub fn embed_gallery(
     let mut new = Gallery::new(
         kind_of(net),
         net.config.dim as usize,
-        config.weights_fnv1a64.clone(),
+        config.model_id().clone(),
         model.display().to_string(),
     )?;
     let bar = ui::progress(items.len() as u64, "embed");
@@ -148,7 +148,7 @@ pub fn embed(args: &EmbedArgs) -> Result<()> {
     }
     // Refuse a foreign gallery before any work; skip what it already holds.
     let existing = if args.out.join("gallery.json").exists() {
-        Some(Gallery::read_for(&args.out, &config.weights_fnv1a64)?)
+        Some(Gallery::read_for(&args.out, &config.model_id())?)
     } else {
         None
     };
@@ -298,7 +298,7 @@ pub fn embed_one(net: &OverlapNet, image: &Path) -> Result<BoxEmbedding> {
 
 pub fn query(args: &QueryArgs) -> Result<()> {
     let (net, config) = load_model(&args.model)?;
-    let gallery = Gallery::read_for(&args.gallery, &config.weights_fnv1a64)?;
+    let gallery = Gallery::read_for(&args.gallery, &config.model_id())?;
     if gallery.is_empty() {
         bail!("{}: the gallery is empty", args.gallery.display());
     }

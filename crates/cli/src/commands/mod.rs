@@ -1,3 +1,4 @@
+pub mod average;
 pub mod bench;
 pub mod demo;
 pub mod embed;
