@@ -29,6 +29,12 @@ pub struct CheckpointConfig {
 }
 
 impl CheckpointConfig {
+    /// The training step it was written at, when `train` wrote it.
+    #[must_use]
+    pub fn step(&self) -> Option<u64> {
+        self.training.as_ref().and_then(|t| t.get("step")).and_then(serde_json::Value::as_u64)
+    }
+
     /// What galleries record as the checkpoint that made their boxes: the weights' hash, with
     /// `+flip` for a [`NetConfig::flip_average`] network (the same weights, other boxes).
     #[must_use]
@@ -173,16 +179,21 @@ pub struct AveragedSource {
 /// The mean of the weights of several checkpoints of one network (stochastic weight
 /// averaging, Izmailov et al. 2018, over a run's kept checkpoints): every variable,
 /// batch-norm running statistics included, is the plain mean of the sources'. Late
-/// checkpoints of one run lie in one basin, and their mean scores better and moves less than
-/// any of them; checkpoints of unrelated runs (other seeds, other initial weights) do not
-/// average into a working network. The sources must share one network config, and each may
-/// appear once. Returns the averaged network and the sources in the order given.
-pub fn average(dirs: &[PathBuf], device: Device) -> Result<(OverlapNet, Vec<AveragedSource>)> {
+/// checkpoints of one run lie in one basin, so their mean is a working network that does not
+/// swing with the last step (README, `boxoverlap average`, for what it scored); checkpoints
+/// of unrelated runs (other seeds, other initial weights) do not average into one. The
+/// sources must share one network config, and each may appear once. Returns the averaged
+/// network, the sources in the order given, and the last source's training record.
+pub fn average(
+    dirs: &[PathBuf],
+    device: Device,
+) -> Result<(OverlapNet, Vec<AveragedSource>, Option<serde_json::Value>)> {
     let Some((first, rest)) = dirs.split_first() else {
         return Err(ModelError::Config("averaging needs at least one checkpoint".into()));
     };
     let (sum, config) = load(first, device)?;
     let mut sources = vec![source(first, &config)];
+    let mut last_training = config.training.clone();
     let mut sum_vars = sum.vs.variables();
     for dir in rest {
         let (net, other) = load(dir, device)?;
@@ -210,17 +221,21 @@ pub fn average(dirs: &[PathBuf], device: Device) -> Result<(OverlapNet, Vec<Aver
             let _ = tch::no_grad(|| total.f_add_(add))?;
         }
         sources.push(source(dir, &other));
+        last_training = other.training;
     }
     let n = sources.len() as f64;
     for total in sum_vars.values_mut() {
         let _ = tch::no_grad(|| total.f_div_scalar_(n))?;
     }
-    Ok((sum, sources))
+    Ok((sum, sources, last_training))
 }
 
 fn source(dir: &Path, config: &CheckpointConfig) -> AveragedSource {
-    let step = config.training.as_ref().and_then(|t| t.get("step")).and_then(serde_json::Value::as_u64);
-    AveragedSource { checkpoint: dir.to_owned(), weights_fnv1a64: config.weights_fnv1a64.clone(), step }
+    AveragedSource {
+        checkpoint: dir.to_owned(),
+        weights_fnv1a64: config.weights_fnv1a64.clone(),
+        step: config.step(),
+    }
 }
 
 /// The checkpoints a training run folder holds from step `from_step` on: its kept
@@ -241,8 +256,7 @@ pub fn run_checkpoints(run: &Path, from_step: u64) -> Result<Vec<PathBuf>> {
     }
     kept.sort();
     let last = run.join("last");
-    let last_step =
-        read_config(&last)?.training.as_ref().and_then(|t| t.get("step")).and_then(serde_json::Value::as_u64);
+    let last_step = read_config(&last)?.step();
     let newest = kept.last().map(|(step, _)| *step);
     let mut dirs: Vec<PathBuf> = kept.into_iter().map(|(_, path)| path).collect();
     if last_step.is_some_and(|l| l >= from_step && newest.is_none_or(|n| l > n)) {
@@ -272,10 +286,9 @@ pub fn save_average(
     if dirs.iter().any(is_out) {
         return Err(ModelError::file(out, "is one of the averaged checkpoints: write the average elsewhere"));
     }
-    let (mut net, sources) = average(dirs, device)?;
+    let (mut net, sources, last_training) = average(dirs, device)?;
     net.config.flip_average |= flip_average;
-    let last = dirs.last().map(|d| read_config(d)).transpose()?;
-    let mut training = match last.and_then(|c| c.training) {
+    let mut training = match last_training {
         Some(serde_json::Value::Object(map)) => map,
         _ => serde_json::Map::new(),
     };

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 use model::checkpoint;
 use tch::Device;
 
@@ -10,9 +10,10 @@ use tch::Device;
 #[command(after_long_help = "A run's single checkpoints swing: on redkitchen two checkpoints 231 \
     steps apart differ by 4.5 points of Acc<0.1 and 0.013 of relative-scale error. The mean of \
     the weights of its last kept checkpoints (stochastic weight averaging; batch-norm statistics \
-    averaged too) scores at least as well as the typical one and does not swing (README, \
-    \"Averaging the last checkpoints\"). Average checkpoints of one run, late in it: weights of \
-    unrelated runs do not average into a working network.\n\n\
+    averaged too) does not swing with the last step. Measured on four runs, it lowered the test \
+    pairs' scale error every time, while its Acc<0.1 gains there were not confirmed on the \
+    validation pairs (README, `boxoverlap average`). Average checkpoints of one run, late in \
+    it: weights of unrelated runs do not average into a working network.\n\n\
     Writes OUT/model.safetensors and OUT/config.json, a checkpoint that eval, embed, pairs, \
     localize and train --weights read like any other; config.json's training.averaged_from \
     lists the sources (folder, weights hash, step).\n\n\
@@ -48,9 +49,7 @@ pub fn run(args: &Args) -> Result<()> {
         Some(run) => checkpoint::run_checkpoints(run, args.from_step)?,
         None => args.checkpoints.clone(),
     };
-    if dirs.is_empty() {
-        bail!("name the checkpoints to average, or a run folder with --run");
-    }
+    // Never empty: clap asks for checkpoints without --run, and run_checkpoints refuses none.
     let config = checkpoint::save_average(&dirs, &args.out, args.flip_average, Device::Cpu)?;
     let names: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
     let noun = if dirs.len() == 1 { "checkpoint" } else { "checkpoints" };

@@ -117,12 +117,8 @@ pub fn embed_gallery(
     items: &[(String, PathBuf)],
     batch: usize,
 ) -> Result<Gallery> {
-    let mut new = Gallery::new(
-        kind_of(net),
-        net.config.dim as usize,
-        config.model_id().clone(),
-        model.display().to_string(),
-    )?;
+    let mut new =
+        Gallery::new(kind_of(net), net.config.dim as usize, config.model_id(), model.display().to_string())?;
     let bar = ui::progress(items.len() as u64, "embed");
     for chunk in items.chunks(CHUNK) {
         let images = ImageSet::load(chunk, net.config.input, None)?;
