@@ -4,10 +4,8 @@
 mod job;
 
 use geometry::PointSampling;
-use job::{generous, run, small_scene, values};
-use scenes::ground_truth::{
-    current_rss, JobOptions, MemoryBudget, OverlapConfig, OverlapJob, ResultLog, Shard,
-};
+use job::{generous, run, small_scene, try_run, values};
+use scenes::ground_truth::{current_rss, JobOptions, MemoryBudget, OverlapConfig};
 
 #[test]
 fn memory_budgets_and_row_blocks_change_nothing_but_the_schedule() {
@@ -17,22 +15,28 @@ fn memory_budgets_and_row_blocks_change_nothing_but_the_schedule() {
     let config = OverlapConfig { sampling: PointSampling::All, ..OverlapConfig::default() };
     let (reference, stats) = run(&scene.frames, &config, generous(), &dir.path().join("a"));
     assert_eq!(stats.row_blocks, 1);
-    // Room for a few searched surfaces and sources beyond what the process holds (this test
-    // is alone in its binary, so that no other test's memory counts).
-    let tight = MemoryBudget(current_rss().unwrap() + (3 << 20));
-    let (blocked, stats) =
-        run(&scene.frames, &config, JobOptions { memory: tight, prune: true }, &dir.path().join("b"));
-    assert_eq!(values(&blocked), values(&reference));
-    assert!(stats.row_blocks > 1, "{stats:?}");
+    // Room for a searched surface and a few sources beyond what the process holds (this test
+    // is alone in its binary, so that no other test's memory counts). The window between
+    // "too small" and "every source fits" is a few MiB wide and the process's RSS drifts
+    // between runs, so the room grows in half-MiB steps until the job splits into row blocks.
+    let mut blocked_run = None;
+    for half_mib in 4..=12u64 {
+        let tight = MemoryBudget(current_rss().unwrap() + (half_mib << 19));
+        let log = dir.path().join(format!("b{half_mib}"));
+        match try_run(&scene.frames, &config, JobOptions { memory: tight, prune: true }, &log) {
+            Err(err) => assert!(err.to_string().contains("raise --memory"), "{err}"),
+            Ok((blocked, stats)) => {
+                assert_eq!(values(&blocked), values(&reference), "budget {tight}");
+                if stats.row_blocks > 1 {
+                    blocked_run = Some(stats);
+                    break;
+                }
+            }
+        }
+    }
+    let stats = blocked_run.expect("some budget between 2 and 6 MiB of room splits the job into row blocks");
     assert!(stats.target_builds as usize <= 14 * stats.row_blocks);
-    let job = OverlapJob::prepare(
-        scene.frames.iter().collect(),
-        config,
-        JobOptions { memory: MemoryBudget(1 << 20), prune: true },
-        &|| {},
-    )
-    .unwrap();
-    let (mut ck, done) = ResultLog::open(&dir.path().join("c"), job.key(), Shard::WHOLE).unwrap();
-    let err = job.run(Shard::WHOLE, &mut ck, done, &|_| {}).unwrap_err().to_string();
+    let one_mib = JobOptions { memory: MemoryBudget(1 << 20), prune: true };
+    let err = try_run(&scene.frames, &config, one_mib, &dir.path().join("c")).unwrap_err().to_string();
     assert!(err.contains("memory budget") && err.contains("raise --memory"), "{err}");
 }

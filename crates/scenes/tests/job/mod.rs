@@ -31,11 +31,21 @@ pub fn run(
     options: JobOptions,
     log: &Path,
 ) -> (GroundTruth, JobStats) {
-    let job = OverlapJob::prepare(frames.iter().collect(), config.clone(), options, &|| {}).unwrap();
-    let (mut ck, done) = ResultLog::open(log, job.key(), Shard::WHOLE).unwrap();
-    let (results, stats) = job.run(Shard::WHOLE, &mut ck, done, &|_| {}).unwrap();
-    ck.finish().unwrap();
-    (GroundTruth { names: job.names(), pairs: job.pairs().to_vec(), results }, stats)
+    try_run(frames, config, options, log).unwrap()
+}
+
+/// [`run`], with the job's refusal (e.g. a budget too small) returned instead of a panic.
+pub fn try_run(
+    frames: &[Frame],
+    config: &OverlapConfig,
+    options: JobOptions,
+    log: &Path,
+) -> scenes::Result<(GroundTruth, JobStats)> {
+    let job = OverlapJob::prepare(frames.iter().collect(), config.clone(), options, &|| {})?;
+    let (mut ck, done) = ResultLog::open(log, job.key(), Shard::WHOLE)?;
+    let (results, stats) = job.run(Shard::WHOLE, &mut ck, done, &|_| {})?;
+    ck.finish()?;
+    Ok((GroundTruth { names: job.names(), pairs: job.pairs().to_vec(), results }, stats))
 }
 
 /// Results without the pruned flag, which says how a value was found, not what it is.
