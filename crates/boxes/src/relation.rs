@@ -175,7 +175,7 @@ pub fn relative_scale(
 
 /// Counts of (true relation, predicted relation), rows and columns in [`Relation::ALL`]
 /// order: how well relations read from predicted overlaps match those of the true ones.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RelationConfusion {
     /// `counts[truth][predicted]`.
     pub counts: [[usize; 5]; 5],
@@ -183,6 +183,11 @@ pub struct RelationConfusion {
     /// counted by [`RelationConfusion::add_overlaps`] only.
     #[serde(default)]
     pub clear: [[usize; 5]; 5],
+    /// `errors[truth]`: the sums of predicted − true enclosure and concentration over the
+    /// pairs truly `truth`, counted by [`RelationConfusion::add_overlaps`] only. Their means
+    /// ([`RelationConfusion::mean_error`]) say which way a relation's pairs are pulled.
+    #[serde(default)]
+    pub errors: [[f64; 2]; 5],
 }
 
 impl Relation {
@@ -208,6 +213,18 @@ impl RelationConfusion {
         if thresholds.margin(truth[0], truth[1]) >= CLEAR_MARGIN {
             self.clear[t.index()][p.index()] += 1;
         }
+        for (sum, (p, t)) in self.errors[t.index()].iter_mut().zip(predicted.iter().zip(truth)) {
+            *sum += f64::from(*p) - f64::from(t);
+        }
+    }
+
+    /// Of the pairs truly `r` added by [`RelationConfusion::add_overlaps`], the mean
+    /// predicted − true (enclosure, concentration) (None when there are none).
+    #[must_use]
+    pub fn mean_error(&self, r: Relation) -> Option<[f64; 2]> {
+        let n = self.counts[r.index()].iter().sum::<usize>();
+        let [e, c] = self.errors[r.index()];
+        (n > 0).then(|| [e / n as f64, c / n as f64])
     }
 
     /// Of the pairs truly `r`, the share that are clear (None when there are none).
@@ -344,5 +361,13 @@ mod tests {
         assert_eq!(c.clear[Relation::ZoomOut.index()][Relation::CropOut.index()], 1);
         assert_eq!(c.clear_recall(Relation::ZoomIn), Some(1.0));
         assert_eq!(c.clear_share(Relation::CloneLike), None);
+        // Mean predicted − true per true relation, worked by hand from the four pairs.
+        let close = |got: Option<[f64; 2]>, want: [f64; 2]| {
+            let got = got.expect("pairs of this relation");
+            assert!((got[0] - want[0]).abs() < 1e-6 && (got[1] - want[1]).abs() < 1e-6, "{got:?} ≠ {want:?}");
+        };
+        close(c.mean_error(Relation::ZoomOut), [(-0.06 - 0.1 - 0.25) / 3.0, (0.05 + 0.1 + 0.1) / 3.0]);
+        close(c.mean_error(Relation::ZoomIn), [0.1, -0.1]);
+        assert_eq!(c.mean_error(Relation::CloneLike), None);
     }
 }

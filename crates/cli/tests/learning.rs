@@ -101,12 +101,20 @@ fn train_eval_embed_query_scale() {
         s(&tmp.path().join("cache")),
         "--json",
         s(&tmp.path().join("eval.json")),
+        "--predictions",
+        s(&tmp.path().join("predictions.csv")),
+        "--scale",
     ]));
     assert!(
         table.contains("NSO_sym") && table.contains("constant") && table.contains("small box D=8"),
         "{table}"
     );
     assert_clear_pairs_match_a_brute_force_count(&gt.join("pairs.csv"), &tmp.path().join("eval.json"));
+    assert_predictions_reproduce_the_table(
+        &gt.join("pairs.csv"),
+        &tmp.path().join("predictions.csv"),
+        &tmp.path().join("eval.json"),
+    );
     // top-1 retrieval: ranking by the truth is the ceiling; the constant cannot rank.
     let nso_row = table.lines().find(|l| l.contains("NSO_sym")).unwrap();
     assert!(table.contains("top-1") && nso_row.trim_end_matches(['│', ' ']).ends_with("100.0%"), "{table}");
@@ -391,5 +399,63 @@ fn assert_clear_pairs_match_a_brute_force_count(pairs_csv: &Path, eval_json: &Pa
     assert!(want.iter().sum::<usize>() > 0, "some pair is clear");
     for (c, all) in clear.iter().zip(&counts) {
         assert!(c.iter().zip(all).all(|(c, a)| c <= a), "{relations}");
+    }
+}
+
+/// Every number of `eval`'s table, recomputed from its `--predictions` CSV: the true overlaps
+/// are the ground truth's, and L1, Acc<0.1, the relation counts, their mean errors and the
+/// scale table's pair count follow from the predicted columns.
+fn assert_predictions_reproduce_the_table(pairs_csv: &Path, predictions_csv: &Path, eval_json: &Path) {
+    let thresholds = boxes::RelationThresholds::default();
+    let mut truth = std::collections::HashMap::new();
+    for line in std::fs::read_to_string(pairs_csv).unwrap().lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let (ab, ba): (f32, f32) = (f[2].parse().unwrap(), f[3].parse().unwrap());
+        truth.insert((f[0].to_owned(), f[1].to_owned()), [ab, ba]);
+        truth.insert((f[1].to_owned(), f[0].to_owned()), [ba, ab]);
+    }
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(eval_json).unwrap()).unwrap();
+    let mut reader = csv::Reader::from_path(predictions_csv).unwrap();
+    let lines: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+    let models: Vec<&serde_json::Value> =
+        json["rows"].as_array().unwrap().iter().filter(|r| r["relations"].is_object()).collect();
+    assert_eq!(models.len(), 2, "two box models");
+    let number = |v: &str| v.parse::<f64>().unwrap();
+    for (k, row) in models.iter().enumerate() {
+        let mine: Vec<&csv::StringRecord> =
+            lines.iter().filter(|l| &l[0] == row["name"].as_str().unwrap()).collect();
+        assert_eq!(mine.len() as u64, row["pairs"].as_u64().unwrap(), "one line per pair");
+        let (mut l1, mut within, mut scaled) = (0.0, 0usize, 0u64);
+        let mut counts = [[0usize; 5]; 5];
+        let mut errors = [[0.0f64; 2]; 5];
+        for l in &mine {
+            let want = truth[&(l[1].to_owned(), l[2].to_owned())];
+            let (t, p) = ([number(&l[3]), number(&l[4])], [number(&l[5]), number(&l[6])]);
+            assert!((t[0] - f64::from(want[0])).abs() < 1e-6 && (t[1] - f64::from(want[1])).abs() < 1e-6);
+            l1 += (p[0] - t[0]).abs() + (p[1] - t[1]).abs();
+            within += (0..2).filter(|&d| (p[d] - t[d]).abs() < 0.1).count();
+            let classify = |v: [f64; 2]| thresholds.classify(v[0] as f32, v[1] as f32);
+            let (tr, pr) = (classify(t), classify(p));
+            assert_eq!((&l[7], &l[8]), (tr.name(), pr.name()));
+            assert!((number(&l[9]) - f64::from(thresholds.margin(t[0] as f32, t[1] as f32))).abs() < 1e-6);
+            counts[tr.index()][pr.index()] += 1;
+            errors[tr.index()][0] += p[0] - t[0];
+            errors[tr.index()][1] += p[1] - t[1];
+            if !l[10].is_empty() {
+                scaled += 1;
+                assert!(t[0] >= 0.1 && t[1] >= 0.1, "a scale only where both directions share 0.1");
+            }
+            assert!((number(&l[11]) - (p[1] / p[0]).sqrt()).abs() < 1e-4, "predicted scale");
+        }
+        let n = mine.len() as f64;
+        assert!((l1 / n - row["l1"].as_f64().unwrap()).abs() < 1e-4, "L1 {} ≠ {}", l1 / n, row["l1"]);
+        assert!((within as f64 / (2.0 * n) - row["acc_01"].as_f64().unwrap()).abs() < 1e-9, "Acc<0.1");
+        let relations = &row["relations"];
+        assert_eq!(counts, serde_json::from_value::<[[usize; 5]; 5]>(relations["counts"].clone()).unwrap());
+        let sums: [[f64; 2]; 5] = serde_json::from_value(relations["errors"].clone()).unwrap();
+        for (got, want) in sums.iter().flatten().zip(errors.iter().flatten()) {
+            assert!((got - want).abs() < 1e-4, "error sums {sums:?} against the CSV's {errors:?}");
+        }
+        assert_eq!(json["scale"][k]["pairs"].as_u64().unwrap(), scaled, "the scale table's pairs");
     }
 }

@@ -1,7 +1,7 @@
 //! `boxoverlap eval`: the paper's Table 1 (L1, RMSE, Acc<0.1) for trained models and the
 //! trivial predictors every number should beat.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use boxes::{Relation, RelationConfusion, RelationThresholds, CLEAR_MARGIN};
@@ -60,6 +60,13 @@ pub struct Args {
     /// Also write the table as JSON.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Also write every evaluated pair as CSV, one line per trained model and pair, for
+    /// your own error analysis: model, a, b, nso_ab, nso_ba (the truth), predicted_ab,
+    /// predicted_ba, relation and predicted_relation (of b to a), margin (how far the true
+    /// relation is from a threshold), scale (the geometric s(a→b), with --scale where
+    /// defined) and predicted_scale (sqrt(predicted_ba / predicted_ab)).
+    #[arg(long, value_name = "CSV")]
+    pub predictions: Option<PathBuf>,
     /// Also measure relative-scale accuracy (box models): the predicted scale against the
     /// geometric one from the frames' depth (the median magnification of the shared surface).
     #[arg(long)]
@@ -86,9 +93,20 @@ pub struct Row {
     /// predictors that give both directions.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub relations: Option<RelationConfusion>,
-    /// The per-pair predictions, for box models (in the order of the evaluated pairs).
+    /// The per-pair predictions of a trained model (in the order of the evaluated pairs);
+    /// none for the floors.
     #[serde(skip)]
-    pub box_predictions: Option<Vec<PairPrediction>>,
+    pub predictions: Option<Vec<PairPrediction>>,
+}
+
+/// What `eval` measured: the rows, the evaluated pairs (indices into `names`) and, with
+/// --scale, each pair's geometric scale and the scale table.
+struct Evaluation {
+    names: Vec<String>,
+    pairs: Vec<(usize, usize, [f32; 2])>,
+    rows: Vec<Row>,
+    scale_truth: Option<Vec<Option<f64>>>,
+    scales: Option<Vec<ScaleRow>>,
 }
 
 /// One line of the relative-scale table.
@@ -104,7 +122,7 @@ pub struct ScaleRow {
 }
 
 pub fn run(args: &Args) -> Result<()> {
-    let (rows, scales) = evaluate(args)?;
+    let Evaluation { names, pairs, rows, scale_truth, scales } = evaluate(args)?;
     print_rows(&rows);
     for row in &rows {
         if let Some(confusion) = &row.relations {
@@ -123,10 +141,63 @@ pub fn run(args: &Args) -> Result<()> {
         }))?;
         scenes::atomic::write_bytes_atomic(path, &json)?;
     }
+    if let Some(path) = &args.predictions {
+        write_predictions(path, &names, &pairs, &rows, scale_truth.as_deref())?;
+        println!("per-pair predictions: {}", path.display());
+    }
     Ok(())
 }
 
-fn evaluate(args: &Args) -> Result<(Vec<Row>, Option<Vec<ScaleRow>>)> {
+/// The `--predictions` CSV: one line per trained model of `rows` and pair of `pairs`.
+fn write_predictions(
+    path: &Path,
+    names: &[String],
+    pairs: &[(usize, usize, [f32; 2])],
+    rows: &[Row],
+    scale_truth: Option<&[Option<f64>]>,
+) -> Result<()> {
+    let thresholds = RelationThresholds::default();
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record([
+        "model",
+        "a",
+        "b",
+        "nso_ab",
+        "nso_ba",
+        "predicted_ab",
+        "predicted_ba",
+        "relation",
+        "predicted_relation",
+        "margin",
+        "scale",
+        "predicted_scale",
+    ])?;
+    let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.6}"));
+    for row in rows {
+        let Some(predictions) = &row.predictions else { continue };
+        for (i, (p, &(a, b, _))) in predictions.iter().zip(pairs).enumerate() {
+            let ([t_ab, t_ba], [p_ab, p_ba]) = (p.truth, p.predicted);
+            w.write_record([
+                row.name.clone(),
+                names[a].clone(),
+                names[b].clone(),
+                t_ab.to_string(),
+                t_ba.to_string(),
+                p_ab.to_string(),
+                p_ba.to_string(),
+                thresholds.classify(t_ab, t_ba).name().to_owned(),
+                thresholds.classify(p_ab, p_ba).name().to_owned(),
+                thresholds.margin(t_ab, t_ba).to_string(),
+                opt(scale_truth.and_then(|t| t[i])),
+                opt(scale_of(p.predicted)),
+            ])?;
+        }
+    }
+    scenes::atomic::write_bytes_atomic(path, &w.into_inner()?)?;
+    Ok(())
+}
+
+fn evaluate(args: &Args) -> Result<Evaluation> {
     let targets = read_targets(&args.gt).with_context(|| format!("ground truth {}", args.gt.display()))?;
     let pairs = targets.sample_pairs(args.pairs, args.seed);
     anyhow::ensure!(!pairs.is_empty(), "{}: no pair with both directions known", args.gt.display());
@@ -148,13 +219,12 @@ fn evaluate(args: &Args) -> Result<(Vec<Row>, Option<Vec<ScaleRow>>)> {
     let rows = table_rows(&nets, &targets, &queries, &pairs, mean, |input| {
         load_images(&scene, &targets.names, input, &args.cache)
     })?;
-    let scales = if args.scale {
-        let truth = geometric_scales(&scene, &targets.names, &pairs, args.scale_min_overlap)?;
-        Some(scale_rows(&box_predictions(&rows), &pairs, &truth))
-    } else {
-        None
-    };
-    Ok((rows, scales))
+    let scale_truth = args
+        .scale
+        .then(|| geometric_scales(&scene, &targets.names, &pairs, args.scale_min_overlap))
+        .transpose()?;
+    let scales = scale_truth.as_ref().map(|truth| scale_rows(&box_predictions(&rows), &pairs, truth));
+    Ok(Evaluation { names: targets.names, pairs, rows, scale_truth, scales })
 }
 
 /// Rows for `nets` on `pairs` of `targets` (indices into its frames, which `images` decodes
@@ -180,7 +250,7 @@ pub fn table_rows(
             metrics: Metrics::of(&predictions).context("no pairs")?,
             top1: infer::retrieval_quality(&embedding, &net.config.head, targets, queries),
             relations: directional.then(|| relation_confusion(&predictions)),
-            box_predictions: directional.then(|| predictions.clone()),
+            predictions: Some(predictions),
         });
     }
     let predict = |f: &dyn Fn([f32; 2]) -> [f32; 2]| -> Vec<PairPrediction> {
@@ -192,7 +262,7 @@ pub fn table_rows(
         metrics: Metrics::of(&predict(&|_| [mean.0, mean.0])).context("no pairs")?,
         top1: None,
         relations: None,
-        box_predictions: None,
+        predictions: None,
     });
     rows.push(Row {
         name: "NSO_sym".into(),
@@ -201,7 +271,7 @@ pub fn table_rows(
         // Ranking by the truth: the ceiling of the column.
         top1: top1_retrieval(targets.len(), nso, nso, queries.iter().copied()),
         relations: None,
-        box_predictions: None,
+        predictions: None,
     });
     Ok(rows)
 }
@@ -250,9 +320,12 @@ pub fn scale_rows(
     out
 }
 
-/// The box models of `rows` with their predictions, for [`scale_rows`].
+/// The box models of `rows` (those with relations) with their predictions, for [`scale_rows`].
 pub fn box_predictions(rows: &[Row]) -> Vec<(&str, &[PairPrediction])> {
-    rows.iter().filter_map(|r| Some((r.name.as_str(), r.box_predictions.as_deref()?))).collect()
+    rows.iter()
+        .filter(|r| r.relations.is_some())
+        .filter_map(|r| Some((r.name.as_str(), r.predictions.as_deref()?)))
+        .collect()
 }
 
 /// The distinct frames of `pairs`, in index order, and each frame's position among them.
@@ -313,23 +386,36 @@ fn relation_confusion(predictions: &[PairPrediction]) -> RelationConfusion {
 pub fn print_confusion(name: &str, c: &RelationConfusion) {
     let mut header = vec!["true \\ predicted".to_owned()];
     header.extend(Relation::ALL.iter().map(|r| r.name().to_owned()));
-    header.extend(["recall".into(), format!("margin ≥ {CLEAR_MARGIN}"), "their recall".into()]);
+    header.extend([
+        "recall".into(),
+        format!("margin ≥ {CLEAR_MARGIN}"),
+        "their recall".into(),
+        "mean error enc / conc".into(),
+    ]);
     let mut table = ui::table(header);
     let share = |v: Option<f64>| v.map_or("–".into(), |v| format!("{:.0}%", 100.0 * v));
+    let bias = |v: Option<[f64; 2]>| v.map_or("–".into(), |[e, c]| format!("{e:+.3} / {c:+.3}"));
     for r in Relation::ALL {
         let mut line = vec![r.name().to_owned()];
         line.extend(c.counts[r.index()].iter().map(usize::to_string));
-        line.extend([share(c.recall(r)), share(c.clear_share(r)), share(c.clear_recall(r))]);
+        line.extend([
+            share(c.recall(r)),
+            share(c.clear_share(r)),
+            share(c.clear_recall(r)),
+            bias(c.mean_error(r)),
+        ]);
         table.add_row(line);
     }
     let mut line = vec!["precision".to_owned()];
     line.extend(Relation::ALL.iter().map(|&r| share(c.precision(r))));
-    line.extend([String::new(), String::new(), String::new()]);
+    line.extend([String::new(), String::new(), String::new(), String::new()]);
     table.add_row(line);
     println!(
         "relations of {name} (thresholds high {}, floor {}): {:.1}% of {} pairs agree with the true relation\n{table}\n\
          margin ≥ {CLEAR_MARGIN}: the share of the true pairs whose relation survives an error of {CLEAR_MARGIN} in \
-         each direction, and the recall over them (near a threshold, recall measures small errors)",
+         each direction, and the recall over them (near a threshold, recall measures small errors); mean \
+         error: predicted − true enclosure O(a→b) and concentration O(b→a) over the true pairs, which way \
+         the predictions pull them",
         RelationThresholds::default().high,
         RelationThresholds::default().floor,
         100.0 * c.agreement(),
