@@ -25,6 +25,11 @@ pub fn table(header: impl Into<comfy_table::Row>) -> Table {
     table
 }
 
+/// An optional number as a CSV cell: six decimals, empty when there is none.
+pub fn csv_number(value: Option<f64>) -> String {
+    value.map_or(String::new(), |v| format!("{v:.6}"))
+}
+
 /// A spinner for work of unknown length (hidden when stderr is not a terminal).
 pub fn spinner(what: &str) -> ProgressBar {
     let bar = ProgressBar::new_spinner();

@@ -100,13 +100,12 @@ pub struct Row {
 }
 
 /// What `eval` measured: the rows, the evaluated pairs (indices into `names`) and, with
-/// --scale, each pair's geometric scale and the scale table.
+/// --scale, each pair's geometric scale.
 struct Evaluation {
     names: Vec<String>,
     pairs: Vec<(usize, usize, [f32; 2])>,
     rows: Vec<Row>,
     scale_truth: Option<Vec<Option<f64>>>,
-    scales: Option<Vec<ScaleRow>>,
 }
 
 /// One line of the relative-scale table.
@@ -122,7 +121,8 @@ pub struct ScaleRow {
 }
 
 pub fn run(args: &Args) -> Result<()> {
-    let Evaluation { names, pairs, rows, scale_truth, scales } = evaluate(args)?;
+    let Evaluation { names, pairs, rows, scale_truth } = evaluate(args)?;
+    let scales = scale_truth.as_ref().map(|truth| scale_rows(&box_predictions(&rows), &pairs, truth));
     print_rows(&rows);
     for row in &rows {
         if let Some(confusion) = &row.relations {
@@ -172,7 +172,6 @@ fn write_predictions(
         "scale",
         "predicted_scale",
     ])?;
-    let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.6}"));
     for row in rows {
         let Some(predictions) = &row.predictions else { continue };
         for (i, (p, &(a, b, _))) in predictions.iter().zip(pairs).enumerate() {
@@ -188,8 +187,8 @@ fn write_predictions(
                 thresholds.classify(t_ab, t_ba).name().to_owned(),
                 thresholds.classify(p_ab, p_ba).name().to_owned(),
                 thresholds.margin(t_ab, t_ba).to_string(),
-                opt(scale_truth.and_then(|t| t[i])),
-                opt(scale_of(p.predicted)),
+                ui::csv_number(scale_truth.and_then(|t| t[i])),
+                ui::csv_number(scale_of(p.predicted)),
             ])?;
         }
     }
@@ -223,8 +222,7 @@ fn evaluate(args: &Args) -> Result<Evaluation> {
         .scale
         .then(|| geometric_scales(&scene, &targets.names, &pairs, args.scale_min_overlap))
         .transpose()?;
-    let scales = scale_truth.as_ref().map(|truth| scale_rows(&box_predictions(&rows), &pairs, truth));
-    Ok(Evaluation { names: targets.names, pairs, rows, scale_truth, scales })
+    Ok(Evaluation { names: targets.names, pairs, rows, scale_truth })
 }
 
 /// Rows for `nets` on `pairs` of `targets` (indices into its frames, which `images` decodes

@@ -888,7 +888,7 @@ fn write_queries_csv(path: &Path, methods: &[Method], frames: &Frames<'_>, runs:
         "seconds_matching",
         "seconds_pnp",
     ])?;
-    let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.6}"));
+    let opt = ui::csv_number;
     for run in runs {
         for (q, o) in run.outcomes.iter().enumerate() {
             let pick = o.pick.as_ref();
