@@ -390,6 +390,7 @@ pub fn print_confusion(name: &str, c: &RelationConfusion) {
         "their recall".into(),
         "mean error enc / conc".into(),
     ]);
+    let columns = header.len();
     let mut table = ui::table(header);
     let share = |v: Option<f64>| v.map_or("–".into(), |v| format!("{:.0}%", 100.0 * v));
     let bias = |v: Option<[f64; 2]>| v.map_or("–".into(), |[e, c]| format!("{e:+.3} / {c:+.3}"));
@@ -406,7 +407,7 @@ pub fn print_confusion(name: &str, c: &RelationConfusion) {
     }
     let mut line = vec!["precision".to_owned()];
     line.extend(Relation::ALL.iter().map(|&r| share(c.precision(r))));
-    line.extend([String::new(), String::new(), String::new(), String::new()]);
+    line.resize(columns, String::new());
     table.add_row(line);
     println!(
         "relations of {name} (thresholds high {}, floor {}): {:.1}% of {} pairs agree with the true relation\n{table}\n\
