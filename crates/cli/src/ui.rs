@@ -74,14 +74,24 @@ where
 /// lists the names with what each means, and clap refuses others as it refuses any unknown
 /// value (exit 2).
 pub fn choice<T: bounds::Choice + Clone + Send + Sync>() -> impl clap::builder::TypedValueParser<Value = T> {
-    use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
-    let values = T::CHOICES.iter().map(|(name, help, _)| match *help {
-        "" => PossibleValue::new(*name),
-        help => PossibleValue::new(*name).help(help),
-    });
-    PossibleValuesParser::new(values).map(|name: String| {
+    use clap::builder::{PossibleValuesParser, TypedValueParser};
+    PossibleValuesParser::new(possible_values::<T>()).map(|name: String| {
         // Only the table's names get here, so the lookup finds one.
         T::CHOICES.iter().find(|(n, _, _)| *n == name).map_or(T::CHOICES[0].2, |(_, _, v)| *v)
+    })
+}
+
+/// A name of [`choice`]'s list, or `all`; the name as given.
+pub fn choice_or_all<T: bounds::Choice>() -> clap::builder::PossibleValuesParser {
+    use clap::builder::{PossibleValue, PossibleValuesParser};
+    PossibleValuesParser::new(possible_values::<T>().chain([PossibleValue::new("all").help("Every one")]))
+}
+
+/// The names and helps of a [`bounds::Choice`], for clap.
+fn possible_values<T: bounds::Choice>() -> impl Iterator<Item = clap::builder::PossibleValue> {
+    T::CHOICES.iter().map(|(name, help, _)| match *help {
+        "" => clap::builder::PossibleValue::new(*name),
+        help => clap::builder::PossibleValue::new(*name).help(help),
     })
 }
 

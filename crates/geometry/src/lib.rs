@@ -46,6 +46,7 @@ pub use pose::{Pose, RIGIDITY_TOLERANCE};
 pub use radius::Radius;
 pub use reprojection::{
     reprojection_covisibility, Covisibility, Denominator, DepthTest, InvalidTarget, ReprojectionOptions,
+    ReprojectionSource,
 };
 pub use scale::{surface_scale, SurfaceScale};
 pub use sfm::{sfm_covisibility, SfmConventions, SfmCovisibility, SfmDenominator, SfmImage, SfmOptions};

@@ -207,10 +207,126 @@ impl Covisibility {
     }
 }
 
+/// A source depth map as [`reprojection_covisibility`] reads it: its samples on the stride
+/// grid (valid or not) and its camera. A job keeps one per frame resident, 1/s² of the depth
+/// map, and moves it into every target.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReprojectionSource {
+    camera: Camera,
+    stride: u32,
+    columns: u32,
+    rows: u32,
+    /// Depth at pixel (c·s, r·s), row-major over the grid.
+    depths: Vec<f32>,
+    valid: u64,
+}
+
+impl ReprojectionSource {
+    /// The samples of `depth` (of `camera`) every `stride` pixels, as
+    /// [`ReprojectionOptions::stride`] defines them.
+    pub fn new(depth: &DepthMap, camera: &Camera, stride: u32) -> Result<Self> {
+        if stride == 0 {
+            return Err(GeometryError::InvalidParameter("reprojection stride must be at least 1".into()));
+        }
+        depth.check_size(camera.width, camera.height)?;
+        let (columns, rows) = (depth.width() / stride, depth.height() / stride);
+        let width = depth.width() as usize;
+        let depths: Vec<f32> = (0..rows)
+            .flat_map(|r| (0..columns).map(move |c| ((r * stride) as usize, (c * stride) as usize)))
+            .map(|(v, u)| depth.values()[v * width + u])
+            .collect();
+        let valid = depths.iter().filter(|d| d.is_finite() && **d > 0.0).count() as u64;
+        Ok(Self { camera: *camera, stride, columns, rows, depths, valid })
+    }
+
+    /// The stride it was sampled with.
+    pub fn stride(&self) -> u32 {
+        self.stride
+    }
+
+    /// Bytes it holds.
+    pub fn bytes(&self) -> u64 {
+        (self.depths.len() * std::mem::size_of::<f32>() + std::mem::size_of::<Self>()) as u64
+    }
+
+    /// Its covisibility in `target` (a depth map of `target_camera`), counted per `options`,
+    /// whose stride must be the source's.
+    pub fn covisibility(
+        &self,
+        target: &DepthMap,
+        target_camera: &Camera,
+        options: &ReprojectionOptions,
+    ) -> Result<Covisibility> {
+        options.validate()?;
+        if options.stride != self.stride {
+            return Err(GeometryError::InvalidParameter(format!(
+                "the source was sampled every {} pixels, the options ask for {}",
+                self.stride, options.stride
+            )));
+        }
+        target.check_size(target_camera.width, target_camera.height)?;
+        let source_camera = &self.camera;
+        let target_from_source =
+            target_camera.world_from_camera.inverse().compose(&source_camera.world_from_camera);
+        let s = self.stride;
+        let (tw, th) = (target.width() as f64, target.height() as f64);
+        let target_width = target.width() as usize;
+        let covisible = (0..self.rows)
+            .into_par_iter()
+            .map(|r| {
+                let v = r * s;
+                let row = &self.depths[(r * self.columns) as usize..((r + 1) * self.columns) as usize];
+                let mut covisible = 0u64;
+                for (c, &d) in (0..self.columns).zip(row) {
+                    if !(d.is_finite() && d > 0.0) {
+                        continue;
+                    }
+                    let u = c * s;
+                    let p = target_from_source.transform(&source_camera.back_project_pixel(u, v, d as f64));
+                    // (A NaN z fails `project`.)
+                    if p.z <= options.min_depth {
+                        continue;
+                    }
+                    let Some((x, y)) = target_camera.intrinsics.project(&p) else { continue };
+                    if !(x >= 0.0 && x < tw && y >= 0.0 && y < th) {
+                        continue;
+                    }
+                    let depth = target.values()[y as usize * target_width + x as usize];
+                    let depth = if depth.is_finite() && depth > 0.0 {
+                        depth as f64
+                    } else if options.invalid_target == InvalidTarget::AsZero {
+                        0.0
+                    } else {
+                        continue;
+                    };
+                    if options.test.accepts(p.z, depth) {
+                        covisible += 1;
+                    }
+                }
+                covisible
+            })
+            .sum::<u64>();
+        let sampled = self.depths.len() as u64;
+        let denominator = match options.denominator {
+            Denominator::ValidSource => self.valid,
+            Denominator::AllSampled => sampled,
+            Denominator::ValidTarget => {
+                let (tc, tr) = (target.width() / s, target.height() / s);
+                let count = (0..tr)
+                    .into_par_iter()
+                    .map(|r| (0..tc).filter(|&c| target.get(c * s, r * s).is_some()).count() as u64)
+                    .sum::<u64>();
+                count.max(1)
+            }
+        };
+        Ok(Covisibility { covisible, sampled, valid: self.valid, denominator })
+    }
+}
+
 /// Reprojection covisibility of `source` (a depth map of `source_camera`) in `target` (of
 /// `target_camera`): which sampled source pixels are covisible in the target, as the module
 /// describes, counted per [`ReprojectionOptions`]. Directional: i→j is normalised by i.
-/// Parallel over sampled rows; no allocation per pixel.
+/// Parallel over sampled rows; no allocation per pixel beyond the source's samples.
 pub fn reprojection_covisibility(
     source: &DepthMap,
     source_camera: &Camera,
@@ -219,59 +335,9 @@ pub fn reprojection_covisibility(
     options: &ReprojectionOptions,
 ) -> Result<Covisibility> {
     options.validate()?;
-    source.check_size(source_camera.width, source_camera.height)?;
-    target.check_size(target_camera.width, target_camera.height)?;
-    let target_from_source =
-        target_camera.world_from_camera.inverse().compose(&source_camera.world_from_camera);
-    let s = options.stride;
-    let (columns, rows) = (source.width() / s, source.height() / s);
-    let (tw, th) = (target.width() as f64, target.height() as f64);
-    let target_width = target.width() as usize;
-    let (covisible, valid) = (0..rows)
-        .into_par_iter()
-        .map(|r| {
-            let v = r * s;
-            let (mut covisible, mut valid) = (0u64, 0u64);
-            for c in 0..columns {
-                let u = c * s;
-                let Some(d) = source.get(u, v) else { continue };
-                valid += 1;
-                let p = target_from_source.transform(&source_camera.back_project_pixel(u, v, d as f64));
-                // (A NaN z fails `project`.)
-                if p.z <= options.min_depth {
-                    continue;
-                }
-                let Some((x, y)) = target_camera.intrinsics.project(&p) else { continue };
-                if !(x >= 0.0 && x < tw && y >= 0.0 && y < th) {
-                    continue;
-                }
-                let depth = target.values()[y as usize * target_width + x as usize];
-                let depth = if depth.is_finite() && depth > 0.0 {
-                    depth as f64
-                } else if options.invalid_target == InvalidTarget::AsZero {
-                    0.0
-                } else {
-                    continue;
-                };
-                if options.test.accepts(p.z, depth) {
-                    covisible += 1;
-                }
-            }
-            (covisible, valid)
-        })
-        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-    let sampled = columns as u64 * rows as u64;
-    let denominator = match options.denominator {
-        Denominator::ValidSource => valid,
-        Denominator::AllSampled => sampled,
-        Denominator::ValidTarget => {
-            let (tc, tr) = (target.width() / s, target.height() / s);
-            let count = (0..tr)
-                .into_par_iter()
-                .map(|r| (0..tc).filter(|&c| target.get(c * s, r * s).is_some()).count() as u64)
-                .sum::<u64>();
-            count.max(1)
-        }
-    };
-    Ok(Covisibility { covisible, sampled, valid, denominator })
+    ReprojectionSource::new(source, source_camera, options.stride)?.covisibility(
+        target,
+        target_camera,
+        options,
+    )
 }

@@ -257,6 +257,7 @@ mod tests {
             points_b: 0,
             frustum_ab: frustum[0],
             frustum_ba: frustum[1],
+            measures: Default::default(),
         }
     }
 

@@ -10,6 +10,7 @@ mod error;
 mod frame;
 pub mod ground_truth;
 pub mod localization;
+mod measure;
 pub mod pairs;
 pub mod readers;
 pub mod retrieval;
@@ -19,6 +20,7 @@ pub mod synth;
 pub use depth_io::{read_colmap_bin, read_megadepth_h5, read_png16, write_png16};
 pub use error::{Result, ScenesError};
 pub use frame::{DepthSource, Frame, Scene, Units};
+pub use measure::{Measure, MeasureValues};
 pub use split::Split;
 
 /// The CSV cell of an optional number: six decimals, empty when absent (queries.csv, the

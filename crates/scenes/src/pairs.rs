@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::atomic::write_atomic;
 use crate::error::{Result, ScenesError};
+use crate::{Measure, MeasureValues};
 
 /// Which pairs to compute.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -49,9 +50,75 @@ pub struct PairRecord {
     pub points_b: u32,
     pub frustum_ab: f64,
     pub frustum_ba: f64,
+    /// The measures computed on request, a→b and b→a: columns `<measure>_ab`, `<measure>_ba`
+    /// after the others, for the measures the file names.
+    #[serde(skip)]
+    pub measures: (MeasureValues, MeasureValues),
+}
+
+/// The columns every pair CSV has, in order.
+pub const PAIR_COLUMNS: [&str; 10] = [
+    "name_a",
+    "name_b",
+    "nso_ab",
+    "nso_ba",
+    "hits_ab",
+    "hits_ba",
+    "points_a",
+    "points_b",
+    "frustum_ab",
+    "frustum_ba",
+];
+
+/// One row of a pair CSV: [`PairRecord`]'s fields, then both directions of each of
+/// `measures` (empty where not computed).
+struct CsvRow<'a> {
+    record: &'a PairRecord,
+    measures: &'a [Measure],
+}
+
+impl Serialize for CsvRow<'_> {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> std::result::Result<S::Ok, S::Error> {
+        use serde::ser::SerializeTuple;
+        let r = self.record;
+        let mut row = serializer.serialize_tuple(PAIR_COLUMNS.len() + 2 * self.measures.len())?;
+        row.serialize_element(&r.name_a)?;
+        row.serialize_element(&r.name_b)?;
+        row.serialize_element(&r.nso_ab)?;
+        row.serialize_element(&r.nso_ba)?;
+        row.serialize_element(&r.hits_ab)?;
+        row.serialize_element(&r.hits_ba)?;
+        row.serialize_element(&r.points_a)?;
+        row.serialize_element(&r.points_b)?;
+        row.serialize_element(&r.frustum_ab)?;
+        row.serialize_element(&r.frustum_ba)?;
+        for &m in self.measures {
+            row.serialize_element(&r.measures.0.get(m))?;
+            row.serialize_element(&r.measures.1.get(m))?;
+        }
+        row.end()
+    }
+}
+
+/// The header of a pair CSV with `measures`.
+pub fn pair_csv_header(measures: &[Measure]) -> Vec<String> {
+    PAIR_COLUMNS
+        .iter()
+        .map(|c| (*c).to_owned())
+        .chain(measures.iter().flat_map(|m| [format!("{}_ab", m.column()), format!("{}_ba", m.column())]))
+        .collect()
 }
 
 impl PairRecord {
+    /// The value of `measure` a→b and b→a, when the record holds it.
+    pub fn measure(&self, measure: Measure) -> Option<[f64; 2]> {
+        match measure {
+            Measure::Nso => Some([self.nso_ab, self.nso_ba]),
+            Measure::Frustum => Some([self.frustum_ab, self.frustum_ba]),
+            _ => Some([self.measures.0.get(measure)?, self.measures.1.get(measure)?]),
+        }
+    }
+
     /// The two directed lines of the pair list.
     pub fn directed(&self) -> [DirectedPair; 2] {
         [
@@ -105,15 +172,18 @@ pub fn read_pair_list(path: &Path) -> Result<Vec<DirectedPair>> {
     Ok(pairs)
 }
 
-/// Writes the pair CSV atomically (streamed: `records` may be a lazy iterator).
+/// Writes the pair CSV atomically (streamed: `records` may be a lazy iterator), with a pair
+/// of columns for each of `measures` (the measures computed on request) after the others.
 pub fn write_pair_csv<R: std::borrow::Borrow<PairRecord>>(
     path: &Path,
+    measures: &[Measure],
     records: impl IntoIterator<Item = R>,
 ) -> Result<()> {
     write_atomic(path, |w| {
-        let mut csv = csv::Writer::from_writer(w);
+        let mut csv = csv::WriterBuilder::new().has_headers(false).from_writer(w);
+        csv.write_record(pair_csv_header(measures)).map_err(std::io::Error::other)?;
         for r in records {
-            csv.serialize(r.borrow()).map_err(std::io::Error::other)?;
+            csv.serialize(CsvRow { record: r.borrow(), measures }).map_err(std::io::Error::other)?;
         }
         csv.flush()
     })
@@ -121,12 +191,49 @@ pub fn write_pair_csv<R: std::borrow::Borrow<PairRecord>>(
 
 /// Reads a pair CSV written by [`write_pair_csv`].
 pub fn read_pair_csv(path: &Path) -> Result<Vec<PairRecord>> {
-    let mut reader = csv::Reader::from_path(path).map_err(|e| ScenesError::invalid(path, e.to_string()))?;
-    reader
-        .deserialize()
+    Ok(read_pair_csv_with_measures(path)?.1)
+}
+
+/// Reads a pair CSV written by [`write_pair_csv`], and which measures on request it holds
+/// (the columns `<measure>_ab`, `<measure>_ba` after the others). An empty cell of such a
+/// column is a measure not computed for that pair.
+pub fn read_pair_csv_with_measures(path: &Path) -> Result<(Vec<Measure>, Vec<PairRecord>)> {
+    let file = atomic::open_capped(path, atomic::DATA_LIMIT).map_err(|e| ScenesError::io(path, e))?;
+    let mut reader = csv::Reader::from_reader(file);
+    let headers = reader.headers().map_err(|e| ScenesError::parse(path, 1, e.to_string()))?.clone();
+    let column = |name: String| headers.iter().position(|h| h == name);
+    let mut measures = Vec::new();
+    for m in Measure::EXTRA {
+        match (column(format!("{}_ab", m.column())), column(format!("{}_ba", m.column()))) {
+            (Some(ab), Some(ba)) => measures.push((m, ab, ba)),
+            (None, None) => {}
+            _ => {
+                return Err(ScenesError::parse(path, 1, format!("{m} has a column for one direction only")));
+            }
+        }
+    }
+    let records = reader
+        .records()
         .enumerate()
-        .map(|(i, r)| r.map_err(|e| ScenesError::parse(path, i + 2, e.to_string())))
-        .collect()
+        .map(|(i, row)| {
+            let error = |e: String| ScenesError::parse(path, i + 2, e);
+            let row = row.map_err(|e| error(e.to_string()))?;
+            let mut record: PairRecord = row.deserialize(Some(&headers)).map_err(|e| error(e.to_string()))?;
+            for &(m, ab, ba) in &measures {
+                for (cell, values) in [(ab, &mut record.measures.0), (ba, &mut record.measures.1)] {
+                    let text = row.get(cell).unwrap_or("").trim();
+                    if text.is_empty() {
+                        continue;
+                    }
+                    let value: f64 =
+                        text.parse().map_err(|_| error(format!("{m} {text:?} is not a number")))?;
+                    values.set(m, value);
+                }
+            }
+            Ok(record)
+        })
+        .collect::<Result<_>>()?;
+    Ok((measures.into_iter().map(|(m, _, _)| m).collect(), records))
 }
 
 /// A dense matrix of directed overlaps between named frames: `values[i·n + j]` is
@@ -243,6 +350,8 @@ pub struct ListedPairs {
     /// Every frame of the job (`nso.names.txt`), in job order.
     pub names: Vec<String>,
     pub records: Vec<PairRecord>,
+    /// The measures on request its pairs.csv holds.
+    pub measures: Vec<Measure>,
     pub listed: Listed,
     /// The job's pair selection, which says which unlisted pairs are 0 when sparse.
     pub selection: PairSelection,
@@ -281,12 +390,8 @@ impl ListedPairs {
             .lines()
             .map(str::to_owned)
             .collect();
-        Ok(Self {
-            names,
-            records: read_pair_csv(&dir.join("pairs.csv"))?,
-            listed: header.listed,
-            selection: header.config.selection,
-        })
+        let (measures, records) = read_pair_csv_with_measures(&dir.join("pairs.csv"))?;
+        Ok(Self { names, records, measures, listed: header.listed, selection: header.config.selection })
     }
 
     /// Whether the job computed pair (i, j) (positions in `names`): listed pairs, and for a
@@ -304,17 +409,32 @@ impl ListedPairs {
     /// The dense matrix: NSO(i→j) of listed pairs, 0 for the unlisted pairs a sparse listing
     /// implies, NaN for pairs not computed, 1 on the diagonal.
     pub fn matrix(&self) -> Result<OverlapMatrix> {
-        self.matrix_of(|r| [r.nso_ab, r.nso_ba], true)
+        self.measure_matrix(Measure::Nso)
     }
 
     /// The frustum overlaps of the true poses, vol(F_i ∩ F_j) / vol(F_i), as a matrix: listed
     /// pairs only (pruned pairs of a sparse listing have NSO 0, not necessarily frustum
     /// overlap 0), NaN elsewhere, 1 on the diagonal.
     pub fn frustum_matrix(&self) -> Result<OverlapMatrix> {
-        self.matrix_of(|r| [r.frustum_ab, r.frustum_ba], false)
+        self.measure_matrix(Measure::Frustum)
     }
 
-    fn matrix_of(&self, value: fn(&PairRecord) -> [f64; 2], unlisted_zero: bool) -> Result<OverlapMatrix> {
+    /// The dense matrix of `measure`, as [`ListedPairs::matrix`] for NSO (a sparse listing
+    /// leaves out pairs where NSO and every measure on request are 0 both ways) and
+    /// [`ListedPairs::frustum_matrix`] for the frustum overlap. An error names the measures
+    /// the folder has when it lacks `measure`.
+    pub fn measure_matrix(&self, measure: Measure) -> Result<OverlapMatrix> {
+        if !measure.always_computed() && !self.measures.contains(&measure) {
+            return Err(missing_measure(Path::new("pairs.csv"), measure, &self.measures));
+        }
+        self.matrix_of(|r| r.measure(measure).unwrap_or([f64::NAN; 2]), measure != Measure::Frustum)
+    }
+
+    fn matrix_of(
+        &self,
+        value: impl Fn(&PairRecord) -> [f64; 2],
+        unlisted_zero: bool,
+    ) -> Result<OverlapMatrix> {
         let mut m = OverlapMatrix::new(self.names.clone());
         let n = self.names.len();
         for i in 0..n {
@@ -344,6 +464,20 @@ impl ListedPairs {
     }
 }
 
+/// `measure` is not among the measures an output holds (`has`, besides NSO and the frustum
+/// overlap).
+pub fn missing_measure(path: &Path, measure: Measure, has: &[Measure]) -> ScenesError {
+    let has: Vec<String> =
+        [Measure::Nso, Measure::Frustum].iter().chain(has).map(Measure::to_string).collect();
+    ScenesError::invalid(
+        path,
+        format!(
+            "this ground truth has no {measure} (it has {}); compute it with `boxoverlap overlap --measure {measure}`",
+            has.join(", ")
+        ),
+    )
+}
+
 /// Writes only `<stem>.names.txt` (sparse outputs have no dense matrix).
 pub fn write_names(npy: &Path, names: &[String]) -> Result<()> {
     write_atomic(&names_path(npy), |w| names.iter().try_for_each(|name| writeln!(w, "{name}")))
@@ -370,6 +504,55 @@ mod tests {
     }
 
     #[test]
+    fn a_pair_csv_without_measures_is_the_serde_rows_and_measures_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut record = PairRecord {
+            name_a: "a".into(),
+            name_b: "b b".into(),
+            nso_ab: 0.1 + 0.2,
+            nso_ba: 1.0 / 3.0,
+            hits_ab: 7,
+            hits_ba: 0,
+            points_a: 5000,
+            points_b: 4999,
+            frustum_ab: 1e-7,
+            frustum_ba: 0.0,
+            measures: Default::default(),
+        };
+        // The writer before measures existed: the derived header and rows.
+        let mut serde_rows = csv::Writer::from_writer(Vec::new());
+        serde_rows.serialize(&record).unwrap();
+        let want = serde_rows.into_inner().unwrap();
+        let path = dir.path().join("pairs.csv");
+        write_pair_csv(&path, &[], [&record]).unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), want);
+        assert_eq!(read_pair_csv_with_measures(&path).unwrap(), (vec![], vec![record.clone()]));
+
+        record.measures.0.set(Measure::Reprojection, 0.25);
+        record.measures.1.set(Measure::Reprojection, 0.5);
+        record.measures.1.set(Measure::Mapanything, 0.75);
+        let measures = [Measure::Reprojection, Measure::Mapanything];
+        write_pair_csv(&path, &measures, [&record]).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            text.starts_with(&format!(
+                "{},reprojection_ab,reprojection_ba,mapanything_ab,mapanything_ba\n",
+                PAIR_COLUMNS.join(",")
+            )),
+            "{text}"
+        );
+        assert!(text.trim_end().ends_with(",0.25,0.5,,0.75"), "{text}");
+        let (read_measures, records) = read_pair_csv_with_measures(&path).unwrap();
+        assert_eq!((read_measures, records), (measures.to_vec(), vec![record.clone()]));
+        assert_eq!(record.measure(Measure::Mapanything), None);
+        assert_eq!(record.measure(Measure::Reprojection), Some([0.25, 0.5]));
+
+        std::fs::write(&path, text.replace("mapanything_ba", "other")).unwrap();
+        let e = read_pair_csv(&path).unwrap_err().to_string();
+        assert!(e.contains("mapanything has a column for one direction only"), "{e}");
+    }
+
+    #[test]
     fn frustum_matrix_holds_the_listed_pairs_only() {
         let record = |a: &str, b: &str, nso: [f64; 2], frustum: [f64; 2]| PairRecord {
             name_a: a.into(),
@@ -382,13 +565,24 @@ mod tests {
             points_b: 1,
             frustum_ab: frustum[0],
             frustum_ba: frustum[1],
+            measures: Default::default(),
         };
-        let listed = ListedPairs {
+        let mut listed = ListedPairs {
             names: vec!["a".into(), "b".into(), "c".into()],
             records: vec![record("a", "b", [0.5, 0.25], [0.75, 0.625])],
+            measures: vec![],
             listed: Listed::Nonzero,
             selection: PairSelection::All,
         };
+        let e = listed.measure_matrix(Measure::Superglue).unwrap_err().to_string();
+        assert!(e.contains("no superglue (it has nso, frustum)") && e.contains("--measure superglue"), "{e}");
+        listed.measures.push(Measure::Superglue);
+        listed.records[0].measures.0.set(Measure::Superglue, 0.125);
+        let superglue = listed.measure_matrix(Measure::Superglue).unwrap();
+        // Computed one way only: NaN the other; unlisted in a sparse listing: 0.
+        assert_eq!(superglue.get(0, 1), 0.125);
+        assert!(superglue.get(1, 0).is_nan());
+        assert_eq!((superglue.get(0, 2), superglue.get(2, 2)), (0.0, 1.0));
         let nso = listed.matrix().unwrap();
         let frustum = listed.frustum_matrix().unwrap();
         assert_eq!((nso.get(0, 1), nso.get(1, 0)), (0.5, 0.25));

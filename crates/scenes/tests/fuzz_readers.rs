@@ -667,6 +667,7 @@ fn record(a: &str, b: &str, nso: f64) -> PairRecord {
         points_b: 4990,
         frustum_ab: 0.75,
         frustum_ba: 0.5,
+        measures: Default::default(),
     }
 }
 
@@ -683,7 +684,7 @@ fn pair_csv() {
         } else {
             vec![record("x y", "z,\"w\"", 0.125)]
         };
-        scenes::pairs::write_pair_csv(&path, &records).unwrap();
+        scenes::pairs::write_pair_csv(&path, &[], &records).unwrap();
     });
     fuzz("pair_csv", t);
 }
@@ -748,7 +749,7 @@ fn listed_pairs() {
         let json = serde_json::json!({ "listed": listed, "config": config, "frames": 3 });
         write(&out.join("overlap.json"), serde_json::to_vec_pretty(&json).unwrap());
         write(&out.join("nso.names.txt"), names);
-        scenes::pairs::write_pair_csv(&out.join("pairs.csv"), &records).unwrap();
+        scenes::pairs::write_pair_csv(&out.join("pairs.csv"), &[], &records).unwrap();
     });
     fuzz("listed_pairs", t);
 }
@@ -806,7 +807,14 @@ fn job_key(selection: PairSelection, pairs: &[(u32, u32)]) -> JobKey {
 }
 
 fn directed(i: u32, j: u32) -> Directed {
-    Directed { weighted: f64::from(i + 2 * j) * 0.1, hits: i + j, points: 50, frustum: 0.5, pruned: i == 2 }
+    Directed {
+        weighted: f64::from(i + 2 * j) * 0.1,
+        hits: i + j,
+        points: 50,
+        frustum: 0.5,
+        pruned: i == 2,
+        measures: Default::default(),
+    }
 }
 
 /// The columns (one per target) of `pairs`, both directions.

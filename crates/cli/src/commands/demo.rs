@@ -72,6 +72,7 @@ pub fn run(args: &Args) -> Result<()> {
         shard: None,
         crop_grid: Some(geometry::CellGrid::DEFAULT),
         no_prune: false,
+        measures: Vec::new(),
     };
     overlap::run(&overlap_args)?;
     relation_table(&synth_args, &overlap_args.out)?;

@@ -11,7 +11,7 @@ use scenes::ground_truth::{
     Shard, ShardFiles, Summary, RESUME_LOG,
 };
 use scenes::pairs::Listed;
-use scenes::{Frame, Split, Units};
+use scenes::{Frame, Measure, Split, Units};
 
 use crate::data::{open_scene_with, SceneOptions};
 use crate::ui;
@@ -20,8 +20,10 @@ use crate::ui;
 #[command(after_long_help = "Outputs in --out:\n  \
     pairs.txt      one directed overlap per line: `name_a name_b nso(a→b)` (the released pair-list format)\n  \
     pairs.csv      both directions per pair: nso_ab, nso_ba, hits, point counts, frustum_ab, frustum_ba\n  \
+                   (and <measure>_ab, <measure>_ba for each --measure)\n  \
     nso.npy        float32 matrix, row i = source frame i (NumPy .npy; NaN = not computed)\n  \
     nso.names.txt  the frame names of the matrix rows, one per line\n  \
+    <measure>.npy  with --measure: its matrix, as nso.npy (and <measure>.names.txt)\n  \
     overlap.json   the parameters, counts, sampling error, histogram; under \"run\" timing, memory, pruning\n  \
     nso.png/.svg   the matrix as a heat map; nso_hist.svg/.png its histogram\n  \
     crops.safetensors  with --crop-grid: the per-cell overlaps that `train --crops` trains crops with\n\n\
@@ -42,7 +44,8 @@ use crate::ui;
     boxoverlap overlap --split val --pairs 100 --out runs/gt-val\n  \
     boxoverlap overlap --split test --against train --out runs/gt-test-train   # 200 × 600 pairs\n  \
     boxoverlap overlap runs/synth --out runs/synth-gt\n  \
-    boxoverlap overlap --split train --shard 0/2 --out runs/gt-train-0   # and 1/2, then overlap-merge")]
+    boxoverlap overlap --split train --shard 0/2 --out runs/gt-train-0   # and 1/2, then overlap-merge\n  \
+    boxoverlap overlap --split val --measure superglue --out runs/gt-val   # NSO beside SuperGlue's score")]
 pub struct Args {
     /// Scene folder [default: ../shared/data/7scenes-redkitchen].
     pub scene: Option<PathBuf>,
@@ -132,6 +135,13 @@ pub struct Args {
     /// for checking the pruning).
     #[arg(long, hide_short_help = true)]
     pub no_prune: bool,
+    /// Also compute this overlap measure in the same job (repeat the option for several, or
+    /// `all`): each gets a pair of columns `<measure>_ab`, `<measure>_ba` in pairs.csv and its
+    /// matrix `<measure>.npy` (with `<measure>.names.txt`). NSO and the frustum overlap are
+    /// always computed. The definitions, with the lines of the code they follow:
+    /// docs/src/overlap-measures.md.
+    #[arg(long = "measure", value_name = "MEASURE", value_parser = ui::choice_or_all::<Measure>())]
+    pub measures: Vec<String>,
 }
 
 fn parse_grid(s: &str) -> Result<geometry::CellGrid, String> {
@@ -221,6 +231,8 @@ impl Args {
                 Count::All => PairSelection::All,
                 Count::N(per_image) => PairSelection::Sampled { per_image, seed: self.seed },
             },
+            // The parser let only the names of measures and `all` through.
+            measures: Measure::extras_named(&self.measures).unwrap_or_default(),
         };
         OverlapConfig::for_units(units, &choices)
     }

@@ -35,10 +35,11 @@ pub fn ground_truth(dir: &Path, n: usize) -> OverlapTargets {
                 points_b: 100,
                 frustum_ab: 0.5,
                 frustum_ba: 0.5,
+                measures: Default::default(),
             });
         }
     }
     let csv = dir.join("pairs.csv");
-    write_pair_csv(&csv, &records).unwrap();
+    write_pair_csv(&csv, &[], &records).unwrap();
     OverlapTargets::read_pair_csv(&csv).unwrap()
 }

@@ -5,7 +5,8 @@
 use std::path::Path;
 
 use geometry::{
-    Camera, CloudOptions, Footprint, Frustum, IndexedSurface, NormalSupport, PointSampling, SurfaceCloud,
+    Camera, CloudOptions, DepthMap, Footprint, Frustum, IndexedSurface, NormalSupport, PointSampling,
+    ReprojectionSource, SurfaceCloud,
 };
 
 use super::OverlapConfig;
@@ -22,6 +23,9 @@ pub(crate) const COARSE_STRIDE: usize = 10;
 pub struct FrameSurvey {
     /// The measured points (the source of NSO(x→y)), when the job keeps them resident.
     pub source: Option<SurfaceCloud>,
+    /// The depth samples the job's reprojection measures move into other frames, one per
+    /// stride they use, when the job keeps its sources resident.
+    pub reprojection: Option<Vec<ReprojectionSource>>,
     /// Every `COARSE_STRIDE`-th source point, when pairs are sampled by a coarse estimate.
     pub coarse: Option<SurfaceCloud>,
     /// How many points the source has.
@@ -110,6 +114,34 @@ pub fn build_target(frame: &Frame, config: &OverlapConfig) -> Result<IndexedSurf
     target_from_depth(parts(frame), &frame.load_depth()?, config)
 }
 
+/// The distinct strides of `config`'s reprojection measures, ascending.
+pub(crate) fn reprojection_strides(config: &OverlapConfig) -> Vec<u32> {
+    let mut strides: Vec<u32> =
+        config.measures.iter().filter_map(|m| m.reprojection()).map(|o| o.stride).collect();
+    strides.sort_unstable();
+    strides.dedup();
+    strides
+}
+
+/// A frame's depth samples for each of [`reprojection_strides`].
+pub(crate) fn reprojection_sources(
+    frame: &Frame,
+    depth: &DepthMap,
+    config: &OverlapConfig,
+) -> Result<Vec<ReprojectionSource>> {
+    reprojection_strides(config)
+        .into_iter()
+        .map(|s| {
+            ReprojectionSource::new(depth, &frame.camera, s)
+                .map_err(|e| ScenesError::geometry(frame.depth.path(), e))
+        })
+        .collect()
+}
+
+/// Bytes the reprojection sources of an image of `image_pixels` pixels hold.
+pub(crate) fn reprojection_bytes(image_pixels: u64, config: &OverlapConfig) -> u64 {
+    reprojection_strides(config).iter().map(|&s| image_pixels / u64::from(s * s) * 4).sum()
+}
 /// The searched surface of a frame given by [`parts`] and its depth map.
 pub(crate) fn target_from_depth(
     frame: (&str, &Camera, &Path),
@@ -144,6 +176,7 @@ pub fn survey(
         drop(all);
         source_cloud(parts(frame), &depth, config)?
     };
+    let reprojection = keep_source.then(|| reprojection_sources(frame, &depth, config)).transpose()?;
     let coarse = coarse.then(|| SurfaceCloud {
         points: source.points.iter().step_by(COARSE_STRIDE).copied().collect(),
         normals: source.normals.iter().step_by(COARSE_STRIDE).copied().collect(),
@@ -158,6 +191,7 @@ pub fn survey(
         source_footprint: Footprint::of(&source.points, cell),
         max_radius: config.nso.radius.max_over(&source),
         source: keep_source.then_some(source),
+        reprojection,
         coarse,
         frustum,
         target_footprint,

@@ -3,7 +3,7 @@
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use geometry::{frustum_overlap, IndexedSurface, PointSampling, SurfaceCloud};
+use geometry::{frustum_overlap, DepthMap, IndexedSurface, PointSampling, ReprojectionSource, SurfaceCloud};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rayon::prelude::*;
@@ -16,6 +16,7 @@ use super::{OverlapConfig, PairSelection};
 use crate::error::{Result, ScenesError};
 use crate::frame::Frame;
 use crate::pairs::{OverlapMatrix, PairRecord};
+use crate::{Measure, MeasureValues};
 
 /// How to run a job; none of it changes a number.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -54,6 +55,9 @@ pub struct Directed {
     pub frustum: f64,
     /// Proven 0 by the footprints, without a search.
     pub pruned: bool,
+    /// The measures the job computes on request.
+    #[serde(default, skip_serializing_if = "MeasureValues::is_empty")]
+    pub measures: MeasureValues,
 }
 
 impl Directed {
@@ -143,14 +147,26 @@ impl GroundTruth {
             points_b: ba.points,
             frustum_ab: ab.frustum,
             frustum_ba: ba.frustum,
+            measures: (ab.measures, ba.measures),
         }))
     }
 
     /// The dense matrix: NSO(i→j), NaN where not computed, 1 on the diagonal.
     pub fn matrix(&self) -> OverlapMatrix {
+        self.matrix_of(Measure::Nso)
+    }
+
+    /// The dense matrix of `measure`: its value i→j, NaN where not computed, 1 on the
+    /// diagonal.
+    pub fn matrix_of(&self, measure: Measure) -> OverlapMatrix {
         let mut matrix = OverlapMatrix::new(self.names.clone());
         for (&(i, j), d) in &self.results {
-            matrix.set(i as usize, j as usize, d.nso() as f32);
+            let value = match measure {
+                Measure::Nso => Some(d.nso()),
+                Measure::Frustum => Some(d.frustum),
+                _ => d.measures.get(measure),
+            };
+            matrix.set(i as usize, j as usize, value.map_or(f32::NAN, |v| v as f32));
         }
         for i in 0..self.names.len() {
             matrix.set(i, i, 1.0);
@@ -238,6 +254,9 @@ pub(crate) fn pairs_hash(pairs: &[(u32, u32)]) -> String {
 struct ColumnPlan {
     directed: u64,
     resumed: u64,
+    /// Pairs the footprints prove 0.
+    proven: u64,
+    /// The proven zeros, finished (when no measure needs their target walked).
     pruned: Option<Column>,
     search: Option<(u32, Vec<u32>)>,
 }
@@ -255,6 +274,13 @@ fn typical_depth(frames: &[&Frame]) -> Result<f32> {
         }
     }
     Ok(geometry::Radius::REFERENCE_DEPTH)
+}
+
+/// A built target of a walk: its searched surface, and its depth map for the measures on
+/// request.
+struct Target {
+    surface: IndexedSurface,
+    depth: Option<DepthMap>,
 }
 
 /// Upper edges of the coarse-overlap strata used by [`PairSelection::Sampled`].
@@ -290,7 +316,8 @@ impl<'a> OverlapJob<'a> {
         };
         // Sources stay resident when they take at most a quarter of the budget's room.
         let room = options.memory.0.saturating_sub(current_rss().unwrap_or(0));
-        let keep_sources = n * frames::source_bytes(per_source) <= room / 4;
+        let source_bytes = frames::source_bytes(per_source) + frames::reprojection_bytes(largest, &config);
+        let keep_sources = n * source_bytes <= room / 4;
         let coarse = matches!(config.selection, PairSelection::Sampled { .. });
         let cell = config.footprint_cell(typical_depth(&frames)?);
         let surveys: Vec<FrameSurvey> = frames
@@ -393,10 +420,16 @@ impl<'a> OverlapJob<'a> {
                     .filter(|&&x| self.may_reach(x, y as u32))
                     .map(|&x| self.surveys[x as usize].source_points as u64)
                     .sum();
-                if searched == 0 {
+                // The measures on request move every sampled pixel of each source.
+                let moved: u64 = if self.config.measures.is_empty() {
+                    0
+                } else {
+                    xs.iter().map(|&x| self.surveys[x as usize].valid_pixels as u64).sum()
+                };
+                if searched == 0 && moved == 0 {
                     xs.len() as u64
                 } else {
-                    searched + self.surveys[y].valid_pixels as u64
+                    searched + moved + self.surveys[y].valid_pixels as u64
                 }
             })
             .collect()
@@ -428,7 +461,8 @@ impl<'a> OverlapJob<'a> {
         let (for_targets, block) = if resident {
             (room, None)
         } else {
-            let per_source = frames::source_bytes(largest);
+            let per_source =
+                frames::source_bytes(largest) + frames::reprojection_bytes(largest, &self.config);
             let block = ((room / 2) / per_source.max(1)) as usize;
             (room / 2, Some(block.max(1)))
         };
@@ -460,6 +494,9 @@ impl<'a> OverlapJob<'a> {
     ) -> Result<(DirectedResults, JobStats)> {
         let shard_of = assign_shards(&self.column_costs, shard.count);
         let mut stats = JobStats::default();
+        // The measures on request need the target's depth map for every pair: the proven
+        // zeros then walk their targets too, without a search.
+        let measured = !self.config.measures.is_empty();
         // This shard's remaining work, split into proven zeros (with their frustum overlaps,
         // computed here) and searches; columns in parallel.
         let split: Vec<ColumnPlan> = self
@@ -471,15 +508,23 @@ impl<'a> OverlapJob<'a> {
                 let y = y as u32;
                 let open: Vec<u32> = xs.iter().copied().filter(|&x| !done.contains_key(&(x, y))).collect();
                 let resumed = (xs.len() - open.len()) as u64;
-                let (search, zero): (Vec<u32>, Vec<u32>) =
+                let (mut search, zero): (Vec<u32>, Vec<u32>) =
                     open.into_iter().partition(|&x| !self.options.prune || self.may_reach(x, y));
-                let pruned = (!zero.is_empty()).then(|| Column {
-                    target: y,
-                    results: zero.into_iter().map(|x| (x, self.zero(x, y))).collect(),
-                });
+                let proven = zero.len() as u64;
+                let pruned = if measured {
+                    search.extend(&zero);
+                    search.sort_unstable();
+                    None
+                } else {
+                    (!zero.is_empty()).then(|| Column {
+                        target: y,
+                        results: zero.into_iter().map(|x| (x, self.zero(x, y))).collect(),
+                    })
+                };
                 ColumnPlan {
                     directed: xs.len() as u64,
                     resumed,
+                    proven,
                     pruned,
                     search: (!search.is_empty()).then_some((y, search)),
                 }
@@ -490,19 +535,24 @@ impl<'a> OverlapJob<'a> {
         for plan in split {
             stats.directed_pairs += plan.directed;
             stats.resumed_pairs += plan.resumed;
+            stats.pruned_pairs += plan.proven;
             pruned.extend(plan.pruned);
             todo.extend(plan.search);
         }
         tick(stats.resumed_pairs);
-        stats.pruned_pairs = pruned.iter().map(|c| c.results.len() as u64).sum();
         sink.append(&pruned)?;
-        tick(stats.pruned_pairs);
+        tick(pruned.iter().map(|c| c.results.len() as u64).sum());
         for column in pruned {
             done.extend(column.results.into_iter().map(|(x, d)| ((x, column.target), d)));
         }
         let column_queries = todo
             .iter()
-            .map(|(_, xs)| xs.iter().map(|&x| self.surveys[x as usize].source_points as u64).sum::<u64>())
+            .map(|(y, xs)| {
+                xs.iter()
+                    .filter(|&&x| self.searched(x, *y))
+                    .map(|&x| self.surveys[x as usize].source_points as u64)
+                    .sum::<u64>()
+            })
             .max()
             .unwrap_or(0);
         let (wave, block) = self.plan_memory(stats.directed_pairs, column_queries)?;
@@ -526,7 +576,7 @@ impl<'a> OverlapJob<'a> {
                 continue;
             }
             // Resident sources, or this block's, built now.
-            let built: Vec<Option<SurfaceCloud>> = if block.is_some() {
+            let built: Vec<Option<(SurfaceCloud, Vec<ReprojectionSource>)>> = if block.is_some() {
                 let needed: std::collections::HashSet<u32> =
                     block_todo.iter().flat_map(|(_, xs)| xs.iter().copied()).collect();
                 stats.source_builds += needed.len() as u64;
@@ -536,45 +586,74 @@ impl<'a> OverlapJob<'a> {
                         if !needed.contains(&(x as u32)) {
                             return Ok(None);
                         }
-                        let depth = self.frames[x].load_depth()?;
-                        frames::source_cloud(frames::parts(self.frames[x]), &depth, &self.config).map(Some)
+                        let frame = self.frames[x];
+                        let depth = frame.load_depth()?;
+                        let cloud = frames::source_cloud(frames::parts(frame), &depth, &self.config)?;
+                        Ok(Some((cloud, frames::reprojection_sources(frame, &depth, &self.config)?)))
                     })
                     .collect::<Result<_>>()?
             } else {
                 Vec::new()
             };
-            let source = |x: u32| -> &SurfaceCloud {
-                match self.surveys[x as usize].source.as_ref() {
-                    Some(s) => s,
-                    #[allow(clippy::expect_used, reason = "a block builds the sources it lacks first")]
-                    None => built[x as usize].as_ref().expect("the block's sources were built"),
+            #[allow(clippy::expect_used, reason = "a block builds the sources it lacks first")]
+            let source = |x: u32| -> (&SurfaceCloud, &[ReprojectionSource]) {
+                let survey = &self.surveys[x as usize];
+                match (survey.source.as_ref(), survey.reprojection.as_deref()) {
+                    (Some(s), Some(r)) => (s, r),
+                    _ => {
+                        let (s, r) = built[x as usize].as_ref().expect("the block's sources were built");
+                        (s, r)
+                    }
                 }
             };
             self.walk(
                 &block_todo,
                 wave,
                 &builds,
+                measured,
                 |y, xs, target| {
-                    let sources: Vec<&SurfaceCloud> = xs.iter().map(|&x| source(x)).collect();
-                    let found = target
+                    let searched: Vec<u32> = xs.iter().copied().filter(|&x| self.searched(x, y)).collect();
+                    let sources: Vec<&SurfaceCloud> = searched.iter().map(|&x| source(x).0).collect();
+                    let path = self.frames[y as usize].depth.path();
+                    let mut found = target
+                        .surface
                         .overlaps_of(&sources, &self.config.nso)
-                        .map_err(|e| ScenesError::geometry(self.frames[y as usize].depth.path(), e))?;
-                    tick(xs.len() as u64);
-                    Ok(xs
+                        .map_err(|e| ScenesError::geometry(path, e))?
+                        .into_iter();
+                    let results = xs
                         .iter()
-                        .zip(found)
-                        .map(|(&x, d)| Directed {
-                            weighted: d.weighted,
-                            hits: d.hits,
-                            points: d.points,
-                            frustum: self.frustum(x, y),
-                            pruned: false,
+                        .map(|&x| {
+                            let mut directed = match searched.binary_search(&x) {
+                                #[allow(
+                                    clippy::expect_used,
+                                    reason = "one overlap per searched source, in order"
+                                )]
+                                Ok(_) => {
+                                    let d = found.next().expect("an overlap per searched source");
+                                    Directed {
+                                        weighted: d.weighted,
+                                        hits: d.hits,
+                                        points: d.points,
+                                        frustum: self.frustum(x, y),
+                                        pruned: false,
+                                        measures: MeasureValues::default(),
+                                    }
+                                }
+                                Err(_) => self.zero(x, y),
+                            };
+                            if let Some(depth) = &target.depth {
+                                directed.measures = self.measures(source(x).1, y, depth)?;
+                            }
+                            Ok(directed)
                         })
-                        .collect())
+                        .collect::<Result<Vec<_>>>()?;
+                    tick(xs.len() as u64);
+                    Ok(results)
                 },
                 |columns| {
                     sink.append(&columns)?;
-                    stats.searched_pairs += columns.iter().map(|c| c.results.len() as u64).sum::<u64>();
+                    stats.searched_pairs +=
+                        columns.iter().flat_map(|c| &c.results).filter(|(_, d)| !d.pruned).count() as u64;
                     for column in columns {
                         done.extend(column.results.into_iter().map(|(x, d)| ((x, column.target), d)));
                     }
@@ -632,10 +711,12 @@ impl<'a> OverlapJob<'a> {
             &todo,
             wave,
             &AtomicU64::new(0),
+            false,
             |y, xs, target| {
                 let clouds: Vec<(&SurfaceCloud, (u32, u32))> =
                     xs.iter().map(|&x| (sources[x as usize], size(x))).collect();
                 let found = target
+                    .surface
                     .cell_overlaps_of(&clouds, &self.config.nso, grid)
                     .map_err(|e| ScenesError::geometry(self.frames[y as usize].depth.path(), e))?;
                 tick(xs.len() as u64);
@@ -690,27 +771,55 @@ impl<'a> OverlapJob<'a> {
             points: self.surveys[x as usize].source_points,
             frustum: self.frustum(x, y),
             pruned: true,
+            measures: MeasureValues::default(),
         }
     }
 
+    /// Whether x→y needs a search (the footprints do not prove it 0).
+    fn searched(&self, x: u32, y: u32) -> bool {
+        !self.options.prune || self.may_reach(x, y)
+    }
+
+    /// The measures on request of x→y, from x's depth samples and y's depth map.
+    fn measures(&self, source: &[ReprojectionSource], y: u32, depth: &DepthMap) -> Result<MeasureValues> {
+        let target = self.frames[y as usize];
+        let mut values = MeasureValues::default();
+        for &measure in &self.config.measures {
+            let Some(options) = measure.reprojection() else { continue };
+            let Some(samples) = source.iter().find(|s| s.stride() == options.stride) else {
+                return Err(ScenesError::invalid("<overlap job>", format!("no depth samples for {measure}")));
+            };
+            let covisibility = samples
+                .covisibility(depth, &target.camera, &options)
+                .map_err(|e| ScenesError::geometry(target.depth.path(), e))?;
+            values.set(measure, covisibility.share());
+        }
+        Ok(values)
+    }
+
     /// Walks `columns` (a target and the sources searched in it) in waves of `wave` targets:
-    /// builds the wave's targets in parallel, visits each target with all its sources
-    /// (`visit` returns one value per source, in order; targets in parallel), hands the
-    /// wave's columns to `after_wave` (in column order), and drops the targets.
+    /// builds the wave's targets in parallel (with their depth maps when `keep_depth`),
+    /// visits each target with all its sources (`visit` returns one value per source, in
+    /// order; targets in parallel), hands the wave's columns to `after_wave` (in column
+    /// order), and drops the targets.
     fn walk<T: Send>(
         &self,
         columns: &[(u32, Vec<u32>)],
         wave: usize,
         builds: &AtomicU64,
-        visit: impl Fn(u32, &[u32], &IndexedSurface) -> Result<Vec<T>> + Sync,
+        keep_depth: bool,
+        visit: impl Fn(u32, &[u32], &Target) -> Result<Vec<T>> + Sync,
         mut after_wave: impl FnMut(Vec<ColumnOf<T>>) -> Result<()>,
     ) -> Result<()> {
         for chunk in columns.chunks(wave.max(1)) {
-            let targets: Vec<IndexedSurface> = chunk
+            let targets: Vec<Target> = chunk
                 .par_iter()
                 .map(|(y, _)| {
                     builds.fetch_add(1, Ordering::Relaxed);
-                    frames::build_target(self.frames[*y as usize], &self.config)
+                    let frame = self.frames[*y as usize];
+                    let depth = frame.load_depth()?;
+                    let surface = frames::target_from_depth(frames::parts(frame), &depth, &self.config)?;
+                    Ok(Target { surface, depth: keep_depth.then_some(depth) })
                 })
                 .collect::<Result<_>>()?;
             let values: Vec<Vec<T>> = chunk
@@ -749,6 +858,7 @@ impl<'a> OverlapJob<'a> {
             &all,
             wave,
             &AtomicU64::new(0),
+            false,
             |_y, xs, target| {
                 let clouds: Vec<&SurfaceCloud> = xs
                     .iter()
@@ -761,6 +871,7 @@ impl<'a> OverlapJob<'a> {
                     })
                     .collect();
                 Ok(target
+                    .surface
                     .overlaps_of(&clouds, &self.config.nso)
                     .map_err(|e| ScenesError::invalid("<pair sampling>", e.to_string()))?
                     .iter()

@@ -18,17 +18,22 @@ use super::job::{
 };
 use super::plan::Shard;
 use crate::error::{Result, ScenesError};
+use crate::MeasureValues;
 
 /// A finished shard's summary; written last.
 pub const SHARD_FILE: &str = "shard.json";
 /// A finished shard's directed pairs (its resume log, complete).
 pub const SHARD_PAIRS_FILE: &str = "shard.pairs.jsonl";
 
-/// A column as one log line: `{"t": y, "r": [[x, weighted, hits, points, frustum, pruned], …]}`.
+/// A column as one log line: `{"t": y, "r": [[x, weighted, hits, points, frustum, pruned], …]}`,
+/// and `"m": [[reprojection, superglue, mapanything], …]` beside `r` when the job computes
+/// measures on request (`null` for those it does not).
 #[derive(Serialize, Deserialize)]
 struct Line {
     t: u32,
     r: Vec<(u32, f64, u32, u32, f64, bool)>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    m: Vec<MeasureValues>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -96,8 +101,12 @@ fn read_lines(
             Err(_) if !strict => break, // torn tail
             Err(e) => return Err(ScenesError::parse(path, n + 2, e.to_string())),
         };
-        for (x, weighted, hits, points, frustum, pruned) in parsed.r {
-            done.insert((x, parsed.t), Directed { weighted, hits, points, frustum, pruned });
+        if !parsed.m.is_empty() && parsed.m.len() != parsed.r.len() {
+            return Err(ScenesError::parse(path, n + 2, "a column with measures for some of its pairs only"));
+        }
+        for (k, (x, weighted, hits, points, frustum, pruned)) in parsed.r.into_iter().enumerate() {
+            let measures = parsed.m.get(k).copied().unwrap_or_default();
+            done.insert((x, parsed.t), Directed { weighted, hits, points, frustum, pruned, measures });
         }
     }
     Ok(done)
@@ -204,6 +213,11 @@ fn write_line(w: &mut dyn Write, c: &Column) -> std::io::Result<()> {
     let line = Line {
         t: c.target,
         r: c.results.iter().map(|(x, d)| (*x, d.weighted, d.hits, d.points, d.frustum, d.pruned)).collect(),
+        m: if c.results.iter().all(|(_, d)| d.measures.is_empty()) {
+            Vec::new()
+        } else {
+            c.results.iter().map(|(_, d)| d.measures).collect()
+        },
     };
     serde_json::to_writer(&mut *w, &line).map_err(std::io::Error::other)?;
     w.write_all(b"\n")

@@ -70,6 +70,10 @@ pub struct OverlapConfig {
     /// Frustums are truncated at this depth for the frustum-overlap baseline.
     pub frustum_far: f64,
     pub selection: PairSelection,
+    /// The measures computed besides NSO and the frustum overlap
+    /// ([`crate::Measure::extras`]: in their order, without repeats).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub measures: Vec<crate::Measure>,
 }
 
 /// Points measured per frame by default (the paper's 5,000).
@@ -86,6 +90,7 @@ impl Default for OverlapConfig {
             normals: NormalSupport::default(),
             frustum_far: DEFAULT_FRUSTUM_FAR,
             selection: PairSelection::All,
+            measures: Vec::new(),
         }
     }
 }
@@ -128,6 +133,9 @@ pub struct OverlapChoices {
     pub frustum_far: Option<f64>,
     pub seed: u64,
     pub selection: PairSelection,
+    /// Measures to compute besides NSO and the frustum overlap (any order; repeats and the
+    /// always computed ones are dropped).
+    pub measures: Vec<crate::Measure>,
 }
 
 impl Default for OverlapChoices {
@@ -142,6 +150,7 @@ impl Default for OverlapChoices {
             frustum_far: None,
             seed: 0,
             selection: PairSelection::All,
+            measures: Vec::new(),
         }
     }
 }
@@ -192,6 +201,7 @@ impl OverlapConfig {
             target_sampling: choices.target_points.sampling(choices.seed),
             frustum_far: scene_length(choices.frustum_far.unwrap_or(DEFAULT_FRUSTUM_FAR)),
             selection: choices.selection,
+            measures: crate::Measure::extras(&choices.measures),
         };
         (config, format!("radius {radius} ({why}), normals fitted within {normals}"))
     }
@@ -355,5 +365,6 @@ pub fn compute_pair(
         points_b: backward.points,
         frustum_ab: frustum_overlap(&a.frustum, &b.frustum),
         frustum_ba: frustum_overlap(&b.frustum, &a.frustum),
+        measures: Default::default(),
     })
 }

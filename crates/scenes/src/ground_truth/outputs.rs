@@ -13,6 +13,7 @@ use crate::error::{Result, ScenesError};
 use crate::frame::Units;
 use crate::pairs::{write_names, write_pair_csv, write_pair_list, Listed, PairRecord};
 use crate::split::Split;
+use crate::Measure;
 
 /// Every entry [`write_outputs`] and the CLI's pictures write into an output folder (the
 /// sparse outputs' names file included), so that a caller can check them against its inputs.
@@ -21,6 +22,12 @@ pub const OUTPUT_ENTRIES: &[&str] = &[
     "pairs.csv",
     "nso.npy",
     "nso.names.txt",
+    "reprojection.npy",
+    "reprojection.names.txt",
+    "superglue.npy",
+    "superglue.names.txt",
+    "mapanything.npy",
+    "mapanything.names.txt",
     SUMMARY_FILE,
     "nso.png",
     "nso.svg",
@@ -153,26 +160,46 @@ impl Summary {
 /// Writes every data file of `truth` into `out`, streaming the pair files (no second copy of
 /// the pairs), then overlap.json with the peak memory of the whole run. Returns the dense
 /// matrix when the outputs are dense (for pictures); sparse outputs remove an earlier run's
-/// `nso.npy` and its pictures (`nso.png`, `nso.svg`), which would contradict them.
+/// `nso.npy` and its pictures (`nso.png`, `nso.svg`), which would contradict them. Each
+/// measure on request gets its dense matrix, `<measure>.npy` (dense outputs only); a sparse
+/// listing keeps every pair where NSO or one of them is not 0.
 pub fn write_outputs(
     out: &Path,
     truth: &GroundTruth,
     summary: &mut Summary,
 ) -> Result<Option<crate::pairs::OverlapMatrix>> {
-    let listed = |r: &PairRecord| summary.listed == Listed::All || r.nso_ab > 0.0 || r.nso_ba > 0.0;
+    let measures = summary.config.measures.clone();
+    let listed = |r: &PairRecord| {
+        summary.listed == Listed::All
+            || r.nso_ab > 0.0
+            || r.nso_ba > 0.0
+            || measures.iter().any(|&m| r.measure(m).is_some_and(|v| v.iter().any(|&v| v > 0.0)))
+    };
     write_pair_list(&out.join("pairs.txt"), truth.records()?.filter(listed).flat_map(|r| r.directed()))?;
-    write_pair_csv(&out.join("pairs.csv"), truth.records()?.filter(listed))?;
+    write_pair_csv(&out.join("pairs.csv"), &measures, truth.records()?.filter(listed))?;
     let npy = out.join("nso.npy");
-    let matrix = (summary.listed == Listed::All).then(|| truth.matrix());
+    let dense = summary.listed == Listed::All;
+    let matrix = dense.then(|| truth.matrix());
     match &matrix {
         Some(m) => m.write(&npy)?,
-        None => {
-            write_names(&npy, &truth.names)?;
-            for stale in [npy.clone(), out.join("nso.png"), out.join("nso.svg")] {
-                if stale.exists() {
-                    std::fs::remove_file(&stale).map_err(|e| ScenesError::io(&stale, e))?;
-                }
-            }
+        None => write_names(&npy, &truth.names)?,
+    }
+    let mut stale: Vec<PathBuf> = Vec::new();
+    if !dense {
+        stale.extend([npy.clone(), out.join("nso.png"), out.join("nso.svg")]);
+    }
+    for measure in Measure::EXTRA {
+        let path = out.join(format!("{}.npy", measure.column()));
+        if dense && measures.contains(&measure) {
+            truth.matrix_of(measure).write(&path)?;
+        } else {
+            // An earlier run's matrix of a measure this run did not compute would contradict it.
+            stale.extend([crate::pairs::names_path(&path), path]);
+        }
+    }
+    for stale in stale {
+        if stale.exists() {
+            std::fs::remove_file(&stale).map_err(|e| ScenesError::io(&stale, e))?;
         }
     }
     summary.run.peak_rss_bytes = peak_rss();

@@ -1,0 +1,142 @@
+//! The measures on request in the overlap job (`overlap --measure`): each directed value is
+//! what the geometry crate's function gives for the two depth maps, pruned pairs included;
+//! they change nothing else, resume from a log, and reach the outputs and their readers.
+
+mod job;
+
+use geometry::reprojection_covisibility;
+use job::{generous, run, small_scene, values};
+use scenes::ground_truth::{
+    write_outputs, GroundTruth, JobOptions, OverlapConfig, OverlapJob, ResultLog, RunMeta, RunReport, Shard,
+    Summary,
+};
+use scenes::pairs::{Listed, ListedPairs, OverlapMatrix};
+use scenes::{Frame, Measure, Units};
+
+fn two_rooms(frames: &[Frame]) -> Vec<Frame> {
+    let mut all = frames.to_vec();
+    for f in frames {
+        let mut far = f.clone();
+        far.name = format!("far-{}", f.name);
+        far.camera.world_from_camera.translation.x += 50.0;
+        all.push(far);
+    }
+    all
+}
+
+fn measured() -> OverlapConfig {
+    OverlapConfig { measures: Measure::EXTRA.to_vec(), ..OverlapConfig::default() }
+}
+
+#[test]
+fn every_directed_value_is_the_geometry_functions_pruned_pairs_included() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir.path().join("scene"), 8);
+    let frames = two_rooms(&scene.frames);
+    let (truth, stats) = run(&frames, &measured(), generous(), &dir.path().join("log"));
+    assert!(stats.pruned_pairs >= 2 * 8 * 8, "the rooms apart are pruned: {}", stats.pruned_pairs);
+    assert_eq!(stats.pruned_pairs + stats.searched_pairs, stats.directed_pairs);
+    let depths: Vec<_> = frames.iter().map(|f| f.load_depth().unwrap()).collect();
+    let mut positive = [0usize; 3];
+    for (&(x, y), d) in &truth.results {
+        let (x, y) = (x as usize, y as usize);
+        for (k, m) in Measure::EXTRA.into_iter().enumerate() {
+            let options = m.reprojection().unwrap();
+            let want = reprojection_covisibility(
+                &depths[x],
+                &frames[x].camera,
+                &depths[y],
+                &frames[y].camera,
+                &options,
+            )
+            .unwrap()
+            .share();
+            assert_eq!(d.measures.get(m), Some(want), "{m} {x}→{y}");
+            positive[k] += usize::from(want > 0.0);
+        }
+    }
+    assert!(positive.iter().all(|&p| p > 20), "the measures see overlap within a room: {positive:?}");
+    // NSO and the frustum overlap are those of a job without the measures.
+    let (plain, _) = run(&frames, &OverlapConfig::default(), generous(), &dir.path().join("plain"));
+    let strip = |t: &GroundTruth| {
+        let mut v = values(t);
+        v.values_mut().for_each(|d| d.measures = Default::default());
+        v
+    };
+    assert_eq!(strip(&truth), values(&plain));
+    let (unpruned, _) =
+        run(&frames, &measured(), JobOptions { prune: false, ..generous() }, &dir.path().join("unpruned"));
+    assert_eq!(values(&unpruned), values(&truth), "pruning changes no measure");
+}
+
+#[test]
+fn a_torn_log_with_measures_resumes_to_the_same_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir.path().join("scene"), 10);
+    let config = measured();
+    let (reference, _) = run(&scene.frames, &config, generous(), &dir.path().join("reference"));
+    let path = dir.path().join("partial.jsonl");
+    let job = OverlapJob::prepare(scene.frames.iter().collect(), config, generous(), &|| {}).unwrap();
+    let (mut log, done) = ResultLog::open(&path, job.key(), Shard::WHOLE).unwrap();
+    job.run(Shard::WHOLE, &mut log, done, &|_| {}).unwrap();
+    drop(log);
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(text.contains("\"m\":[["), "the log holds the measures: {}", &text[..200.min(text.len())]);
+    let lines: Vec<&str> = text.lines().collect();
+    let kept = lines.len() / 2;
+    std::fs::write(&path, format!("{}\n{}", lines[..kept].join("\n"), &lines[kept][..lines[kept].len() / 3]))
+        .unwrap();
+    let (mut log, done) = ResultLog::open(&path, job.key(), Shard::WHOLE).unwrap();
+    assert!(!done.is_empty() && done.values().all(|d| !d.measures.is_empty()));
+    let (results, stats) = job.run(Shard::WHOLE, &mut log, done, &|_| {}).unwrap();
+    assert!(stats.resumed_pairs > 0);
+    assert_eq!(values(&GroundTruth { results, ..reference.clone() }), values(&reference));
+}
+
+#[test]
+fn outputs_hold_a_column_pair_and_a_matrix_per_measure_and_readers_find_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir.path().join("scene"), 6);
+    let config = OverlapConfig { measures: vec![Measure::Superglue], ..OverlapConfig::default() };
+    let (truth, stats) = run(&scene.frames, &config, generous(), &dir.path().join("log"));
+    let meta = RunMeta {
+        scene: dir.path().join("scene"),
+        scene_fingerprint: None,
+        units: Units::Metric,
+        metric_scale: None,
+        split: None,
+        against: None,
+        empty_frames: vec![],
+    };
+    for listed in [Listed::All, Listed::Nonzero] {
+        let out = dir.path().join(format!("{listed:?}"));
+        std::fs::create_dir_all(&out).unwrap();
+        // A stale matrix of a measure this run did not compute is removed.
+        std::fs::write(out.join("mapanything.npy"), "stale").unwrap();
+        let report = RunReport { shards: vec![stats.clone()], ..RunReport::default() };
+        let mut summary = Summary::new(meta.clone(), config.clone(), &truth, listed, report).unwrap();
+        write_outputs(&out, &truth, &mut summary).unwrap();
+        assert!(!out.join("mapanything.npy").exists());
+        let header = std::fs::read_to_string(out.join("pairs.csv")).unwrap();
+        assert!(
+            header.lines().next().unwrap().ends_with(",frustum_ba,superglue_ab,superglue_ba"),
+            "{header}"
+        );
+        let read = ListedPairs::read(&out).unwrap();
+        assert_eq!(read.measures, vec![Measure::Superglue]);
+        let from_pairs = read.measure_matrix(Measure::Superglue).unwrap();
+        let from_job = truth.matrix_of(Measure::Superglue);
+        if listed == Listed::All {
+            assert_eq!(OverlapMatrix::read(&out.join("superglue.npy")).unwrap(), from_job);
+        } else {
+            assert!(!out.join("superglue.npy").exists());
+        }
+        for i in 0..6 {
+            for j in 0..6 {
+                assert!((from_pairs.get(i, j) - from_job.get(i, j)).abs() < 1e-6, "{listed:?} {i}→{j}");
+            }
+        }
+        let e = read.measure_matrix(Measure::Reprojection).unwrap_err().to_string();
+        assert!(e.contains("--measure reprojection"), "{e}");
+    }
+}
