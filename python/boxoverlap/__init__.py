@@ -238,10 +238,15 @@ def overlap_matrix(
     memory: Optional[str] = None,
     seed: int = 0,
     progress: bool = True,
+    measure: str = "nso",
 ) -> Tuple[List[str], np.ndarray, np.ndarray]:
     """The ground truth ``boxoverlap overlap`` computes, for every pair of ``frames`` (all
     frames by default): ``(names, nso, frustum)`` with ``nso[i, j]`` = NSO(i→j) and
     ``frustum[i, j]`` the frustum overlap, both n×n float32 with ones on the diagonal.
+    ``measure`` puts another measure of the same job in NSO's place, as
+    ``boxoverlap overlap --measure`` computes it: ``"reprojection"``, ``"superglue"``
+    (SuperGlue's / LoFTR's ScanNet score), ``"mapanything"`` or ``"frustum"``
+    (docs/src/overlap-measures.md gives each definition and its source).
 
     The same job as the CLI, value for value: exact pruning of pairs that cannot overlap,
     target frames built on demand within ``memory`` (e.g. ``"2G"``; default half of the
@@ -263,6 +268,7 @@ def overlap_matrix(
         memory,
         seed,
         progress,
+        measure,
     )
 
 

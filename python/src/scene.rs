@@ -198,7 +198,8 @@ pub(crate) fn _surface_scales<'py>(
     Ok(scales.into_iter().map(|s| s.map_or(f64::NAN, |s| s.scale)).collect::<Vec<_>>().into_pyarray(py))
 }
 
-/// The overlap job of `boxoverlap overlap` on a scene: (names, NSO n×n, frustum n×n).
+/// The overlap job of `boxoverlap overlap` on a scene: (names, `measure` n×n (NSO by
+/// default), frustum n×n).
 #[pyfunction]
 #[allow(clippy::too_many_arguments, clippy::type_complexity)]
 pub(crate) fn _overlap_matrix<'py>(
@@ -214,9 +215,11 @@ pub(crate) fn _overlap_matrix<'py>(
     memory: Option<&str>,
     seed: &Bound<'_, PyAny>,
     progress: bool,
+    measure: &str,
 ) -> PyResult<(Vec<String>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>)> {
     let scene = &scene.inner;
-    let config = overlap_config(
+    let measure: scenes::Measure = measure.parse().map_err(|e| value_error(format!("measure: {e}")))?;
+    let mut config = overlap_config(
         scene.units,
         radius,
         weighting,
@@ -226,6 +229,7 @@ pub(crate) fn _overlap_matrix<'py>(
         frustum_far,
         seed,
     )?;
+    config.measures = scenes::Measure::extras(&[measure]);
     let chosen: Vec<&scenes::Frame> = match &frames {
         None => scene.frames.iter().collect(),
         Some(names) => names.iter().map(|n| frame_named(scene, n)).collect::<PyResult<_>>()?,
@@ -256,10 +260,9 @@ pub(crate) fn _overlap_matrix<'py>(
     })?;
     truth.check().map_err(scenes_error)?;
     let n = truth.names.len();
-    let (mut nso, mut frustum) = (Array2::<f32>::eye(n), Array2::<f32>::eye(n));
-    for (&(i, j), d) in &truth.results {
-        nso[[i as usize, j as usize]] = d.nso() as f32;
-        frustum[[i as usize, j as usize]] = d.frustum as f32;
-    }
-    Ok((truth.names, nso.into_pyarray(py), frustum.into_pyarray(py)))
+    let array = |m: scenes::Measure| -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let values = Array2::from_shape_vec((n, n), truth.matrix_of(m).values).map_err(value_error)?;
+        Ok(values.into_pyarray(py))
+    };
+    Ok((truth.names.clone(), array(measure)?, array(scenes::Measure::Frustum)?))
 }

@@ -143,16 +143,16 @@ pub fn project_venv_python() -> Result<PathBuf> {
 
 /// An overlap matrix given as an `overlap` output folder or its `nso.npy`, and the file read.
 pub fn read_overlap_matrix(gt: &Path) -> Result<(scenes::pairs::OverlapMatrix, PathBuf)> {
-    // Sparse outputs have no dense matrix: made from their pairs.
-    if scenes::pairs::ListedPairs::is_sparse_folder(gt) {
-        let listed = scenes::pairs::ListedPairs::read(gt)
-            .with_context(|| format!("NSO ground truth {}", gt.display()))?;
-        return Ok((listed.matrix()?, gt.join("pairs.csv")));
-    }
-    let npy = if gt.is_dir() { gt.join("nso.npy") } else { gt.to_owned() };
-    let matrix = scenes::pairs::OverlapMatrix::read(&npy)
-        .with_context(|| format!("NSO ground truth {}", npy.display()))?;
-    Ok((matrix, npy))
+    read_measure_matrix(gt, scenes::Measure::Nso)
+}
+
+/// The matrix of `measure` in an `overlap` output folder ([`scenes::pairs::read_measure_matrix`]).
+pub fn read_measure_matrix(
+    gt: &Path,
+    measure: scenes::Measure,
+) -> Result<(scenes::pairs::OverlapMatrix, PathBuf)> {
+    scenes::pairs::read_measure_matrix(gt, measure)
+        .with_context(|| format!("{} ground truth {}", measure.to_string().to_uppercase(), gt.display()))
 }
 
 /// The .jpg / .jpeg / .png files of a folder (but not `*.depth.png` depth maps), sorted.

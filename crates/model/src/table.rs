@@ -85,7 +85,10 @@ pub fn table_rows<E: From<ModelError>>(
         predictions: None,
     });
     rows.push(Row {
-        name: "NSO_sym".into(),
+        name: match targets.truth() {
+            Target::Nso => "NSO_sym".into(),
+            other => format!("{other}_sym"),
+        },
         kind: "best symmetric predictor".into(),
         metrics: Metrics::of(&predict(&|t| [0.5 * (t[0] + t[1]); 2])).ok_or_else(no_pairs)?,
         // Ranking by the truth: the ceiling of the column.

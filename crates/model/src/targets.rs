@@ -1,23 +1,18 @@
 //! Training and evaluation targets from the ground-truth job's `pairs.csv`: dense matrices
-//! of directed NSO and frustum overlap (NaN where a pair was not computed).
+//! of directed NSO, frustum overlap and the measures on request the file holds (NaN where a
+//! pair was not computed).
 use std::collections::HashMap;
 use std::path::Path;
 
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
-use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
 
-/// Which overlap a model learns.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Target {
-    /// The normalized surface overlap (the paper's).
-    Nso,
-    /// The frustum overlap (the paper's frustum-trained vector baseline).
-    Frustum,
-}
+/// Which overlap a model learns: NSO (the paper's), the frustum overlap (the paper's
+/// frustum-trained vector baseline), or a measure on request of the ground truth
+/// (`overlap --measure`).
+pub type Target = scenes::Measure;
 
 /// Directed overlaps between named frames; `value(i, j)` is overlap(i→j). Frames read from
 /// one ground truth are sorted by name; [`OverlapTargets::combine`] keeps its parts' order.
@@ -26,6 +21,10 @@ pub struct OverlapTargets {
     pub names: Vec<String>,
     nso: Vec<f32>,
     frustum: Vec<f32>,
+    /// The measures on request, each `n × n`.
+    measures: Vec<(Target, Vec<f32>)>,
+    /// What `nso` holds ([`OverlapTargets::scored_by`]).
+    truth: Target,
 }
 
 impl OverlapTargets {
@@ -41,7 +40,7 @@ impl OverlapTargets {
     /// Reads a `pairs.csv` of `boxoverlap overlap`. Frames are ordered by name; a NaN or
     /// out-of-range overlap is an error naming the row.
     pub fn read_pair_csv(path: &Path) -> Result<Self> {
-        let records = scenes::pairs::read_pair_csv(path)?;
+        let (measures, records) = scenes::pairs::read_pair_csv_with_measures(path)?;
         if records.is_empty() {
             return Err(ModelError::file(path, "no pairs"));
         }
@@ -49,7 +48,7 @@ impl OverlapTargets {
             records.iter().flat_map(|r| [r.name_a.clone(), r.name_b.clone()]).collect();
         names.sort();
         names.dedup();
-        Self::from_records(path, names, &records, |_, _| false)
+        Self::from_records(path, names, &measures, &records, |_, _| false)
     }
 
     /// The targets of an `overlap` output folder, dense or sparse ([`scenes::pairs::ListedPairs`]):
@@ -59,55 +58,64 @@ impl OverlapTargets {
         let mut order: Vec<usize> = (0..listed.names.len()).collect();
         order.sort_by(|&a, &b| listed.names[a].cmp(&listed.names[b]));
         let names = order.iter().map(|&i| listed.names[i].clone()).collect();
-        Self::from_records(Path::new("pairs.csv"), names, &listed.records, |i, j| {
+        Self::from_records(Path::new("pairs.csv"), names, &listed.measures, &listed.records, |i, j| {
             listed.unlisted_is_zero(order[i], order[j])
         })
     }
 
-    /// Targets over `names` (sorted) from `records` (rows of `path`): NSO and frustum
-    /// overlap both ways per record, NSO 0 where `unlisted_zero(i, j)` says an unlisted pair
-    /// is, NaN elsewhere, 1 on the diagonal. A NaN or out-of-range overlap, or a record of a
-    /// frame not in `names`, is an error naming the row.
+    /// Targets over `names` (sorted) from `records` (rows of `path`): NSO, frustum overlap
+    /// and each of `measures` both ways per record; NSO and the measures 0 where
+    /// `unlisted_zero(i, j)` says an unlisted pair is, NaN elsewhere, 1 on the diagonal. A NaN
+    /// or out-of-range overlap, or a record of a frame not in `names`, is an error naming the
+    /// row; a measure a record lacks stays NaN.
     fn from_records(
         path: &Path,
         names: Vec<String>,
+        measures: &[Target],
         records: &[scenes::pairs::PairRecord],
         unlisted_zero: impl Fn(usize, usize) -> bool,
     ) -> Result<Self> {
         let index: HashMap<&str, usize> = names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
         let n = names.len();
-        let (mut nso, mut frustum) = (vec![f32::NAN; n * n], vec![f32::NAN; n * n]);
-        for i in 0..n {
-            for j in 0..n {
-                if i == j {
-                    nso[i * n + i] = 1.0;
-                    frustum[i * n + i] = 1.0;
-                } else if unlisted_zero(i, j) {
-                    nso[i * n + j] = 0.0;
+        let all: Vec<Target> =
+            [Target::Nso, Target::Frustum].into_iter().chain(measures.iter().copied()).collect();
+        let mut matrices = vec![vec![f32::NAN; n * n]; all.len()];
+        for (m, matrix) in all.iter().zip(&mut matrices) {
+            for i in 0..n {
+                for j in 0..n {
+                    if i == j {
+                        matrix[i * n + i] = 1.0;
+                    } else if *m != Target::Frustum && unlisted_zero(i, j) {
+                        matrix[i * n + j] = 0.0;
+                    }
                 }
             }
         }
         for (row, r) in records.iter().enumerate() {
-            for v in [r.nso_ab, r.nso_ba, r.frustum_ab, r.frustum_ba] {
-                if !(0.0..=1.0).contains(&v) {
-                    return Err(ModelError::file(
-                        path,
-                        format!("row {}: overlap {v} is not in [0, 1]", row + 2),
-                    ));
-                }
-            }
             let (Some(&a), Some(&b)) = (index.get(r.name_a.as_str()), index.get(r.name_b.as_str())) else {
                 return Err(ModelError::file(
                     path,
                     format!("row {}: a frame that nso.names.txt does not list", row + 2),
                 ));
             };
-            nso[a * n + b] = r.nso_ab as f32;
-            nso[b * n + a] = r.nso_ba as f32;
-            frustum[a * n + b] = r.frustum_ab as f32;
-            frustum[b * n + a] = r.frustum_ba as f32;
+            for (m, matrix) in all.iter().zip(&mut matrices) {
+                let Some([ab, ba]) = r.measure(*m) else { continue };
+                for v in [ab, ba] {
+                    if !(0.0..=1.0).contains(&v) {
+                        return Err(ModelError::file(
+                            path,
+                            format!("row {}: overlap {v} ({m}) is not in [0, 1]", row + 2),
+                        ));
+                    }
+                }
+                matrix[a * n + b] = ab as f32;
+                matrix[b * n + a] = ba as f32;
+            }
         }
-        Ok(OverlapTargets { names, nso, frustum })
+        let mut matrices = matrices.into_iter();
+        let (nso, frustum) = (matrices.next().unwrap_or_default(), matrices.next().unwrap_or_default());
+        let measures = measures.iter().copied().zip(matrices).collect();
+        Ok(OverlapTargets { names, nso, frustum, measures, truth: Target::Nso })
     }
 
     /// One target set from several, for training on several scenes at once: the frames of
@@ -127,7 +135,18 @@ impl OverlapTargets {
             )));
         }
         let total = names.len();
-        let (mut nso, mut frustum) = (vec![f32::NAN; total * total], vec![f32::NAN; total * total]);
+        // The measures on request that every part has.
+        let measures: Vec<Target> = parts.first().map_or_else(Vec::new, |(first, _, _)| {
+            first
+                .measures
+                .iter()
+                .map(|(m, _)| *m)
+                .filter(|m| parts.iter().all(|(t, _, _)| t.has(*m)))
+                .collect()
+        });
+        let all: Vec<Target> =
+            [Target::Nso, Target::Frustum].into_iter().chain(measures.iter().copied()).collect();
+        let mut matrices = vec![vec![f32::NAN; total * total]; all.len()];
         let starts: Vec<usize> = parts
             .iter()
             .scan(0, |start, (t, _, _)| {
@@ -141,18 +160,23 @@ impl OverlapTargets {
                 for i in 0..ta.len() {
                     for j in 0..tb.len() {
                         let at = (starts[a] + i) * total + starts[b] + j;
-                        if a == b {
-                            nso[at] = ta.value(Target::Nso, i, j);
-                            frustum[at] = ta.value(Target::Frustum, i, j);
-                        } else if place_a != place_b {
-                            nso[at] = 0.0;
-                            frustum[at] = 0.0;
+                        for (m, matrix) in all.iter().zip(&mut matrices) {
+                            if a == b {
+                                matrix[at] = ta.value(*m, i, j);
+                            } else if place_a != place_b {
+                                matrix[at] = 0.0;
+                            }
                         }
                     }
                 }
             }
         }
-        Ok(OverlapTargets { names, nso, frustum })
+        let mut matrices = matrices.into_iter();
+        let (nso, frustum) = (matrices.next().unwrap_or_default(), matrices.next().unwrap_or_default());
+        let measures = measures.into_iter().zip(matrices).collect();
+        // Parts scored by another measure are combined by what their `nso` holds.
+        let truth = parts.first().map_or(Target::Nso, |(t, _, _)| t.truth);
+        Ok(OverlapTargets { names, nso, frustum, measures, truth })
     }
 
     /// The targets among the frames whose (sorted) position and name pass `keep`.
@@ -165,7 +189,52 @@ impl OverlapTargets {
             names: kept.iter().map(|&i| self.names[i].clone()).collect(),
             nso: pick(&self.nso),
             frustum: pick(&self.frustum),
+            measures: self.measures.iter().map(|(m, values)| (*m, pick(values))).collect(),
+            truth: self.truth,
         }
+    }
+
+    /// The same targets with `target` in NSO's place: what [`OverlapTargets::sample_pairs`],
+    /// the Table-1 rows and the retrieval score then measure against (`eval --target`). An
+    /// error names the measures the targets hold when they lack `target`.
+    pub fn scored_by(mut self, target: Target) -> Result<Self> {
+        self.require(target)?;
+        if target != Target::Nso {
+            self.nso = self.matrix(target).to_vec();
+            self.truth = target;
+        }
+        Ok(self)
+    }
+
+    /// What [`OverlapTargets::matrix`] of [`Target::Nso`] holds: NSO, or the measure
+    /// [`OverlapTargets::scored_by`] put in its place.
+    #[must_use]
+    pub fn truth(&self) -> Target {
+        self.truth
+    }
+
+    /// Whether the targets hold `target` (NSO and the frustum overlap always; a measure on
+    /// request when the ground truth computed it).
+    #[must_use]
+    pub fn has(&self, target: Target) -> bool {
+        target.always_computed() || self.measures.iter().any(|(m, _)| *m == target)
+    }
+
+    /// The measures on request the targets hold.
+    #[must_use]
+    pub fn measures(&self) -> Vec<Target> {
+        self.measures.iter().map(|(m, _)| *m).collect()
+    }
+
+    /// An error unless the targets hold `target`, saying how to compute it.
+    pub fn require(&self, target: Target) -> Result<()> {
+        if self.has(target) {
+            return Ok(());
+        }
+        Err(ModelError::Data(
+            scenes::pairs::missing_measure(Path::new("the ground truth"), target, &self.measures())
+                .to_string(),
+        ))
     }
 
     /// Positions of the frames that `names` does not name (in order): the queries of a
@@ -188,12 +257,14 @@ impl OverlapTargets {
         self.names.is_empty()
     }
 
-    /// The row-major `n × n` matrix of `target`, 1 on the diagonal.
+    /// The row-major `n × n` matrix of `target`, 1 on the diagonal; empty when the targets
+    /// lack it ([`OverlapTargets::require`] it first).
     #[must_use]
     pub fn matrix(&self, target: Target) -> &[f32] {
         match target {
             Target::Nso => &self.nso,
             Target::Frustum => &self.frustum,
+            _ => self.measures.iter().find(|(m, _)| *m == target).map_or(&[], |(_, values)| values),
         }
     }
 
@@ -237,6 +308,11 @@ impl OverlapTargets {
         for v in self.nso.iter().chain(&self.frustum) {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
+        // The measures on request (none in older ground truths, whose hashes stay the same).
+        for (m, values) in &self.measures {
+            bytes.extend_from_slice(m.column().as_bytes());
+            values.iter().for_each(|v| bytes.extend_from_slice(&v.to_le_bytes()));
+        }
         boxes::fnv1a64(&bytes)
     }
 }
@@ -263,7 +339,7 @@ mod tests {
 
     fn targets(names: &[&str], records: &[scenes::pairs::PairRecord]) -> OverlapTargets {
         let names = names.iter().map(|n| (*n).to_owned()).collect();
-        OverlapTargets::from_records(Path::new("pairs.csv"), names, records, |_, _| false).unwrap()
+        OverlapTargets::from_records(Path::new("pairs.csv"), names, &[], records, |_, _| false).unwrap()
     }
 
     #[test]
@@ -291,5 +367,32 @@ mod tests {
         assert_eq!(all.known_pairs(), 2 + 2 + 12);
         let clash = OverlapTargets::combine(&[(&kitchen, "", 0), (&kitchen, "", 1)]).unwrap_err();
         assert!(clash.to_string().contains("\"a\""), "{clash}");
+    }
+
+    #[test]
+    fn measures_on_request_are_targets_that_combine_and_select_like_nso() {
+        let mut record = pair("a", "b", [0.7, 0.4], [0.8, 0.6]);
+        record.measures.0.set(Target::Superglue, 0.25);
+        record.measures.1.set(Target::Superglue, 0.5);
+        let names: Vec<String> = vec!["a".into(), "b".into()];
+        let with =
+            OverlapTargets::from_records(Path::new("p"), names, &[Target::Superglue], &[record], |_, _| {
+                false
+            })
+            .unwrap();
+        assert!(with.has(Target::Superglue) && !with.has(Target::Reprojection) && with.has(Target::Frustum));
+        assert_eq!((with.value(Target::Superglue, 0, 1), with.value(Target::Superglue, 1, 0)), (0.25, 0.5));
+        let e = with.require(Target::Mapanything).unwrap_err().to_string();
+        assert!(e.contains("no mapanything (it has nso, frustum, superglue)"), "{e}");
+        let picked = with.select(|_, name| name == "b");
+        assert_eq!(picked.matrix(Target::Superglue), &[1.0]);
+        let other = with.select(|_, _| true);
+        let both = OverlapTargets::combine(&[(&with, "", 0), (&other, "x:", 1)]).unwrap();
+        assert_eq!(both.value(Target::Superglue, 0, 3), 0.0, "other places share nothing");
+        assert_eq!(both.value(Target::Superglue, 2, 3), 0.25);
+        let without = targets(&["c"], &[]);
+        let mixed = OverlapTargets::combine(&[(&with, "", 0), (&without, "y:", 1)]).unwrap();
+        assert!(!mixed.has(Target::Superglue), "a measure one part lacks is not combined");
+        assert_ne!(with.hash(), targets(&["a", "b"], &[pair("a", "b", [0.7, 0.4], [0.8, 0.6])]).hash());
     }
 }

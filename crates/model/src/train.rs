@@ -260,6 +260,7 @@ impl TrainConfig {
         if train.targets.known_pairs() == 0 {
             return Err(ModelError::Data("the training split has no labelled pairs".into()));
         }
+        train.targets.require(self.target)?;
         if let Some(crops) = &self.crops {
             let Some(set) = &train.crops else {
                 return Err(ModelError::Config(

@@ -464,6 +464,33 @@ impl ListedPairs {
     }
 }
 
+/// The matrix of `measure` in `gt` — an `overlap` output folder, dense (`<measure>.npy`) or
+/// sparse (from its pairs.csv), or a `.npy` file itself (for NSO) — and the file read.
+pub fn read_measure_matrix(gt: &Path, measure: Measure) -> Result<(OverlapMatrix, std::path::PathBuf)> {
+    if ListedPairs::is_sparse_folder(gt) {
+        return Ok((ListedPairs::read(gt)?.measure_matrix(measure)?, gt.join("pairs.csv")));
+    }
+    if !gt.is_dir() {
+        if measure != Measure::Nso {
+            return Err(ScenesError::invalid(
+                gt,
+                format!("a matrix file holds one measure: give the `overlap` output folder for {measure}"),
+            ));
+        }
+        return Ok((OverlapMatrix::read(gt)?, gt.to_owned()));
+    }
+    let npy = gt.join(format!("{}.npy", measure.column()));
+    if measure == Measure::Frustum {
+        // No dense frustum matrix is written: it comes from the pairs.
+        return Ok((ListedPairs::read(gt)?.frustum_matrix()?, gt.join("pairs.csv")));
+    }
+    if !npy.exists() && measure != Measure::Nso {
+        let has = read_pair_csv_with_measures(&gt.join("pairs.csv")).map(|(m, _)| m).unwrap_or_default();
+        return Err(missing_measure(gt, measure, &has));
+    }
+    Ok((OverlapMatrix::read(&npy)?, npy))
+}
+
 /// `measure` is not among the measures an output holds (`has`, besides NSO and the frustum
 /// overlap).
 pub fn missing_measure(path: &Path, measure: Measure, has: &[Measure]) -> ScenesError {

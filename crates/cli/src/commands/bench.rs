@@ -463,6 +463,19 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
             directed_overlap(sb, fa, ia, &params)?,
         ))
     });
+    // The measures on request (`overlap --measure`), both directions of each pair, from the
+    // depth maps alone.
+    let covisibility = |measure: scenes::Measure| {
+        let options = measure.reprojection().expect("a reprojection measure");
+        time_per(&depths, |((da, ca), (db, cb))| {
+            let a = geometry::reprojection_covisibility(da, ca, db, cb, &options);
+            let b = geometry::reprojection_covisibility(db, cb, da, ca, &options);
+            a.and(b).is_ok()
+        })
+    };
+    let (reprojection_ms, reprojection_ok) = covisibility(scenes::Measure::Reprojection);
+    let (superglue_ms, superglue_ok) = covisibility(scenes::Measure::Superglue);
+    anyhow::ensure!(reprojection_ok.iter().chain(&superglue_ok).all(|ok| *ok), "a covisibility failed");
     let scipy = scipy_baseline(&full, radius, rayon::current_num_threads(), args.python.as_deref());
     let mean_points =
         full.iter().map(|(a, b)| (a.len() + b.len()) as f64 / 2.0).sum::<f64>() / full.len() as f64;
@@ -500,6 +513,13 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
         sampled_pixel_ms,
         Some(("k-d tree", sampled_tree_ms)),
     );
+    // What full-resolution NSO costs from the same depth maps: both clouds with normals, both
+    // pixel indexes, both directions.
+    let nso_pair_ms = 2.0 * cloud_ms + full_pixel_ms;
+    row("NSO from depth maps (clouds, normals, pixel index)", full_pts.clone(), nso_pair_ms, None);
+    let nso_full = Some(("NSO from depth maps", nso_pair_ms));
+    row("reprojection covisibility, every pixel", full_pts.clone(), reprojection_ms, nso_full);
+    row("SuperGlue's score, every 10th pixel", full_pts.clone(), superglue_ms, nso_full);
     println!("{table}");
     println!(
         "index build per frame at {} points: k-d tree {:.2} ms, voxel grid {:.2} ms; full cloud with normals \

@@ -321,6 +321,7 @@ fn localize_test_views(args: &Args, scene_dir: &Path, overlap_dir: &Path, learne
             ("vector".into(), learned.vector_model.clone()),
         ],
         nso_gt: Some(overlap_dir.to_owned()),
+        oracle_measure: scenes::Measure::Nso,
         baselines: vec![localize::Baseline::Pose, localize::Baseline::Random],
         k: vec![1],
         candidates: vec![1],

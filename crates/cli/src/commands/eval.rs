@@ -40,6 +40,11 @@ pub struct Args {
     /// Ground truth of the evaluated frames: an `overlap` output folder or its pairs.csv.
     #[arg(long)]
     pub gt: PathBuf,
+    /// The overlap the models are scored against: nso (the paper), frustum, or a measure the
+    /// ground truth computed with `overlap --measure` (then the symmetric floor is that
+    /// measure's mean of both directions).
+    #[arg(long, default_value_t = model::Target::Nso, value_parser = ui::choice::<model::Target>())]
+    pub target: model::Target,
     /// Training ground truth, for the constant-mean floor.
     #[arg(long)]
     pub train_gt: Option<PathBuf>,
@@ -162,6 +167,7 @@ fn write_predictions(
 
 fn evaluate(args: &Args) -> Result<Evaluation> {
     let targets = model::OverlapTargets::read(&args.gt)
+        .and_then(|t| t.scored_by(args.target))
         .with_context(|| format!("ground truth {}", args.gt.display()))?;
     let pairs = targets.sample_pairs(args.pairs, args.seed);
     anyhow::ensure!(!pairs.is_empty(), "{}: no pair with both directions known", args.gt.display());
@@ -185,7 +191,11 @@ fn evaluate(args: &Args) -> Result<Evaluation> {
     if let Some(train_gt) = &args.train_gt {
         crate::data::check_ground_truth_scene(train_gt, &scene)?;
     }
-    let train = args.train_gt.as_ref().map(|t| model::OverlapTargets::read(t)).transpose()?;
+    let train = args
+        .train_gt
+        .as_ref()
+        .map(|t| model::OverlapTargets::read(t).and_then(|t| t.scored_by(args.target)))
+        .transpose()?;
     let mean = match &train {
         Some(t) => (mean_overlap(t), "train mean"),
         None => (mean_overlap(&targets), "mean of these pairs"),

@@ -67,9 +67,10 @@ pub struct Args {
     pub resume: bool,
     #[command(flatten)]
     pub net: NetArgs,
-    /// What the model learns: nso (the paper) or frustum (the frustum-overlap vector baseline).
-    #[arg(long, value_enum, default_value_t = TargetArg::Nso)]
-    pub target: TargetArg,
+    /// What the model learns: nso (the paper), frustum (the frustum-overlap vector baseline),
+    /// or a measure the ground truth computed with `overlap --measure`.
+    #[arg(long, default_value_t = Target::Nso, value_parser = ui::choice::<Target>())]
+    pub target: Target,
     /// Images per batch (at least 2: the pairs within a batch are the supervision).
     #[arg(long, default_value_t = 32, value_parser = ui::whole::<usize>(BATCH))]
     pub batch: usize,
@@ -211,12 +212,6 @@ pub enum SelectArg {
 pub enum ScaleTargetArg {
     Nso,
     Geometric,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum TargetArg {
-    Nso,
-    Frustum,
 }
 
 /// Box smoothing and Gumbel temperatures.
@@ -420,10 +415,7 @@ pub fn run(args: &Args) -> Result<()> {
     let device = tch::Device::cuda_if_available();
     let mut config = TrainConfig {
         net: args.net.config(),
-        target: match args.target {
-            TargetArg::Nso => Target::Nso,
-            TargetArg::Frustum => Target::Frustum,
-        },
+        target: args.target,
         batch: args.batch,
         group: args.group,
         partner_overlap: args.partner_overlap,
@@ -475,7 +467,11 @@ pub fn run(args: &Args) -> Result<()> {
     let train_targets = &train_set.targets;
     let val = match &args.val_gt {
         Some(v) => {
+            // Validation scores against NSO (also the frustum-trained baseline, as the paper
+            // does), or against the measure on request the model learns.
+            let scored_by = if args.target.always_computed() { model::Target::Nso } else { args.target };
             let targets = model::OverlapTargets::read(v)
+                .and_then(|t| t.scored_by(scored_by))
                 .with_context(|| format!("validation ground truth {}", v.display()))?;
             crate::data::check_ground_truth_scene(v, &scene)?;
             let images = crate::data::load_images(&scene, &targets.names, config.net.input, &cache)?;

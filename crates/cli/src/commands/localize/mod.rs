@@ -92,6 +92,10 @@ pub struct Args {
     /// train`): enables the `nso` oracle.
     #[arg(long)]
     pub nso_gt: Option<PathBuf>,
+    /// The measure of --nso-gt the oracle ranks by: nso, or one the ground truth computed
+    /// with `overlap --measure` (the method is then named after it, e.g. `superglue`).
+    #[arg(long, default_value_t = scenes::Measure::Nso, value_parser = crate::ui::choice::<scenes::Measure>(), requires = "nso_gt")]
+    pub oracle_measure: scenes::Measure,
     /// Model-free methods to run (`none` for only --model and --nso-gt).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "time,pose,random")]
     pub baselines: Vec<Baseline>,
@@ -353,7 +357,8 @@ fn build_methods(args: &Args, frames: &Frames<'_>) -> Result<Vec<Method>> {
         methods.push(Method { name: name.to_owned(), ranker });
     }
     if let Some(gt) = &args.nso_gt {
-        methods.push(Method { name: "nso".into(), ranker: rankers::nso_ranker(gt, frames)? });
+        let ranker = rankers::nso_ranker(gt, args.oracle_measure, frames)?;
+        methods.push(Method { name: args.oracle_measure.to_string(), ranker });
     }
     for (name, checkpoint) in &args.models {
         if methods.iter().any(|m| &m.name == name) {

@@ -10,8 +10,8 @@ use localize::protocol::{Frames, Ranker};
 use crate::ui;
 
 /// The true NSO of every query–gallery pair from an `overlap --against` output.
-pub(super) fn nso_ranker(gt: &Path, frames: &Frames<'_>) -> Result<Ranker> {
-    let (matrix, npy) = crate::data::read_overlap_matrix(gt)?;
+pub(super) fn nso_ranker(gt: &Path, measure: scenes::Measure, frames: &Frames<'_>) -> Result<Ranker> {
+    let (matrix, npy) = crate::data::read_measure_matrix(gt, measure)?;
     let gallery: Vec<&str> =
         (0..frames.gallery.len()).map(|g| frames.gallery_frame(g).name.as_str()).collect();
     let (mut forward, mut backward) = (Vec::new(), Vec::new());

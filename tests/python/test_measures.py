@@ -1,0 +1,134 @@
+"""The overlap measures on request (`overlap --measure`, `overlap_matrix(measure=…)`) against
+NumPy implementations written here from their sources' definitions, on real redkitchen and
+TUM fr1 frames; and the CLI's outputs against the Python package's job.
+
+The sources (docs/src/overlap-measures.md): SuperGlue's score as mkhorr/supergluetraining
+`scripts/compute_overlap_scores.py` computes it (every 10th pixel, |z − D| / D ≤ 0.1,
+divided by all sampled pixels); MapAnything's `covisibility.py` (|z − D| < 0.1 + ln 2 · 0.1 +
+0.005 z, z > 0.04, an invalid target depth read as 0, all pixels in the denominator).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import boxoverlap as bo
+
+REPO = Path(__file__).resolve().parents[2]
+BINARY = Path(os.environ.get("BOXOVERLAP_BIN", REPO / "target" / "release" / "boxoverlap")).absolute()
+DATA = (REPO / ".." / "shared" / "data").resolve()
+
+
+def covisibility(src: bo.Frame, dst: bo.Frame, *, stride: int, test: str, min_depth: float,
+                 invalid_as_zero: bool, denominator: str) -> float:
+    """Share of src's pixels on the stride grid that land in dst, in front of it, and agree
+    with dst's depth at the landing pixel (pixel centres at +0.5, as the library's K)."""
+    depth = src.depth().astype(np.float64)
+    h, w = depth.shape
+    rows, cols = h // stride, w // stride
+    v, u = np.mgrid[0:rows, 0:cols] * stride
+    d = depth[v, u]
+    valid = np.isfinite(d) & (d > 0)
+    K = src.K
+    x = (u[valid] + 0.5 - K[0, 2]) / K[0, 0] * d[valid]
+    y = (v[valid] + 0.5 - K[1, 2]) / K[1, 1] * d[valid]
+    world = np.stack([x, y, d[valid]], axis=1) @ src.pose[:3, :3].T + src.pose[:3, 3]
+    in_dst = (world - dst.pose[:3, 3]) @ dst.pose[:3, :3]  # Rᵀ(p − t), row-wise
+    z = in_dst[:, 2]
+    front = z > min_depth
+    Kd = dst.K
+    with np.errstate(divide="ignore", invalid="ignore"):
+        px = Kd[0, 0] * in_dst[:, 0] / z + Kd[0, 2]
+        py = Kd[1, 1] * in_dst[:, 1] / z + Kd[1, 2]
+    dh, dw = dst.depth().shape
+    inside = front & (px >= 0) & (px < dw) & (py >= 0) & (py < dh)
+    target = dst.depth().astype(np.float64)
+    D = np.full(z.shape, np.nan)
+    D[inside] = target[py[inside].astype(int), px[inside].astype(int)]
+    target_valid = np.isfinite(D) & (D > 0)
+    if invalid_as_zero:
+        D = np.where(target_valid, D, 0.0)
+        usable = inside
+    else:
+        usable = inside & target_valid
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if test == "relative":
+            agree = np.abs(z - D) / D <= 0.10
+        else:
+            agree = np.abs(z - D) < 0.1 + math.log(2.0) * 0.1 + 0.005 * z
+    covisible = int(np.count_nonzero(usable & agree))
+    total = int(np.count_nonzero(valid)) if denominator == "valid" else rows * cols
+    return 0.0 if total == 0 else min(covisible / total, 1.0)
+
+
+MEASURES = {
+    "reprojection": dict(stride=1, test="relative", min_depth=1e-9, invalid_as_zero=False, denominator="valid"),
+    "superglue": dict(stride=10, test="relative", min_depth=1e-9, invalid_as_zero=False, denominator="all"),
+    "mapanything": dict(stride=1, test="absolute", min_depth=0.04, invalid_as_zero=True, denominator="all"),
+}
+
+
+@pytest.mark.parametrize("place,frames", [
+    ("7scenes-redkitchen", ["frame-000100", "frame-000101", "frame-000130", "frame-000420"]),
+    ("tum-fr1-xyz", ["frame-000100", "frame-000102", "frame-000180", "frame-000300"]),
+])
+def test_each_measure_is_its_numpy_definition_on_real_frames(place: str, frames: list[str]) -> None:
+    scene = bo.open_scene(DATA / place)
+    for measure, definition in MEASURES.items():
+        names, values, frustum = bo.overlap_matrix(scene, frames=frames, measure=measure, progress=False)
+        assert names == frames
+        seen = []
+        for i, a in enumerate(frames):
+            for j, b in enumerate(frames):
+                if i == j:
+                    assert values[i, j] == 1.0
+                    continue
+                want = covisibility(scene[a], scene[b], **definition)
+                assert abs(values[i, j] - want) < 1e-4, f"{place} {measure} {a}→{b}: {values[i, j]} vs {want}"
+                seen.append(want)
+        # Neighbours overlap, far frames less: the pairs test more than zeros.
+        assert max(seen) > 0.5 and min(seen) < max(seen) - 0.2, f"{place} {measure}: {seen}"
+        # The measure on request leaves the frustum overlap as it is.
+        _, nso, frustum_alone = bo.overlap_matrix(scene, frames=frames, progress=False)
+        np.testing.assert_array_equal(frustum, frustum_alone)
+
+
+def test_the_cli_writes_each_measure_as_the_package_computes_it(tmp_path: Path) -> None:
+    scene_dir = tmp_path / "room"
+    subprocess.run([str(BINARY), "synth", "--out", str(scene_dir), "--frames", "8", "--width", "96",
+                    "--height", "72", "--supersampling", "1", "--seed", "5"], check=True, capture_output=True)
+    out = tmp_path / "gt"
+    subprocess.run([str(BINARY), "overlap", str(scene_dir), "--out", str(out), "--measure", "all"],
+                   check=True, capture_output=True)
+    scene = bo.open_scene(scene_dir)
+    with open(out / "pairs.csv") as f:
+        reader = csv.DictReader(f)
+        rows = list(reader)
+        header = reader.fieldnames or []
+    assert header[-6:] == ["reprojection_ab", "reprojection_ba", "superglue_ab", "superglue_ba",
+                           "mapanything_ab", "mapanything_ba"]
+    for measure in MEASURES:
+        names, values, _ = bo.overlap_matrix(scene, measure=measure, progress=False)
+        assert names == (out / f"{measure}.names.txt").read_text().split()
+        np.testing.assert_array_equal(values, np.load(out / f"{measure}.npy"))
+        index = {n: i for i, n in enumerate(names)}
+        for row in rows:
+            i, j = index[row["name_a"]], index[row["name_b"]]
+            assert abs(values[i, j] - float(row[f"{measure}_ab"])) < 1e-6
+            assert abs(values[j, i] - float(row[f"{measure}_ba"])) < 1e-6
+    # NSO is what a job without the measures writes.
+    plain = tmp_path / "plain"
+    subprocess.run([str(BINARY), "overlap", str(scene_dir), "--out", str(plain)], check=True, capture_output=True)
+    np.testing.assert_array_equal(np.load(out / "nso.npy"), np.load(plain / "nso.npy"))
+    bad = subprocess.run([str(BINARY), "overlap", str(scene_dir), "--out", str(tmp_path / "x"), "--measure",
+                          "covis"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "covis" in bad.stderr and "superglue" in bad.stderr, bad.stderr
+    with pytest.raises(ValueError, match="unknown overlap measure"):
+        bo.overlap_matrix(scene, measure="covis", progress=False)
