@@ -240,7 +240,8 @@ pub(crate) fn _overlap_matrix<'py>(
     };
     let options = JobOptions { memory, ..JobOptions::default() };
     let truth = py.detach(|| -> PyResult<GroundTruth> {
-        let job = OverlapJob::prepare(chosen, config, options, &|| ()).map_err(scenes_error)?;
+        let job = OverlapJob::prepare_with_tracks(chosen, scene.tracks.as_ref(), config, options, &|| ())
+            .map_err(scenes_error)?;
         // A Python call has nothing to resume: no log, the results stay in memory.
         let total = job.shard_pairs(Shard::WHOLE).max(1);
         let counted = AtomicU64::new(0);

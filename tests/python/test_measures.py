@@ -132,3 +132,63 @@ def test_the_cli_writes_each_measure_as_the_package_computes_it(tmp_path: Path) 
     assert bad.returncode == 2 and "covis" in bad.stderr and "superglue" in bad.stderr, bad.stderr
     with pytest.raises(ValueError, match="unknown overlap measure"):
         bo.overlap_matrix(scene, measure="covis", progress=False)
+
+
+def test_sfm_is_the_shared_share_of_pycolmaps_own_tracks(tmp_path: Path) -> None:
+    """D2-Net's overlap |P_i ∩ P_j| / |P_i| from a COLMAP model that pycolmap writes, against
+    the 3D point ids of each image's 2D points as pycolmap lists them."""
+    import pycolmap
+
+    from test_formats import workspace
+
+    rng = np.random.default_rng(7)
+    rec = pycolmap.Reconstruction()
+    rec.add_camera_with_trivial_rig(
+        pycolmap.Camera(model="PINHOLE", width=64, height=48, params=[60.0, 61.0, 32.0, 24.0], camera_id=1))
+    images, keypoints = [11, 12, 13, 14, 15], 90
+    for k, image_id in enumerate(images):
+        image = pycolmap.Image(name=f"im{k}.png", keypoints=rng.uniform(0, 40, size=(keypoints, 2)),
+                               camera_id=1, image_id=image_id)
+        rec.add_image_with_trivial_frame(
+            image, pycolmap.Rigid3d(pycolmap.Rotation3d(np.array([0.0, 0.0, 0.0, 1.0])), [0.1 * k, 0.0, 0.0]))
+    used = {i: 0 for i in images}
+    for _ in range(120):
+        # Later images see fewer points: the overlaps are asymmetric.
+        seen = [i for n, i in enumerate(images) if rng.uniform() < 0.8 - 0.12 * n]
+        if not seen:
+            continue
+        track = pycolmap.Track()
+        for i in seen:
+            track.add_element(i, used[i])
+            used[i] += 1
+        rec.add_point3D(rng.uniform(-1, 1, 3) + [0, 0, 4], track, np.array([1, 2, 3], dtype=np.uint8))
+    ws = workspace(tmp_path / "ws", rec, binary=True)
+    observed = {}
+    for image in rec.images.values():
+        observed[image.name] = {p.point3D_id for p in image.points2D if p.has_point3D()}
+    scene = bo.open_scene(ws, format="colmap")
+    names, sfm, _ = bo.overlap_matrix(scene, measure="sfm", progress=False)
+    asymmetric = 0
+    for i, a in enumerate(names):
+        for j, b in enumerate(names):
+            want = len(observed[a] & observed[b]) / len(observed[a])
+            assert abs(sfm[i, j] - want) < 1e-6, f"{a}→{b}: {sfm[i, j]} vs {want}"
+            asymmetric += int(abs(sfm[i, j] - sfm[j, i]) > 0.05)
+    assert asymmetric > 4, sfm
+    out = tmp_path / "gt"
+    run = subprocess.run([str(BINARY), "overlap", str(ws), "--format", "colmap", "--out", str(out),
+                          "--measure", "sfm"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    np.testing.assert_array_equal(np.load(out / "sfm.npy"), sfm)
+
+
+def test_sfm_on_a_scene_without_tracks_names_what_is_missing(tmp_path: Path) -> None:
+    scene_dir = tmp_path / "room"
+    subprocess.run([str(BINARY), "synth", "--out", str(scene_dir), "--frames", "3", "--width", "48",
+                    "--height", "36", "--supersampling", "1"], check=True, capture_output=True)
+    run = subprocess.run([str(BINARY), "overlap", str(scene_dir), "--out", str(tmp_path / "gt"), "--measure",
+                          "sfm"], capture_output=True, text=True)
+    assert run.returncode != 0 and "--measure sfm needs a sparse model's tracks" in run.stderr, run.stderr
+    assert not (tmp_path / "gt" / "pairs.csv").exists()
+    with pytest.raises(ValueError, match="sparse model's tracks"):
+        bo.overlap_matrix(bo.open_scene(scene_dir), measure="sfm", progress=False)

@@ -99,17 +99,17 @@ impl OverlapTargets {
                 ));
             };
             for (m, matrix) in all.iter().zip(&mut matrices) {
-                let Some([ab, ba]) = r.measure(*m) else { continue };
-                for v in [ab, ba] {
+                // A direction the record lacks stays NaN.
+                for (v, at) in r.measure(*m).into_iter().zip([a * n + b, b * n + a]) {
+                    let Some(v) = v else { continue };
                     if !(0.0..=1.0).contains(&v) {
                         return Err(ModelError::file(
                             path,
                             format!("row {}: overlap {v} ({m}) is not in [0, 1]", row + 2),
                         ));
                     }
+                    matrix[at] = v as f32;
                 }
-                matrix[a * n + b] = ab as f32;
-                matrix[b * n + a] = ba as f32;
             }
         }
         let mut matrices = matrices.into_iter();

@@ -61,6 +61,8 @@ pub struct Scene {
     pub frames: Vec<Frame>,
     /// Whether depths and poses are in metres.
     pub units: Units,
+    /// The sparse model's observations per frame (COLMAP, MegaDepth), for `--measure sfm`.
+    pub tracks: Option<crate::SceneTracks>,
 }
 
 /// The units of a scene's depths and pose translations.

@@ -20,7 +20,7 @@ pub mod synth;
 pub use depth_io::{read_colmap_bin, read_megadepth_h5, read_png16, write_png16};
 pub use error::{Result, ScenesError};
 pub use frame::{DepthSource, Frame, Scene, Units};
-pub use measure::{Measure, MeasureValues};
+pub use measure::{Measure, MeasureValues, SceneTracks};
 pub use split::Split;
 
 /// The CSV cell of an optional number: six decimals, empty when absent (queries.csv, the

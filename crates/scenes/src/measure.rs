@@ -20,6 +20,8 @@ pub enum Measure {
     Superglue,
     /// MapAnything's ground-truth-depth covisibility ([`ReprojectionOptions::mapanything_gt`]).
     Mapanything,
+    /// D2-Net's SfM covisibility from a sparse model's tracks ([`geometry::sfm_covisibility`]).
+    Sfm,
 }
 
 impl bounds::Choice for Measure {
@@ -58,6 +60,13 @@ impl bounds::Choice for Measure {
              side of 224 first)",
             Self::Mapanything,
         ),
+        (
+            "sfm",
+            "D2-Net's MegaDepth overlap (mihaidusmanu/d2-net megadepth_utils/preprocess_scene.py:211-219): \
+             |P_x ∩ P_y| / |P_x| over the 3D points of the sparse model's tracks that each image observes; no \
+             depth maps. Needs a COLMAP or MegaDepth scene",
+            Self::Sfm,
+        ),
     ];
 }
 
@@ -77,10 +86,10 @@ impl std::fmt::Display for Measure {
 
 impl Measure {
     /// Every measure, in the order outputs list them.
-    pub const ALL: [Measure; 5] =
-        [Self::Nso, Self::Frustum, Self::Reprojection, Self::Superglue, Self::Mapanything];
+    pub const ALL: [Measure; 6] =
+        [Self::Nso, Self::Frustum, Self::Reprojection, Self::Superglue, Self::Mapanything, Self::Sfm];
     /// The measures computed on request, in the order outputs list them.
-    pub const EXTRA: [Measure; 3] = [Self::Reprojection, Self::Superglue, Self::Mapanything];
+    pub const EXTRA: [Measure; 4] = [Self::Reprojection, Self::Superglue, Self::Mapanything, Self::Sfm];
 
     /// The name of its pair-CSV columns (`<name>_ab`, `<name>_ba`) and of its dense matrix
     /// (`<name>.npy`).
@@ -91,7 +100,7 @@ impl Measure {
     /// Its depth test, sampling and denominator, for the reprojection measures.
     pub fn reprojection(self) -> Option<ReprojectionOptions> {
         match self {
-            Self::Nso | Self::Frustum => None,
+            Self::Nso | Self::Frustum | Self::Sfm => None,
             Self::Reprojection => Some(ReprojectionOptions::default()),
             Self::Superglue => Some(ReprojectionOptions::superglue()),
             Self::Mapanything => Some(ReprojectionOptions::mapanything_gt()),
@@ -124,10 +133,28 @@ impl Measure {
     }
 }
 
+/// What a sparse model says each frame observes: the input of the SfM covisibility
+/// (`--measure sfm`), by frame name. COLMAP and MegaDepth scenes have it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SceneTracks {
+    frames: std::collections::HashMap<String, geometry::SfmImage>,
+}
+
+impl SceneTracks {
+    pub fn new(frames: std::collections::HashMap<String, geometry::SfmImage>) -> Self {
+        Self { frames }
+    }
+
+    /// The observations of frame `name`, when the model has the frame.
+    pub fn of(&self, name: &str) -> Option<&geometry::SfmImage> {
+        self.frames.get(name)
+    }
+}
+
 /// One direction's values of the measures computed on request, by measure (`None`: not
 /// computed). Copy-sized, so a job's results stay plain values.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct MeasureValues([Option<f64>; 3]);
+pub struct MeasureValues([Option<f64>; 4]);
 
 impl MeasureValues {
     fn slot(measure: Measure) -> Option<usize> {
@@ -139,10 +166,11 @@ impl MeasureValues {
         Self::slot(measure).and_then(|i| self.0[i])
     }
 
-    /// Records `value` for `measure` (ignored for the always computed measures).
+    /// Records `value` for `measure` (ignored for the always computed measures); a value that
+    /// is not finite (undefined, as SfM covisibility is for a frame without tracks) is none.
     pub fn set(&mut self, measure: Measure, value: f64) {
         if let Some(i) = Self::slot(measure) {
-            self.0[i] = Some(value);
+            self.0[i] = value.is_finite().then_some(value);
         }
     }
 
@@ -160,7 +188,7 @@ mod tests {
     fn names_parse_all_expands_and_extras_come_in_one_order() {
         assert_eq!(
             Measure::extras_named(&["all"]).unwrap(),
-            vec![Measure::Reprojection, Measure::Superglue, Measure::Mapanything]
+            vec![Measure::Reprojection, Measure::Superglue, Measure::Mapanything, Measure::Sfm]
         );
         assert_eq!(
             Measure::extras_named(&["mapanything", "nso", "reprojection", "mapanything"]).unwrap(),
@@ -171,7 +199,7 @@ mod tests {
         assert!(e.contains("unknown overlap measure \"covis\"") && e.contains("superglue"), "{e}");
         for m in Measure::ALL {
             assert_eq!(m.to_string().parse::<Measure>().unwrap(), m);
-            assert_eq!(m.reprojection().is_none(), m.always_computed());
+            assert_eq!(m.reprojection().is_none(), m.always_computed() || m == Measure::Sfm);
         }
     }
 }

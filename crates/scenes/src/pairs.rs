@@ -110,12 +110,12 @@ pub fn pair_csv_header(measures: &[Measure]) -> Vec<String> {
 }
 
 impl PairRecord {
-    /// The value of `measure` a→b and b→a, when the record holds it.
-    pub fn measure(&self, measure: Measure) -> Option<[f64; 2]> {
+    /// The value of `measure` a→b and b→a, each when the record holds it.
+    pub fn measure(&self, measure: Measure) -> [Option<f64>; 2] {
         match measure {
-            Measure::Nso => Some([self.nso_ab, self.nso_ba]),
-            Measure::Frustum => Some([self.frustum_ab, self.frustum_ba]),
-            _ => Some([self.measures.0.get(measure)?, self.measures.1.get(measure)?]),
+            Measure::Nso => [Some(self.nso_ab), Some(self.nso_ba)],
+            Measure::Frustum => [Some(self.frustum_ab), Some(self.frustum_ba)],
+            _ => [self.measures.0.get(measure), self.measures.1.get(measure)],
         }
     }
 
@@ -427,7 +427,8 @@ impl ListedPairs {
         if !measure.always_computed() && !self.measures.contains(&measure) {
             return Err(missing_measure(Path::new("pairs.csv"), measure, &self.measures));
         }
-        self.matrix_of(|r| r.measure(measure).unwrap_or([f64::NAN; 2]), measure != Measure::Frustum)
+        // Each direction on its own: one may be undefined (SfM of a frame without points).
+        self.matrix_of(|r| r.measure(measure).map(|v| v.unwrap_or(f64::NAN)), measure != Measure::Frustum)
     }
 
     fn matrix_of(
@@ -571,8 +572,8 @@ mod tests {
         assert!(text.trim_end().ends_with(",0.25,0.5,,0.75"), "{text}");
         let (read_measures, records) = read_pair_csv_with_measures(&path).unwrap();
         assert_eq!((read_measures, records), (measures.to_vec(), vec![record.clone()]));
-        assert_eq!(record.measure(Measure::Mapanything), None);
-        assert_eq!(record.measure(Measure::Reprojection), Some([0.25, 0.5]));
+        assert_eq!(record.measure(Measure::Mapanything), [None, Some(0.75)]);
+        assert_eq!(record.measure(Measure::Reprojection), [Some(0.25), Some(0.5)]);
 
         std::fs::write(&path, text.replace("mapanything_ba", "other")).unwrap();
         let e = read_pair_csv(&path).unwrap_err().to_string();

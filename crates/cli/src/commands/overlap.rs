@@ -138,7 +138,7 @@ pub struct Args {
     /// Also compute this overlap measure in the same job (repeat the option for several, or
     /// `all`): each gets a pair of columns `<measure>_ab`, `<measure>_ba` in pairs.csv and its
     /// matrix `<measure>.npy` (with `<measure>.names.txt`). NSO and the frustum overlap are
-    /// always computed. The definitions, with the lines of the code they follow:
+    /// always computed; `all` leaves out sfm on scenes without a sparse model. The definitions, with the lines of the code they follow:
     /// docs/src/overlap-measures.md.
     #[arg(long = "measure", value_name = "MEASURE", value_parser = ui::choice_or_all::<Measure>())]
     pub measures: Vec<String>,
@@ -246,6 +246,10 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
     };
     let scene = open_scene_with(&scene_path, &args.scene_options)?;
     let (mut config, radius_note) = args.config(scene.units);
+    if scene.tracks.is_none() && args.measures.iter().any(|m| m == "all") {
+        // `all`: every measure this scene can give.
+        config.measures.retain(|&m| m != Measure::Sfm);
+    }
     config.nso.validate().context("--radius")?;
     let mut frames: Vec<&Frame> = match args.split {
         Some(split) => scenes::split::select_in(&scene.frames, split, args.split_block)
@@ -288,7 +292,7 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
 
     let started = Instant::now();
     let bar = ui::progress(frames.len() as u64, "frames");
-    let job = OverlapJob::prepare(frames, config, options, &|| bar.inc(1))?;
+    let job = OverlapJob::prepare_with_tracks(frames, scene.tracks.as_ref(), config, options, &|| bar.inc(1))?;
     bar.finish_and_clear();
     let seconds_surveys = started.elapsed().as_secs_f64();
     let empty_frames: Vec<String> = job.empty_frames().into_iter().map(str::to_owned).collect();

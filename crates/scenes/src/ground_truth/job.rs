@@ -3,7 +3,10 @@
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use geometry::{frustum_overlap, DepthMap, IndexedSurface, PointSampling, ReprojectionSource, SurfaceCloud};
+use geometry::{
+    frustum_overlap, sfm_covisibility, DepthMap, IndexedSurface, PointSampling, ReprojectionSource, SfmCovisibility,
+    SfmImage, SfmOptions, SurfaceCloud,
+};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rayon::prelude::*;
@@ -16,7 +19,7 @@ use super::{OverlapConfig, PairSelection};
 use crate::error::{Result, ScenesError};
 use crate::frame::Frame;
 use crate::pairs::{OverlapMatrix, PairRecord};
-use crate::{Measure, MeasureValues};
+use crate::{Measure, MeasureValues, SceneTracks};
 
 /// How to run a job; none of it changes a number.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -208,6 +211,8 @@ pub struct OverlapJob<'a> {
     /// Each column's expected cost, which shards are balanced by.
     column_costs: Vec<u64>,
     key: JobKey,
+    /// The SfM covisibility of the frames, with `--measure sfm`.
+    sfm: Option<SfmCovisibility>,
 }
 
 /// The pairs a selection defines without looking at the frames (`None` for sampled pairs).
@@ -276,6 +281,23 @@ fn typical_depth(frames: &[&Frame]) -> Result<f32> {
     Ok(geometry::Radius::REFERENCE_DEPTH)
 }
 
+/// The observations of each frame for the SfM covisibility; a frame the model lacks takes no
+/// part (its values are undefined).
+fn sfm_images(frames: &[&Frame], tracks: &SceneTracks) -> Vec<SfmImage> {
+    frames
+        .iter()
+        .map(|f| {
+            tracks.of(&f.name).cloned().unwrap_or(SfmImage { points: vec![], depths: vec![], focal: 1.0, valid: false })
+        })
+        .collect()
+}
+
+/// `hash` continued over an image's observations.
+fn tracks_hash(hash: u64, image: &SfmImage) -> u64 {
+    let h = image.points.iter().fold(fnv1a(hash, &[u8::from(image.valid)]), |h, p| fnv1a(h, &p.to_le_bytes()));
+    image.depths.iter().fold(h, |h, d| fnv1a(h, &d.to_bits().to_le_bytes()))
+}
+
 /// A built target of a walk: its searched surface, and its depth map for the measures on
 /// request.
 struct Target {
@@ -290,6 +312,18 @@ impl<'a> OverlapJob<'a> {
     /// Surveys every frame (in parallel; `tick` once per frame) and selects the pairs.
     pub fn prepare(
         frames: Vec<&'a Frame>,
+        config: OverlapConfig,
+        options: JobOptions,
+        tick: &(dyn Fn() + Sync),
+    ) -> Result<Self> {
+        Self::prepare_with_tracks(frames, None, config, options, tick)
+    }
+
+    /// [`OverlapJob::prepare`], with the sparse model's observations that `--measure sfm`
+    /// needs (a scene's [`crate::Scene::tracks`]). A frame the model lacks has no SfM values.
+    pub fn prepare_with_tracks(
+        frames: Vec<&'a Frame>,
+        tracks: Option<&SceneTracks>,
         config: OverlapConfig,
         options: JobOptions,
         tick: &(dyn Fn() + Sync),
@@ -319,6 +353,16 @@ impl<'a> OverlapJob<'a> {
         let source_bytes = frames::source_bytes(per_source) + frames::reprojection_bytes(largest, &config);
         let keep_sources = n * source_bytes <= room / 4;
         let coarse = matches!(config.selection, PairSelection::Sampled { .. });
+        let sfm = match (config.measures.contains(&Measure::Sfm), tracks) {
+            (false, _) => None,
+            (true, None) => {
+                return Err(ScenesError::invalid(
+                    "<overlap job>",
+                    "--measure sfm needs a sparse model's tracks (a COLMAP or MegaDepth scene); this scene has none",
+                ))
+            }
+            (true, Some(tracks)) => Some(sfm_images(&frames, tracks)),
+        };
         let cell = config.footprint_cell(typical_depth(&frames)?);
         let surveys: Vec<FrameSurvey> = frames
             .par_iter()
@@ -328,11 +372,26 @@ impl<'a> OverlapJob<'a> {
                 s
             })
             .collect::<Result<_>>()?;
+        let mut surveys = surveys;
+        let sfm = match sfm {
+            None => None,
+            Some(images) => {
+                // The tracks decide the SfM values: part of each frame's fingerprint.
+                for (survey, image) in surveys.iter_mut().zip(&images) {
+                    survey.fingerprint = tracks_hash(survey.fingerprint, image);
+                }
+                Some(
+                    sfm_covisibility(&images, &SfmOptions::default())
+                        .map_err(|e| ScenesError::invalid("<sfm covisibility>", e.to_string()))?,
+                )
+            }
+        };
         let mut job = Self {
             frames,
             config,
             options,
             surveys,
+            sfm,
             pairs: Vec::new(),
             columns: Vec::new(),
             column_costs: Vec::new(),
@@ -421,7 +480,7 @@ impl<'a> OverlapJob<'a> {
                     .map(|&x| self.surveys[x as usize].source_points as u64)
                     .sum();
                 // The measures on request move every sampled pixel of each source.
-                let moved: u64 = if self.config.measures.is_empty() {
+                let moved: u64 = if self.config.measures.iter().all(|m| m.reprojection().is_none()) {
                     0
                 } else {
                     xs.iter().map(|&x| self.surveys[x as usize].valid_pixels as u64).sum()
@@ -494,9 +553,9 @@ impl<'a> OverlapJob<'a> {
     ) -> Result<(DirectedResults, JobStats)> {
         let shard_of = assign_shards(&self.column_costs, shard.count);
         let mut stats = JobStats::default();
-        // The measures on request need the target's depth map for every pair: the proven
+        // The reprojection measures need the target's depth map for every pair: the proven
         // zeros then walk their targets too, without a search.
-        let measured = !self.config.measures.is_empty();
+        let measured = self.config.measures.iter().any(|m| m.reprojection().is_some());
         // This shard's remaining work, split into proven zeros (with their frustum overlaps,
         // computed here) and searches; columns in parallel.
         let split: Vec<ColumnPlan> = self
@@ -636,13 +695,13 @@ impl<'a> OverlapJob<'a> {
                                         points: d.points,
                                         frustum: self.frustum(x, y),
                                         pruned: false,
-                                        measures: MeasureValues::default(),
+                                        measures: self.sfm_values(x, y),
                                     }
                                 }
                                 Err(_) => self.zero(x, y),
                             };
                             if let Some(depth) = &target.depth {
-                                directed.measures = self.measures(source(x).1, y, depth)?;
+                                self.reprojections(&mut directed.measures, source(x).1, y, depth)?;
                             }
                             Ok(directed)
                         })
@@ -771,8 +830,17 @@ impl<'a> OverlapJob<'a> {
             points: self.surveys[x as usize].source_points,
             frustum: self.frustum(x, y),
             pruned: true,
-            measures: MeasureValues::default(),
+            measures: self.sfm_values(x, y),
         }
+    }
+
+    /// The SfM value of x→y, when the job measures it.
+    fn sfm_values(&self, x: u32, y: u32) -> MeasureValues {
+        let mut values = MeasureValues::default();
+        if let Some(sfm) = &self.sfm {
+            values.set(Measure::Sfm, sfm.overlap(x as usize, y as usize));
+        }
+        values
     }
 
     /// Whether x→y needs a search (the footprints do not prove it 0).
@@ -780,10 +848,16 @@ impl<'a> OverlapJob<'a> {
         !self.options.prune || self.may_reach(x, y)
     }
 
-    /// The measures on request of x→y, from x's depth samples and y's depth map.
-    fn measures(&self, source: &[ReprojectionSource], y: u32, depth: &DepthMap) -> Result<MeasureValues> {
+    /// Records the reprojection measures of x→y in `values`, from x's depth samples and y's
+    /// depth map.
+    fn reprojections(
+        &self,
+        values: &mut MeasureValues,
+        source: &[ReprojectionSource],
+        y: u32,
+        depth: &DepthMap,
+    ) -> Result<()> {
         let target = self.frames[y as usize];
-        let mut values = MeasureValues::default();
         for &measure in &self.config.measures {
             let Some(options) = measure.reprojection() else { continue };
             let Some(samples) = source.iter().find(|s| s.stride() == options.stride) else {
@@ -794,7 +868,7 @@ impl<'a> OverlapJob<'a> {
                 .map_err(|e| ScenesError::geometry(target.depth.path(), e))?;
             values.set(measure, covisibility.share());
         }
-        Ok(values)
+        Ok(())
     }
 
     /// Walks `columns` (a target and the sources searched in it) in waves of `wave` targets:

@@ -26,7 +26,7 @@ pub const SHARD_FILE: &str = "shard.json";
 pub const SHARD_PAIRS_FILE: &str = "shard.pairs.jsonl";
 
 /// A column as one log line: `{"t": y, "r": [[x, weighted, hits, points, frustum, pruned], …]}`,
-/// and `"m": [[reprojection, superglue, mapanything], …]` beside `r` when the job computes
+/// and `"m": [[reprojection, superglue, mapanything, sfm], …]` beside `r` when the job computes
 /// measures on request (`null` for those it does not).
 #[derive(Serialize, Deserialize)]
 struct Line {

@@ -113,6 +113,7 @@ mod tests {
             root: PathBuf::from(root),
             frames: (0..3).map(frame).collect(),
             units: Units::Metric,
+            tracks: None,
         }
     }
 

@@ -28,6 +28,8 @@ pub const OUTPUT_ENTRIES: &[&str] = &[
     "superglue.names.txt",
     "mapanything.npy",
     "mapanything.names.txt",
+    "sfm.npy",
+    "sfm.names.txt",
     SUMMARY_FILE,
     "nso.png",
     "nso.svg",
@@ -173,7 +175,7 @@ pub fn write_outputs(
         summary.listed == Listed::All
             || r.nso_ab > 0.0
             || r.nso_ba > 0.0
-            || measures.iter().any(|&m| r.measure(m).is_some_and(|v| v.iter().any(|&v| v > 0.0)))
+            || measures.iter().any(|&m| r.measure(m).iter().any(|v| v.is_some_and(|v| v > 0.0)))
     };
     write_pair_list(&out.join("pairs.txt"), truth.records()?.filter(listed).flat_map(|r| r.directed()))?;
     write_pair_csv(&out.join("pairs.csv"), &measures, truth.records()?.filter(listed))?;

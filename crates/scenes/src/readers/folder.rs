@@ -124,7 +124,7 @@ pub fn read_frame_folder_with(
             ),
         ));
     }
-    Ok(Scene { name: folder_name(dir), root: frames_dir, frames, units: Units::Metric })
+    Ok(Scene { name: folder_name(dir), root: frames_dir, frames, units: Units::Metric, tracks: None })
 }
 
 /// The error for a folder without `camera-intrinsics.txt` when no intrinsics were given. A
@@ -286,6 +286,7 @@ pub fn read_seven_scenes(scene_dir: &Path, intrinsics: Option<Intrinsics>) -> Re
             root: scene_dir.to_path_buf(),
             frames,
             units: Units::Metric,
+            tracks: None,
         })
     };
     Ok(SevenScenes { train: split("TrainSplit.txt", "train")?, test: split("TestSplit.txt", "test")? })

@@ -28,7 +28,8 @@ pub fn read_megadepth(dense_dir: &Path) -> Result<Scene> {
         Some(scene) => format!("{}/{}", folder_name(scene), folder_name(&resolved)),
         None => folder_name(&resolved),
     };
-    Ok(Scene { name, root: dense_dir.to_path_buf(), frames, units: Units::Arbitrary })
+    let tracks = Some(model.tracks()?);
+    Ok(Scene { name, root: dense_dir.to_path_buf(), frames, units: Units::Arbitrary, tracks })
 }
 
 /// Reads every `dense*` folder of a MegaDepth scene folder (e.g. `0015/dense0`, `0015/dense1`),

@@ -113,7 +113,7 @@ pub fn read_tum(dir: &Path, options: &TumOptions) -> Result<Scene> {
             camera: Camera { intrinsics, width, height, world_from_camera },
         })
     })?;
-    Ok(Scene { name, root: dir.to_path_buf(), frames, units: Units::Metric })
+    Ok(Scene { name, root: dir.to_path_buf(), frames, units: Units::Metric, tracks: None })
 }
 
 /// One `timestamp path` entry.

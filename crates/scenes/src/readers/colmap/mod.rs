@@ -322,6 +322,35 @@ impl ColmapModel {
         })
     }
 
+    /// What each image observes, by image name (the frames' names): the ids of the 3D points
+    /// of its 2D points and their z-depths in its camera, with the SfM camera's intrinsics
+    /// (D2-Net's focal normaliser, `preprocess_scene.py:145-152`). A 2D point of an id that
+    /// points3D lacks is an error naming the image.
+    pub fn tracks(&self) -> Result<crate::SceneTracks> {
+        let frames = self
+            .images
+            .values()
+            .map(|image| {
+                let (k, _, _) = self.pinhole_camera(image.camera_id)?;
+                let named = |message: String| {
+                    ScenesError::invalid(self.file("images"), format!("image {} ({}): {message}", image.id, image.name))
+                };
+                let camera_from_world = image.world_from_camera().map_err(|e| named(e.to_string()))?.inverse();
+                let (mut points, mut depths) = (Vec::new(), Vec::new());
+                for id in image.points2d.iter().filter_map(|p| p.point3d_id) {
+                    let point = self
+                        .points3d
+                        .get(&id)
+                        .ok_or_else(|| named(format!("observes 3D point {id}, which points3D does not define")))?;
+                    points.push(id);
+                    depths.push(camera_from_world.transform(&nalgebra::Vector3::from(point.xyz)).z);
+                }
+                Ok((image.name.clone(), geometry::SfmImage::new(points, depths, &k)))
+            })
+            .collect::<Result<_>>()?;
+        Ok(crate::SceneTracks::new(frames))
+    }
+
     /// The validated pinhole intrinsics and size of camera `id`.
     fn pinhole_camera(&self, id: u32) -> Result<(Intrinsics, u64, u64)> {
         let path = self.file("cameras");
@@ -417,6 +446,7 @@ pub fn read_colmap_workspace(workspace: &Path, kind: ColmapDepthKind) -> Result<
         root: workspace.to_path_buf(),
         frames,
         units: Units::Arbitrary,
+        tracks: Some(model.tracks()?),
     })
 }
 
