@@ -145,7 +145,7 @@ def test_sfm_is_the_shared_share_of_pycolmaps_own_tracks(tmp_path: Path) -> None
     rec = pycolmap.Reconstruction()
     rec.add_camera_with_trivial_rig(
         pycolmap.Camera(model="PINHOLE", width=64, height=48, params=[60.0, 61.0, 32.0, 24.0], camera_id=1))
-    images, keypoints = [11, 12, 13, 14, 15], 90
+    images, keypoints = [11, 12, 13, 14, 15], 130
     for k, image_id in enumerate(images):
         image = pycolmap.Image(name=f"im{k}.png", keypoints=rng.uniform(0, 40, size=(keypoints, 2)),
                                camera_id=1, image_id=image_id)

@@ -15,7 +15,8 @@ fn memory_budgets_and_row_blocks_change_nothing_but_the_schedule() {
     // Every pixel as source too, so that sources can be too large to keep; and with the
     // measures on request, whose depth samples a row block builds beside its sources.
     let plain = OverlapConfig { sampling: PointSampling::All, ..OverlapConfig::default() };
-    let measured = OverlapConfig { measures: Measure::EXTRA.to_vec(), ..plain.clone() };
+    let reprojections = Measure::EXTRA.into_iter().filter(|m| m.reprojection().is_some()).collect();
+    let measured = OverlapConfig { measures: reprojections, ..plain.clone() };
     for config in [plain, measured] {
         budgets_change_nothing_but_the_schedule(dir.path(), &scene, &config);
     }

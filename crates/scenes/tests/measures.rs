@@ -24,8 +24,13 @@ fn two_rooms(frames: &[Frame]) -> Vec<Frame> {
     all
 }
 
+/// The measures from depth maps (the synthetic scenes have no sparse model for `sfm`).
+fn reprojections() -> Vec<Measure> {
+    Measure::EXTRA.into_iter().filter(|m| m.reprojection().is_some()).collect()
+}
+
 fn measured() -> OverlapConfig {
-    OverlapConfig { measures: Measure::EXTRA.to_vec(), ..OverlapConfig::default() }
+    OverlapConfig { measures: reprojections(), ..OverlapConfig::default() }
 }
 
 #[test]
@@ -40,7 +45,7 @@ fn every_directed_value_is_the_geometry_functions_pruned_pairs_included() {
     let mut positive = [0usize; 3];
     for (&(x, y), d) in &truth.results {
         let (x, y) = (x as usize, y as usize);
-        for (k, m) in Measure::EXTRA.into_iter().enumerate() {
+        for (k, m) in reprojections().into_iter().enumerate() {
             let options = m.reprojection().unwrap();
             let want = reprojection_covisibility(
                 &depths[x],
@@ -139,4 +144,30 @@ fn outputs_hold_a_column_pair_and_a_matrix_per_measure_and_readers_find_them() {
         let e = read.measure_matrix(Measure::Reprojection).unwrap_err().to_string();
         assert!(e.contains("--measure reprojection"), "{e}");
     }
+}
+
+#[test]
+fn sfm_needs_tracks_and_a_frame_the_model_lacks_has_no_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir.path().join("scene"), 4);
+    let config = OverlapConfig { measures: vec![Measure::Sfm], ..OverlapConfig::default() };
+    let frames: Vec<&Frame> = scene.frames.iter().collect();
+    let e = OverlapJob::prepare(frames.clone(), config.clone(), generous(), &|| {}).unwrap_err().to_string();
+    assert!(e.contains("--measure sfm needs a sparse model's tracks"), "{e}");
+    // Frames 0–2 observe points {0..6}, {3..9}, {} ; frame 3 is not in the model.
+    let k = scene.frames[0].camera.intrinsics;
+    let image = |points: std::ops::Range<u64>| geometry::SfmImage::new(points.collect(), vec![], &k);
+    let tracks = scenes::SceneTracks::new(
+        [(0, image(0..6)), (1, image(3..9)), (2, image(0..0))]
+            .into_iter()
+            .map(|(i, im)| (scene.frames[i].name.clone(), im))
+            .collect(),
+    );
+    let job = OverlapJob::prepare_with_tracks(frames, Some(&tracks), config, generous(), &|| {}).unwrap();
+    let (results, _) =
+        job.run(Shard::WHOLE, &mut scenes::ground_truth::InMemory, Default::default(), &|_| {}).unwrap();
+    let sfm = |x: u32, y: u32| results[&(x, y)].measures.get(Measure::Sfm);
+    assert_eq!((sfm(0, 1), sfm(1, 0)), (Some(0.5), Some(0.5)));
+    assert_eq!((sfm(0, 2), sfm(2, 0)), (Some(0.0), None), "0/0 for a frame without points");
+    assert_eq!((sfm(0, 3), sfm(3, 0)), (None, None), "a frame the model lacks");
 }

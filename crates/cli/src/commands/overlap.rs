@@ -292,7 +292,8 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
 
     let started = Instant::now();
     let bar = ui::progress(frames.len() as u64, "frames");
-    let job = OverlapJob::prepare_with_tracks(frames, scene.tracks.as_ref(), config, options, &|| bar.inc(1))?;
+    let job =
+        OverlapJob::prepare_with_tracks(frames, scene.tracks.as_ref(), config, options, &|| bar.inc(1))?;
     bar.finish_and_clear();
     let seconds_surveys = started.elapsed().as_secs_f64();
     let empty_frames: Vec<String> = job.empty_frames().into_iter().map(str::to_owned).collect();

@@ -4,8 +4,8 @@ use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use geometry::{
-    frustum_overlap, sfm_covisibility, DepthMap, IndexedSurface, PointSampling, ReprojectionSource, SfmCovisibility,
-    SfmImage, SfmOptions, SurfaceCloud,
+    frustum_overlap, sfm_covisibility, DepthMap, IndexedSurface, PointSampling, ReprojectionSource,
+    SfmCovisibility, SfmImage, SfmOptions, SurfaceCloud,
 };
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -287,14 +287,20 @@ fn sfm_images(frames: &[&Frame], tracks: &SceneTracks) -> Vec<SfmImage> {
     frames
         .iter()
         .map(|f| {
-            tracks.of(&f.name).cloned().unwrap_or(SfmImage { points: vec![], depths: vec![], focal: 1.0, valid: false })
+            tracks.of(&f.name).cloned().unwrap_or(SfmImage {
+                points: vec![],
+                depths: vec![],
+                focal: 1.0,
+                valid: false,
+            })
         })
         .collect()
 }
 
 /// `hash` continued over an image's observations.
 fn tracks_hash(hash: u64, image: &SfmImage) -> u64 {
-    let h = image.points.iter().fold(fnv1a(hash, &[u8::from(image.valid)]), |h, p| fnv1a(h, &p.to_le_bytes()));
+    let h =
+        image.points.iter().fold(fnv1a(hash, &[u8::from(image.valid)]), |h, p| fnv1a(h, &p.to_le_bytes()));
     image.depths.iter().fold(h, |h, d| fnv1a(h, &d.to_bits().to_le_bytes()))
 }
 

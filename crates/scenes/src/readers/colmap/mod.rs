@@ -333,15 +333,18 @@ impl ColmapModel {
             .map(|image| {
                 let (k, _, _) = self.pinhole_camera(image.camera_id)?;
                 let named = |message: String| {
-                    ScenesError::invalid(self.file("images"), format!("image {} ({}): {message}", image.id, image.name))
+                    ScenesError::invalid(
+                        self.file("images"),
+                        format!("image {} ({}): {message}", image.id, image.name),
+                    )
                 };
-                let camera_from_world = image.world_from_camera().map_err(|e| named(e.to_string()))?.inverse();
+                let camera_from_world =
+                    image.world_from_camera().map_err(|e| named(e.to_string()))?.inverse();
                 let (mut points, mut depths) = (Vec::new(), Vec::new());
                 for id in image.points2d.iter().filter_map(|p| p.point3d_id) {
-                    let point = self
-                        .points3d
-                        .get(&id)
-                        .ok_or_else(|| named(format!("observes 3D point {id}, which points3D does not define")))?;
+                    let point = self.points3d.get(&id).ok_or_else(|| {
+                        named(format!("observes 3D point {id}, which points3D does not define"))
+                    })?;
                     points.push(id);
                     depths.push(camera_from_world.transform(&nalgebra::Vector3::from(point.xyz)).z);
                 }
