@@ -10,9 +10,9 @@
 use std::time::{Duration, Instant};
 
 use geometry::{
-    pair_overlap, reprojection_covisibility, sfm_covisibility, Camera, CloudIndex, CloudOptions, DepthMap,
-    Intrinsics, NormalSupport, NsoParams, PointSampling, Pose, ReprojectionOptions, SfmImage, SfmOptions,
-    SurfaceCloud,
+    pair_overlap, reprojection_covisibility, sfm_covisibility, synthetic_model, Camera, CloudIndex,
+    CloudOptions, DepthMap, Intrinsics, NormalSupport, NsoParams, PointSampling, Pose, ReprojectionOptions,
+    SfmOptions, SurfaceCloud,
 };
 use nalgebra::{Rotation3, Vector3};
 
@@ -139,24 +139,7 @@ fn pair() {
 fn sfm() {
     // 1,000 images along a path; 300,000 points, each seen by 5 to 20 consecutive images.
     let n = 1000usize;
-    let mut images: Vec<SfmImage> = (0..n)
-        .map(|_| SfmImage { points: Vec::new(), depths: Vec::new(), focal: 500.0, valid: true })
-        .collect();
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut next = || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
-    for id in 0..300_000u64 {
-        let first = (next() % n as u64) as usize;
-        let length = 5 + (next() % 16) as usize;
-        for image in images.iter_mut().skip(first).take(length) {
-            image.points.push(id * 13 + 7);
-            image.depths.push(1.0 + (next() % 1000) as f64 / 100.0);
-        }
-    }
+    let images = synthetic_model(n, 300_000);
     let observations: usize = images.iter().map(|i| i.points.len()).sum();
     let cpu = cpu_time();
     let (t, m) = best(3, || sfm_covisibility(&images, &SfmOptions::default()).unwrap());

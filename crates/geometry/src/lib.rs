@@ -49,7 +49,9 @@ pub use reprojection::{
     ReprojectionSource,
 };
 pub use scale::{surface_scale, SurfaceScale};
-pub use sfm::{sfm_covisibility, SfmConventions, SfmCovisibility, SfmDenominator, SfmImage, SfmOptions};
+pub use sfm::{
+    sfm_covisibility, synthetic_model, SfmConventions, SfmCovisibility, SfmDenominator, SfmImage, SfmOptions,
+};
 pub use surface::IndexedSurface;
 
 /// A 3D point or direction in single precision (clouds are large; poses stay f64).

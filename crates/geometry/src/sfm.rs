@@ -273,3 +273,27 @@ fn gallop(ids: &[u64], from: usize, id: u64) -> usize {
     let end = end.min(ids.len());
     start + ids[start..end].partition_point(|&x| x < id)
 }
+
+/// A synthetic sparse model for benchmarks: `images` images along a path and `points` 3D
+/// points, each seen by 5 to 20 consecutive images (wrapping at the end), with depths in
+/// [1, 11); deterministic.
+pub fn synthetic_model(images: usize, points: u64) -> Vec<SfmImage> {
+    let mut model: Vec<SfmImage> =
+        (0..images).map(|_| SfmImage { points: Vec::new(), depths: Vec::new(), focal: 500.0, valid: true }).collect();
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for id in 0..points {
+        let first = (next() % images.max(1) as u64) as usize;
+        let length = 5 + (next() % 16) as usize;
+        for image in model.iter_mut().skip(first).take(length) {
+            image.points.push(id * 13 + 7);
+            image.depths.push(1.0 + (next() % 1000) as f64 / 100.0);
+        }
+    }
+    model
+}

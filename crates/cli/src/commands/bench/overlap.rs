@@ -1,6 +1,6 @@
-//! `boxoverlap bench`: speed against baselines measured in the same run, on the same input.
+//! `boxoverlap bench overlap`: NSO per pair by each neighbour search, the SciPy baseline, and
+//! the other overlap measures, on the same pairs.
 
-use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -9,108 +9,12 @@ use geometry::{
     PointSampling, SurfaceCloud, VoxelGrid,
 };
 
-use crate::data::{open_scene_with, SceneOptions};
+use super::{time_per, OverlapArgs};
+use crate::data::open_scene_with;
 use crate::ui;
 
-/// Repetitions of a benchmark: a benchmark of a thousand rounds is a mistake, not a wish.
-const SHORT_COUNT: bounds::Whole = bounds::Whole::new("a count", 1, 1000);
-
-#[derive(Debug, Clone, clap::Args)]
-pub struct Args {
-    #[command(subcommand)]
-    pub what: Bench,
-}
-
-#[derive(Debug, Clone, clap::Subcommand)]
-pub enum Bench {
-    /// NSO per pair: k-d tree and voxel grid at 5,000 points and at full resolution, against
-    /// the released generator's brute-force distance matrix.
-    Overlap(OverlapArgs),
-    /// Top-k gallery queries: flat scan vs filtered scan vs box tree, on random galleries.
-    Query(QueryArgs),
-    /// Training throughput (images/s) of the Rust trainer against PyTorch (from .venv) on the
-    /// same backbone, input, batch, loss and optimizer, measured one after the other.
-    Train(TrainBenchArgs),
-}
-
-#[derive(Debug, Clone, clap::Args)]
-pub struct TrainBenchArgs {
-    #[arg(long, default_value = "resnet18")]
-    pub backbone: model::BackboneKind,
-    /// Input HxW.
-    #[arg(long, default_value = "128x160", value_parser = ui::input_size)]
-    pub input: [i64; 2],
-    #[arg(long, default_value_t = 32, value_parser = ui::whole::<usize>(bounds::Whole::new("a number of images", 2, 1024)))]
-    pub batch: usize,
-    #[arg(long, default_value_t = 32, value_parser = ui::whole::<i64>(bounds::DIMENSION))]
-    pub dim: i64,
-    /// Timed steps per side.
-    #[arg(long, default_value_t = 10, value_parser = ui::whole::<usize>(SHORT_COUNT.named("a number of steps")))]
-    pub steps: usize,
-    /// Untimed steps first (allocator and kernel warm-up).
-    #[arg(long, default_value_t = 2, value_parser = ui::whole::<usize>(SHORT_COUNT.named("a number of steps").with_lo(0)))]
-    pub warmup: usize,
-    /// Threads for both sides [default: all cores].
-    #[arg(long, value_parser = ui::whole::<i32>(bounds::THREADS))]
-    pub threads: Option<i32>,
-    /// Python with torch [default: the project's .venv/bin/python].
-    #[arg(long)]
-    pub python: Option<PathBuf>,
-    /// Rounds: each times PyTorch then Rust; the table reports the median of each.
-    #[arg(long, default_value_t = 3, value_parser = ui::whole::<usize>(SHORT_COUNT.named("a number of rounds")))]
-    pub rounds: usize,
-}
-
-#[derive(Debug, Clone, clap::Args)]
-pub struct QueryArgs {
-    /// Gallery sizes (random boxes).
-    #[arg(long, value_delimiter = ',', default_values_t = [10_000usize, 100_000, 1_000_000], value_parser = ui::whole::<usize>(bounds::Whole::new("a gallery size", 1, 100_000_000)))]
-    pub sizes: Vec<usize>,
-    /// Box dimension D.
-    #[arg(long, default_value_t = 32, value_parser = ui::whole::<usize>(bounds::DIMENSION))]
-    pub dim: usize,
-    /// Results per query (ranked by enclosure).
-    #[arg(long, default_value_t = 10, value_parser = ui::whole::<usize>(bounds::Whole::new("a number of images", 1, 100_000)))]
-    pub k: usize,
-    /// Queries timed per strategy; the time is their mean.
-    #[arg(long, default_value_t = 20, value_parser = ui::whole::<usize>(SHORT_COUNT.named("a number of queries")))]
-    pub queries: usize,
-    /// Places the gallery covers (clusters of related boxes); 1 is the worst case for
-    /// pruning, where every box is near every query.
-    #[arg(long, default_value_t = 16, value_parser = ui::whole::<u64>(bounds::Whole::new("a number of places", 1, 1_000_000)))]
-    pub places: u64,
-}
-
-#[derive(Debug, Clone, clap::Args)]
-pub struct OverlapArgs {
-    /// Scene folder [default: ../shared/data/7scenes-redkitchen].
-    pub scene: Option<PathBuf>,
-    #[command(flatten)]
-    pub scene_options: SceneOptions,
-    /// Frame pairs to time (frames i and i + 7, spread over the sequence).
-    #[arg(long, default_value_t = 8, value_parser = ui::whole::<usize>(SHORT_COUNT.named("a number of pairs")))]
-    pub pairs: usize,
-    /// Pairs for the slow brute-force baseline (it takes tens of ms each).
-    #[arg(long, default_value_t = 3, value_parser = ui::whole::<usize>(SHORT_COUNT.named("a number of pairs")))]
-    pub brute_pairs: usize,
-    #[arg(long, default_value_t = 5000, value_parser = ui::whole::<usize>(bounds::Whole::new("a number of points", 1, 1_000_000)))]
-    pub points: usize,
-    /// Python with SciPy for the cKDTree baseline [default: the project's .venv/bin/python];
-    /// the row is skipped when it has no SciPy.
-    #[arg(long)]
-    pub python: Option<PathBuf>,
-}
-
-pub fn run(args: &Args) -> Result<()> {
-    match &args.what {
-        Bench::Overlap(a) => overlap(a),
-        Bench::Query(a) => query(a),
-        Bench::Train(a) => train(a),
-    }
-}
-
 /// The SciPy reference of the full-resolution rows, run by the virtualenv's Python.
-const SCIPY_OVERLAP: &str = include_str!("../../benchmarks/bench_overlap.py");
+const SCIPY_OVERLAP: &str = include_str!("../../../benchmarks/bench_overlap.py");
 
 /// SciPy's timing of the same pairs: mean ms per pair and, per pair, its hits both ways.
 struct SciPyRun {
@@ -165,165 +69,7 @@ fn scipy_baseline(
     })
 }
 
-/// The PyTorch reference, run by the virtualenv's Python.
-const PYTORCH_TRAIN: &str = include_str!("../../benchmarks/bench_train.py");
-
-fn train(args: &TrainBenchArgs) -> Result<()> {
-    use model::net::{HeadKind, NetConfig, OverlapNet};
-    let threads =
-        args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get() as i32));
-    tch::set_num_threads(threads);
-    let python = match &args.python {
-        Some(p) => p.clone(),
-        None => crate::data::project_venv_python()?,
-    };
-    let script = tempfile::Builder::new().suffix(".py").tempfile().context("temporary script")?;
-    std::fs::write(script.path(), PYTORCH_TRAIN)?;
-    let [h, w] = args.input;
-    let config = NetConfig::new(
-        args.backbone,
-        HeadKind::Box { volume: model::BoxVolume::default() },
-        args.dim,
-        args.input,
-    );
-    let b = args.batch as i64;
-    let pixels = tch::Tensor::rand([b, 3, h, w], tch::kind::FLOAT_CPU);
-    let truth = tch::Tensor::rand([b, b], tch::kind::FLOAT_CPU);
-    // Per round and side: images/s and the mean milliseconds per step of each phase.
-    type Round = (f64, [f64; 4]);
-    let (mut rust, mut torch): (Vec<Round>, Vec<Round>) = (Vec::new(), Vec::new());
-    for round in 0..args.rounds {
-        // PyTorch as its users run it: without the allocator settings this process was
-        // started with for the Rust trainer's sake (as `train` runs), but with a user's own.
-        let mut command = std::process::Command::new(&python);
-        if crate::allocator::kept_by_rerun() {
-            for (name, _) in crate::allocator::KEEP_MEMORY {
-                command.env_remove(name);
-            }
-            command.env_remove(crate::allocator::OPT_OUT);
-        }
-        let out = command
-            .arg(script.path())
-            .args([args.backbone.name().to_owned(), h.to_string(), w.to_string(), args.batch.to_string()])
-            .args([
-                args.steps.to_string(),
-                args.warmup.to_string(),
-                threads.to_string(),
-                args.dim.to_string(),
-            ])
-            .output()
-            .with_context(|| format!("running {}", python.display()))?;
-        let text = String::from_utf8_lossy(&out.stdout);
-        let failed = || format!("PyTorch run failed: {}", String::from_utf8_lossy(&out.stderr));
-        let rate: f64 = text
-            .lines()
-            .find_map(|l| l.strip_prefix("images_per_s "))
-            .and_then(|v| v.trim().parse().ok())
-            .with_context(failed)?;
-        let phases: Vec<f64> = text
-            .lines()
-            .find_map(|l| l.strip_prefix("phases_ms "))
-            .map(|v| v.split_whitespace().filter_map(|p| p.parse().ok()).collect())
-            .unwrap_or_default();
-        let phases: [f64; 4] = phases.try_into().ok().with_context(failed)?;
-        torch.push((rate, phases));
-        // A fresh network and optimizer every round, as the PyTorch side builds them.
-        tch::manual_seed(0);
-        let net = OverlapNet::new(config.clone(), tch::Device::Cpu)?;
-        let mut adam = model::optim::Adam::new(&net.vs, model::optim::AdamConfig::default());
-        for _ in 0..args.warmup {
-            model::train::train_step(&net, &mut adam, &pixels, &truth, 0.0, None, 1e-4);
-        }
-        let start = Instant::now();
-        let mut phases = [0.0; 4];
-        for _ in 0..args.steps {
-            let t = model::train::train_step(&net, &mut adam, &pixels, &truth, 0.0, None, 1e-4).times;
-            for (sum, seconds) in phases.iter_mut().zip([t.forward, t.loss, t.backward, t.optimizer]) {
-                *sum += 1000.0 * seconds / args.steps as f64;
-            }
-        }
-        rust.push(((args.batch * args.steps) as f64 / start.elapsed().as_secs_f64(), phases));
-        eprintln!(
-            "round {}: PyTorch {:.1} img/s, boxoverlap {:.1} img/s",
-            round + 1,
-            torch[round].0,
-            rust[round].0
-        );
-    }
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
-    let (r, t) = (median(rust.iter().map(|x| x.0).collect()), median(torch.iter().map(|x| x.0).collect()));
-    let mut table = ui::table(["trainer", "backbone", "input", "batch", "threads", "images/s", "ratio"]);
-    let input = format!("{h}×{w}");
-    table.add_row(vec![
-        "PyTorch 2.15 (baseline)".into(),
-        args.backbone.to_string(),
-        input.clone(),
-        args.batch.to_string(),
-        threads.to_string(),
-        format!("{t:.1}"),
-        "1.00".into(),
-    ]);
-    table.add_row(vec![
-        "boxoverlap (tch)".into(),
-        args.backbone.to_string(),
-        input,
-        args.batch.to_string(),
-        threads.to_string(),
-        format!("{r:.1}"),
-        format!("{:.2}", r / t),
-    ]);
-    println!("{table}");
-    // Where the difference is: the same phases timed on both sides (medians over rounds).
-    let mut phases =
-        ui::table(["phase (ms per step, median)", "PyTorch", "boxoverlap", "boxoverlap − PyTorch"]);
-    let names = ["forward", "loss", "backward", "optimizer (zero_grad + Adam)"];
-    let (mut rust_total, mut torch_total) = (0.0, 0.0);
-    for (k, name) in names.iter().enumerate() {
-        let rust_ms = median(rust.iter().map(|x| x.1[k]).collect());
-        let torch_ms = median(torch.iter().map(|x| x.1[k]).collect());
-        rust_total += rust_ms;
-        torch_total += torch_ms;
-        phases.add_row(vec![
-            (*name).into(),
-            format!("{torch_ms:.1}"),
-            format!("{rust_ms:.1}"),
-            format!("{:+.1}", rust_ms - torch_ms),
-        ]);
-    }
-    phases.add_row(vec![
-        "sum".into(),
-        format!("{torch_total:.1}"),
-        format!("{rust_total:.1}"),
-        format!("{:+.1}", rust_total - torch_total),
-    ]);
-    println!("{phases}");
-    Ok(())
-}
-
-fn query(args: &QueryArgs) -> Result<()> {
-    let mut config = boxes::bench::QueryBenchConfig {
-        dim: args.dim,
-        k: args.k,
-        sizes: args.sizes.clone(),
-        queries: args.queries,
-        ..Default::default()
-    };
-    config.distribution.places = args.places;
-    print!("{}", boxes::bench::run_query_bench(&config)?);
-    Ok(())
-}
-
-/// Milliseconds per call of `f` over `items`, and its last result.
-fn time_per<T, R>(items: &[T], mut f: impl FnMut(&T) -> R) -> (f64, Vec<R>) {
-    let start = Instant::now();
-    let out: Vec<R> = items.iter().map(&mut f).collect();
-    (1e3 * start.elapsed().as_secs_f64() / items.len().max(1) as f64, out)
-}
-
-fn overlap(args: &OverlapArgs) -> Result<()> {
+pub(super) fn overlap(args: &OverlapArgs) -> Result<()> {
     let path = match &args.scene {
         Some(p) => p.clone(),
         None => crate::data::redkitchen()?,
@@ -521,6 +267,16 @@ fn overlap(args: &OverlapArgs) -> Result<()> {
     row("reprojection covisibility, every pixel", full_pts.clone(), reprojection_ms, nso_full);
     row("SuperGlue's score, every 10th pixel", full_pts.clone(), superglue_ms, nso_full);
     println!("{table}");
+    // D2-Net's SfM covisibility needs no depth: a synthetic model of the size of a MegaDepth
+    // scene's (1,000 images, 300,000 points).
+    let model = geometry::synthetic_model(1000, 300_000);
+    let observations: usize = model.iter().map(|i| i.points.len()).sum();
+    let (sfm_ms, sfm_ok) = time_per(&[()], |_| geometry::sfm_covisibility(&model, &geometry::SfmOptions::default()).is_ok());
+    anyhow::ensure!(sfm_ok.iter().all(|ok| *ok), "the SfM covisibility failed");
+    println!(
+        "SfM covisibility (--measure sfm) of a synthetic 1,000-image model, {observations} observations: {sfm_ms:.0} ms \
+         for all 1,000,000 ordered pairs"
+    );
     println!(
         "index build per frame at {} points: k-d tree {:.2} ms, voxel grid {:.2} ms; full cloud with normals \
          (support {support}) {:.0} ms per frame, with the 3×3 fit {:.0} ms",
