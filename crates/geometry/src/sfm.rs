@@ -278,8 +278,9 @@ fn gallop(ids: &[u64], from: usize, id: u64) -> usize {
 /// points, each seen by 5 to 20 consecutive images (wrapping at the end), with depths in
 /// [1, 11); deterministic.
 pub fn synthetic_model(images: usize, points: u64) -> Vec<SfmImage> {
-    let mut model: Vec<SfmImage> =
-        (0..images).map(|_| SfmImage { points: Vec::new(), depths: Vec::new(), focal: 500.0, valid: true }).collect();
+    let mut model: Vec<SfmImage> = (0..images)
+        .map(|_| SfmImage { points: Vec::new(), depths: Vec::new(), focal: 500.0, valid: true })
+        .collect();
     let mut state = 0x2545_f491_4f6c_dd1du64;
     let mut next = || {
         state ^= state << 13;

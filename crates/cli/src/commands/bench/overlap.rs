@@ -271,7 +271,8 @@ pub(super) fn overlap(args: &OverlapArgs) -> Result<()> {
     // scene's (1,000 images, 300,000 points).
     let model = geometry::synthetic_model(1000, 300_000);
     let observations: usize = model.iter().map(|i| i.points.len()).sum();
-    let (sfm_ms, sfm_ok) = time_per(&[()], |_| geometry::sfm_covisibility(&model, &geometry::SfmOptions::default()).is_ok());
+    let (sfm_ms, sfm_ok) =
+        time_per(&[()], |_| geometry::sfm_covisibility(&model, &geometry::SfmOptions::default()).is_ok());
     anyhow::ensure!(sfm_ok.iter().all(|ok| *ok), "the SfM covisibility failed");
     println!(
         "SfM covisibility (--measure sfm) of a synthetic 1,000-image model, {observations} observations: {sfm_ms:.0} ms \
