@@ -171,7 +171,7 @@ pub enum Outputs {
 const DENSE_UP_TO: usize = 20_000;
 
 impl Outputs {
-    fn listed(self, frames: usize) -> Listed {
+    pub(super) fn listed(self, frames: usize) -> Listed {
         match self {
             Self::Dense => Listed::All,
             Self::Sparse => Listed::Nonzero,
@@ -232,4 +232,43 @@ impl Args {
     }
 }
 
-/// `boxoverlap overlap`: the whole job into --out, or one shard of it.
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: Args,
+    }
+
+    fn config(extra: &[&str], units: Units) -> (OverlapConfig, String) {
+        let argv = ["overlap", "--out", "o"].iter().chain(extra).copied();
+        Cli::try_parse_from(argv).unwrap().args.config(units)
+    }
+
+    #[test]
+    fn the_default_radius_follows_the_scenes_units_and_metric_scale_converts_metres() {
+        let (metric, why) = config(&[], Units::Metric);
+        assert_eq!(metric.nso.radius, Radius::Metric(0.05));
+        assert!(why.contains("metric scenes"), "{why}");
+        let (sfm, why) = config(&[], Units::Arbitrary);
+        assert_eq!(sfm.nso.radius, Radius::Relative(0.025));
+        assert!(why.contains("2.5%") && why.contains("--metric-scale"), "{why}");
+        // 0.2 m per unit: 5 cm is 0.25 units, the 4 m frustum 20 units.
+        let (scaled, why) = config(&["--metric-scale", "0.2"], Units::Arbitrary);
+        assert_eq!(scaled.nso.radius, Radius::Metric(0.25));
+        assert_eq!(scaled.frustum_far, 20.0);
+        assert!(why.contains("0.2 m per unit"), "{why}");
+        let (given, _) = config(&["--radius", "0.1", "--metric-scale", "0.5"], Units::Arbitrary);
+        assert_eq!(given.nso.radius, Radius::Metric(0.2));
+        let (relative, _) = config(&["--radius", "4%", "--metric-scale", "0.5"], Units::Metric);
+        assert_eq!(relative.nso.radius, Radius::Relative(0.04), "a share of depth has no units");
+        let bad =
+            Cli::try_parse_from(["overlap", "--out", "o", "--metric-scale", "-2"]).map(drop).unwrap_err();
+        assert_eq!(bad.kind(), clap::error::ErrorKind::ValueValidation);
+        assert!(bad.to_string().contains("--metric-scale"), "{bad}");
+    }
+}

@@ -6,20 +6,18 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use geometry::{NormalSupport, NormalWeighting, Radius};
 use scenes::ground_truth::{
     human_bytes, peak_rss, pruned_share, write_outputs, GroundTruth, JobOptions, JobStats, MemoryBudget,
-    OverlapChoices, OverlapConfig, OverlapJob, PairSelection, PointCount, ResultLog, RunMeta, RunReport,
-    Shard, ShardFiles, Summary, RESUME_LOG,
+    OverlapJob, PairSelection, ResultLog, RunMeta, RunReport, Shard, ShardFiles, Summary, RESUME_LOG,
 };
-use scenes::pairs::Listed;
-use scenes::{Frame, Measure, Split, Units};
+use scenes::{Frame, Measure};
 
-use crate::data::{open_scene_with, SceneOptions};
+use crate::data::open_scene_with;
 use crate::ui;
 
 pub use args::{Args, Count, Outputs};
 
+/// `boxoverlap overlap`: the whole job into --out, or one shard of it.
 pub fn run(args: &Args) -> Result<Option<Summary>> {
     let scene_path = match &args.scene {
         Some(p) => p.clone(),
@@ -287,45 +285,4 @@ fn print_run(r: &RunReport, out: &Path) {
         human_bytes(r.memory_budget_bytes),
         out.display()
     );
-}
-
-#[cfg(test)]
-mod tests {
-    use clap::Parser;
-
-    use super::*;
-
-    #[derive(Parser)]
-    struct Cli {
-        #[command(flatten)]
-        args: Args,
-    }
-
-    fn config(extra: &[&str], units: Units) -> (OverlapConfig, String) {
-        let argv = ["overlap", "--out", "o"].iter().chain(extra).copied();
-        Cli::try_parse_from(argv).unwrap().args.config(units)
-    }
-
-    #[test]
-    fn the_default_radius_follows_the_scenes_units_and_metric_scale_converts_metres() {
-        let (metric, why) = config(&[], Units::Metric);
-        assert_eq!(metric.nso.radius, Radius::Metric(0.05));
-        assert!(why.contains("metric scenes"), "{why}");
-        let (sfm, why) = config(&[], Units::Arbitrary);
-        assert_eq!(sfm.nso.radius, Radius::Relative(0.025));
-        assert!(why.contains("2.5%") && why.contains("--metric-scale"), "{why}");
-        // 0.2 m per unit: 5 cm is 0.25 units, the 4 m frustum 20 units.
-        let (scaled, why) = config(&["--metric-scale", "0.2"], Units::Arbitrary);
-        assert_eq!(scaled.nso.radius, Radius::Metric(0.25));
-        assert_eq!(scaled.frustum_far, 20.0);
-        assert!(why.contains("0.2 m per unit"), "{why}");
-        let (given, _) = config(&["--radius", "0.1", "--metric-scale", "0.5"], Units::Arbitrary);
-        assert_eq!(given.nso.radius, Radius::Metric(0.2));
-        let (relative, _) = config(&["--radius", "4%", "--metric-scale", "0.5"], Units::Metric);
-        assert_eq!(relative.nso.radius, Radius::Relative(0.04), "a share of depth has no units");
-        let bad =
-            Cli::try_parse_from(["overlap", "--out", "o", "--metric-scale", "-2"]).map(drop).unwrap_err();
-        assert_eq!(bad.kind(), clap::error::ErrorKind::ValueValidation);
-        assert!(bad.to_string().contains("--metric-scale"), "{bad}");
-    }
 }

@@ -7,15 +7,14 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use model::crops::{CropAugment, CropSet};
 use model::data::{Augment, ImageSet};
-use model::net::{HeadKind, NetConfig};
 use model::optim::AdamConfig;
 use model::train::{self, EvalSet, Progress, ScaleTarget, Selection, Start, TrainConfig, TrainSet};
-use model::{BackboneKind, BoxVolume, OverlapTargets, Target};
+use model::{OverlapTargets, Target};
 
-use crate::data::{open_scene_or_default, SceneOptions};
+use crate::data::open_scene_or_default;
 use crate::ui;
 
-pub use args::{Args, BoxKindArg, HeadArg, NetArgs, ScaleTargetArg, SelectArg};
+pub use args::{Args, ScaleTargetArg, SelectArg};
 
 /// The training frames and targets of every --train-gt: the first of `scene`, the others of
 /// their --train-scene or the scene their overlap.json names. Frames of the later sets are
