@@ -14,6 +14,12 @@ use crate::error::{ModelError, Result};
 /// (`overlap --measure`).
 pub type Target = scenes::Measure;
 
+/// NSO, the frustum overlap, then `measures` (measures on request): the order of the matrices
+/// [`OverlapTargets`] builds, one per target.
+fn matrix_order(measures: &[Target]) -> Vec<Target> {
+    [Target::Nso, Target::Frustum].into_iter().chain(measures.iter().copied()).collect()
+}
+
 /// Directed overlaps between named frames; `value(i, j)` is overlap(i→j). Frames read from
 /// one ground truth are sorted by name; [`OverlapTargets::combine`] keeps its parts' order.
 #[derive(Debug, Clone, PartialEq)]
@@ -77,8 +83,7 @@ impl OverlapTargets {
     ) -> Result<Self> {
         let index: HashMap<&str, usize> = names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
         let n = names.len();
-        let all: Vec<Target> =
-            [Target::Nso, Target::Frustum].into_iter().chain(measures.iter().copied()).collect();
+        let all = matrix_order(measures);
         let mut matrices = vec![vec![f32::NAN; n * n]; all.len()];
         for (m, matrix) in all.iter().zip(&mut matrices) {
             for i in 0..n {
@@ -112,10 +117,7 @@ impl OverlapTargets {
                 }
             }
         }
-        let mut matrices = matrices.into_iter();
-        let (nso, frustum) = (matrices.next().unwrap_or_default(), matrices.next().unwrap_or_default());
-        let measures = measures.iter().copied().zip(matrices).collect();
-        Ok(OverlapTargets { names, nso, frustum, measures, truth: Target::Nso })
+        Ok(Self::from_matrices(names, measures, matrices, Target::Nso))
     }
 
     /// One target set from several, for training on several scenes at once: the frames of
@@ -144,8 +146,7 @@ impl OverlapTargets {
                 .filter(|m| parts.iter().all(|(t, _, _)| t.has(*m)))
                 .collect()
         });
-        let all: Vec<Target> =
-            [Target::Nso, Target::Frustum].into_iter().chain(measures.iter().copied()).collect();
+        let all = matrix_order(&measures);
         let mut matrices = vec![vec![f32::NAN; total * total]; all.len()];
         let starts: Vec<usize> = parts
             .iter()
@@ -171,12 +172,22 @@ impl OverlapTargets {
                 }
             }
         }
-        let mut matrices = matrices.into_iter();
-        let (nso, frustum) = (matrices.next().unwrap_or_default(), matrices.next().unwrap_or_default());
-        let measures = measures.into_iter().zip(matrices).collect();
         // Parts scored by another measure are combined by what their `nso` holds.
         let truth = parts.first().map_or(Target::Nso, |(t, _, _)| t.truth);
-        Ok(OverlapTargets { names, nso, frustum, measures, truth })
+        Ok(Self::from_matrices(names, &measures, matrices, truth))
+    }
+
+    /// Targets from one matrix per target of [`matrix_order`]`(measures)`, in that order.
+    fn from_matrices(
+        names: Vec<String>,
+        measures: &[Target],
+        matrices: Vec<Vec<f32>>,
+        truth: Target,
+    ) -> Self {
+        let mut matrices = matrices.into_iter();
+        let (nso, frustum) = (matrices.next().unwrap_or_default(), matrices.next().unwrap_or_default());
+        let measures = measures.iter().copied().zip(matrices).collect();
+        OverlapTargets { names, nso, frustum, measures, truth }
     }
 
     /// The targets among the frames whose (sorted) position and name pass `keep`.

@@ -370,7 +370,7 @@ impl<'a> OverlapJob<'a> {
             (true, Some(tracks)) => Some(sfm_images(&frames, tracks)),
         };
         let cell = config.footprint_cell(typical_depth(&frames)?);
-        let surveys: Vec<FrameSurvey> = frames
+        let mut surveys: Vec<FrameSurvey> = frames
             .par_iter()
             .map(|f| {
                 let s = frames::survey(f, &config, cell, keep_sources, coarse);
@@ -378,7 +378,6 @@ impl<'a> OverlapJob<'a> {
                 s
             })
             .collect::<Result<_>>()?;
-        let mut surveys = surveys;
         let sfm = match sfm {
             None => None,
             Some(images) => {
@@ -574,7 +573,7 @@ impl<'a> OverlapJob<'a> {
                 let open: Vec<u32> = xs.iter().copied().filter(|&x| !done.contains_key(&(x, y))).collect();
                 let resumed = (xs.len() - open.len()) as u64;
                 let (mut search, zero): (Vec<u32>, Vec<u32>) =
-                    open.into_iter().partition(|&x| !self.options.prune || self.may_reach(x, y));
+                    open.into_iter().partition(|&x| self.searched(x, y));
                 let proven = zero.len() as u64;
                 let pruned = if measured {
                     search.extend(&zero);
