@@ -134,11 +134,22 @@ pub fn redkitchen() -> Result<PathBuf> {
 /// The Python of the project's virtualenv (scripts/setup-libtorch.sh), looked up from the
 /// working directory and from the source tree the binary was built from.
 pub fn project_venv_python() -> Result<PathBuf> {
-    let built_from = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv/bin/python");
-    [PathBuf::from(".venv/bin/python"), built_from]
-        .into_iter()
-        .find(|p| p.exists())
+    project_venv_file("bin/python")
         .context("no .venv/bin/python: run scripts/setup-libtorch.sh, or pass --python")
+}
+
+/// The ImageNet EfficientNet-Lite0 weights that scripts/setup-libtorch.sh converts, looked
+/// up as [`project_venv_python`].
+pub fn imagenet_weights() -> Result<PathBuf> {
+    project_venv_file("weights/efficientnet-lite0.safetensors").context(
+        "no .venv/weights/efficientnet-lite0.safetensors: run scripts/setup-libtorch.sh, or pass --descriptor-weights",
+    )
+}
+
+/// `.venv/RELATIVE` of the working directory, else of the source tree the binary was built from.
+fn project_venv_file(relative: &str) -> Option<PathBuf> {
+    let built_from = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv").join(relative);
+    [Path::new(".venv").join(relative), built_from].into_iter().find(|p| p.exists())
 }
 
 /// An overlap matrix given as an `overlap` output folder or its `nso.npy`, and the file read.

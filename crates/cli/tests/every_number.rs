@@ -120,6 +120,7 @@ fn base(words: &str) -> Option<Vec<(&'static str, Option<&'static str>)>> {
             ("--frames", Some("25")),
             ("--width", Some("96")),
             ("--train-steps", Some("1")),
+            ("--vector-steps", Some("1")),
         ],
         _ => return None,
     };

@@ -263,4 +263,32 @@ fn bad_localize_inputs_are_clear_errors() {
     let err = fails(&localize(&["--nso-gt", s(&gt)]));
     assert!(err.contains("nso.npy") && err.contains("--against"), "{err}");
     assert!(!out.join("summary.json").exists(), "nothing written on failure");
+    // Weights that are not there, or not EfficientNet-Lite0's, are named.
+    let missing = tmp.path().join("lite0.safetensors");
+    let err = fails(&localize(&["--baselines", "imagenet", "--descriptor-weights", s(&missing)]));
+    assert!(err.contains("lite0.safetensors"), "{err}");
+    assert!(!out.join("summary.json").exists(), "nothing written on failure");
+}
+
+/// The `imagenet` baseline (the ImageNet EfficientNet-Lite0 descriptor, no training) ranks
+/// by one symmetric score: it gets a row and its refined copy, no pre-scaled one, and on the
+/// synthetic room it finds a view good enough to localize most queries, far above random.
+#[test]
+fn the_imagenet_descriptor_localizes_without_training() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (scene, out) = (tmp.path().join("scene"), tmp.path().join("loc"));
+    synth(&scene, 50, [256, 192]);
+    let args = ["localize", s(&scene), "--split-block", "5", "--baselines", "random,imagenet", "--seed", "3"];
+    let stdout = ok(&boxoverlap(&[&args[..], &["--refine", "--prescale", "--out", s(&out)]].concat()));
+    assert!(stdout.contains("imagenet"), "{stdout}");
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    let of =
+        |method: &str| -> Vec<&serde_json::Value> { rows.iter().filter(|r| r["method"] == method).collect() };
+    let imagenet = of("imagenet");
+    assert_eq!(imagenet.len(), 2, "a row and its refined copy, no pre-scaled one: {rows:?}");
+    assert!(imagenet.iter().all(|r| r["prescaled"] == false));
+    let share = |r: &serde_json::Value| r["within_5cm_5deg"].as_f64().unwrap();
+    assert!(share(imagenet[0]) >= 0.5, "{:?}", imagenet[0]);
+    assert!(share(imagenet[0]) > share(of("random")[0]), "{rows:?}");
 }

@@ -175,10 +175,11 @@ fn box_and_vector_pairs_from_galleries_or_on_the_fly_with_recall() {
                 &["--model", s(&model), "-k", "2", "--out", s(&file), "--recall-gt", s(&gt)][..],
                 &["--recall-at", "1,4", "--recall-threshold", "0.2", "--recall-json", s(&json)],
                 &split,
+                &["--recall-imagenet"],
             ]
             .concat(),
         ));
-        for row in ["frustum overlap", "capture order", "random", "the ceiling", "recall@4"] {
+        for row in ["frustum overlap", "capture order", "random", "ImageNet", "the ceiling", "recall@4"] {
             assert!(table.contains(row), "{row}: {table}");
         }
         let written = csv_pairs(&file);
@@ -224,5 +225,16 @@ fn box_and_vector_pairs_from_galleries_or_on_the_fly_with_recall() {
         &[&["--model", s(&vector), "--out", s(&out("y.csv")), "--recall-gt", s(&other)][..], &split].concat(),
     ));
     assert!(err.contains("frame-000008") && err.contains("nso.npy"), "{err}");
+    // The ImageNet row reads the frames' images, so it needs the scene.
+    let err = fails(&pairs(&[
+        "--gallery",
+        s(&tmp.path().join("gallery-box")),
+        "--out",
+        s(&out("z.csv")),
+        "--recall-gt",
+        s(&gt),
+        "--recall-imagenet",
+    ]));
+    assert!(err.contains("--recall-imagenet") && err.contains("--scene"), "{err}");
     assert!(!out("y.csv").exists(), "the ground truth is checked before the pairs are written");
 }

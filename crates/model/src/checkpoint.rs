@@ -160,8 +160,8 @@ pub fn load(dir: &Path, device: Device) -> Result<(OverlapNet, CheckpointConfig)
             ),
         ));
     }
-    let mut net = OverlapNet::new(config.net.clone(), device)?;
-    let report = apply_state_dict(&mut net, crate::tensors::parse(&weights, &bytes)?);
+    let net = OverlapNet::new(config.net.clone(), device)?;
+    let report = apply_state_dict(&net.vs, crate::tensors::parse(&weights, &bytes)?);
     // Exactly the model's tensors: a box head's `fc2` under a vector config.json is refused too.
     if !report.missing.is_empty() || !report.mismatched.is_empty() || !report.unexpected.is_empty() {
         return Err(ModelError::file(&weights, format!("does not fit its config.json: {report}")));
@@ -426,12 +426,18 @@ fn canonical_key(key: &str) -> String {
 /// they are, then with an `encoder.` prefix (torchvision checkpoints name the backbone's
 /// tensors bare), after [`canonical_key`]. Everything that did not match is reported.
 pub fn load_weights(net: &mut OverlapNet, path: &Path) -> Result<WeightReport> {
-    Ok(apply_state_dict(net, read_state_dict(path)?))
+    load_weights_into(&net.vs, path)
 }
 
-/// Copies the tensors whose names match (see [`load_weights`]) into `net`'s variables.
-fn apply_state_dict(net: &mut OverlapNet, tensors: Vec<(String, Tensor)>) -> WeightReport {
-    let mut vars = net.vs.variables();
+/// [`load_weights`] into any variable store (a network that is not an [`OverlapNet`], such
+/// as [`crate::descriptor::GlobalDescriptor`]'s backbone).
+pub fn load_weights_into(vs: &tch::nn::VarStore, path: &Path) -> Result<WeightReport> {
+    Ok(apply_state_dict(vs, read_state_dict(path)?))
+}
+
+/// Copies the tensors whose names match (see [`load_weights`]) into the store's variables.
+fn apply_state_dict(vs: &tch::nn::VarStore, tensors: Vec<(String, Tensor)>) -> WeightReport {
+    let mut vars = vs.variables();
     let mut report = WeightReport::default();
     let mut seen = BTreeMap::new();
     for (key, src) in tensors {

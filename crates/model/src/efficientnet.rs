@@ -140,23 +140,31 @@ impl ModuleT for MbConv {
 
 /// The network up to the pooled feature.
 #[derive(Debug)]
-struct EfficientNetLite {
+pub struct EfficientNetLite {
     stem: ConvBn,
     blocks: Vec<MbConv>,
     head: ConvBn,
 }
 
-impl ModuleT for EfficientNetLite {
-    fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
+impl EfficientNetLite {
+    /// The last feature map `[B, 1280, ⌈H/32⌉, ⌈W/32⌉]` (after ReLU6, so non-negative), before
+    /// the pooling: what a retrieval descriptor pools its own way ([`crate::descriptor`]).
+    pub fn feature_map(&self, x: &Tensor, train: bool) -> Tensor {
         let x = self.stem.forward_t(x, train).relu6();
         let x = self.blocks.iter().fold(x, |x, block| block.forward_t(&x, train));
-        self.head.forward_t(&x, train).relu6().adaptive_avg_pool2d([1, 1]).flat_view()
+        self.head.forward_t(&x, train).relu6()
+    }
+}
+
+impl ModuleT for EfficientNetLite {
+    fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
+        self.feature_map(x, train).adaptive_avg_pool2d([1, 1]).flat_view()
     }
 }
 
 /// EfficientNet-Lite0 under `p`: `[B, 3, H, W]` normalised pixels (see
 /// [`crate::backbone::BackboneKind::normalisation`]) to the pooled `[B, 1280]` feature.
-pub fn efficientnet_lite0(p: &nn::Path) -> impl ModuleT {
+pub fn efficientnet_lite0(p: &nn::Path) -> EfficientNetLite {
     let stem = ConvBn::new(p, "_conv_stem", "_bn0", 3, STEM, 3, 2, 1);
     let mut blocks = Vec::new();
     let mut c_in = STEM;

@@ -12,6 +12,7 @@ pub mod backbone;
 pub mod checkpoint;
 pub mod crops;
 pub mod data;
+pub mod descriptor;
 pub mod efficientnet;
 pub mod error;
 pub mod infer;

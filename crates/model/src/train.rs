@@ -97,6 +97,51 @@ impl ScaleTarget {
 /// `eval --scale` scores (a scale is only defined where both images see the shared surface).
 pub const SCALE_MIN_OVERLAP: f32 = 0.1;
 
+/// The directed pairs of `targets`' frames that the scale term supervises: NSO ≥
+/// [`SCALE_MIN_OVERLAP`] both ways.
+#[must_use]
+pub fn scale_supervised_pairs(targets: &OverlapTargets) -> Vec<(usize, usize)> {
+    let n = targets.len();
+    let nso = targets.matrix(Target::Nso);
+    let supervised = |x: usize, y: usize| {
+        x != y && nso[x * n + y] >= SCALE_MIN_OVERLAP && nso[y * n + x] >= SCALE_MIN_OVERLAP
+    };
+    (0..n).flat_map(|x| (0..n).map(move |y| (x, y))).filter(|&(x, y)| supervised(x, y)).collect()
+}
+
+/// `(x, y, ln s(x→y))`: the geometric relative scale of each of `pairs` (of `targets`' frames,
+/// [`scale_supervised_pairs`]) and ln s(x→x) = 0, from `scene`'s depth; pairs that share no
+/// point are left out. `done` hears each frame whose surface is read.
+pub fn geometric_log_scales(
+    scene: &scenes::Scene,
+    targets: &OverlapTargets,
+    pairs: &[(usize, usize)],
+    done: &(dyn Fn() + Sync),
+) -> Result<Vec<(usize, usize, f32)>> {
+    let scales = scenes::ground_truth::scene_pair_scales(scene, &targets.names, pairs, done)?;
+    let diagonal = (0..targets.len()).map(|x| (x, x, 0.0));
+    Ok(pairs
+        .iter()
+        .zip(scales)
+        .filter_map(|(&(x, y), s)| Some((x, y, s?.ln() as f32)))
+        .chain(diagonal)
+        .collect())
+}
+
+/// The dense `n × n` matrix of [`TrainSet::log_scales`] from the [`geometric_log_scales`] of
+/// each training set, placed at its first frame's offset; NaN elsewhere (frames of different
+/// sets share no surface, so no scale).
+#[must_use]
+pub fn dense_log_scales(parts: &[(usize, Vec<(usize, usize, f32)>)], n: usize) -> Vec<f32> {
+    let mut dense = vec![f32::NAN; n * n];
+    for (offset, part) in parts {
+        for &(x, y, log_s) in part {
+            dense[(offset + x) * n + offset + y] = log_s;
+        }
+    }
+    dense
+}
+
 /// Which validation score decides the `best/` checkpoint.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

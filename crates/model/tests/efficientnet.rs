@@ -222,3 +222,54 @@ fn torch_save_state_dicts_load() {
     let err = load_weights(&mut net, &dir.path().join("junk.pth")).unwrap_err().to_string();
     assert!(err.contains("junk.pth"), "{err}");
 }
+
+/// The descriptor with mean pooling is the backbone's own pooled feature (same weights, same
+/// normalisation), made unit length; GeM differs from it, is unit length too, and an image is
+/// its own nearest neighbour.
+#[test]
+fn the_imagenet_descriptor_is_the_backbone_feature_pooled_and_normalised() {
+    use model::data::ImageSet;
+    use model::descriptor::{cosine_scores, GlobalDescriptor, Pooling};
+    let [h, w] = [64i64, 96];
+    tch::manual_seed(1);
+    let pixels = (Tensor::rand([3, 3, h, w], tch::kind::FLOAT_CPU) * 255.0).to_kind(tch::Kind::Uint8);
+    let images = ImageSet { names: vec!["a".into(), "b".into(), "c".into()], pixels };
+
+    let mut vs = nn::VarStore::new(Device::Cpu);
+    let net = KIND.build(&vs.root());
+    vs.load(weights()).unwrap();
+    let x = KIND.normalisation().apply(&images.batch(&[0, 1, 2], Device::Cpu));
+    let pooled = tch::no_grad(|| net.forward_t(&x, false));
+    let expected = &pooled / pooled.norm_scalaropt_dim(2, [1i64].as_slice(), true);
+
+    let mean =
+        GlobalDescriptor::imagenet(&weights(), Pooling::Mean, Device::Cpu).unwrap().describe(&images, 2);
+    assert_eq!(mean.size(), [3, 1280]);
+    let diff = (&mean - &expected).abs().max().double_value(&[]);
+    assert!(diff < 1e-5, "mean-pooled descriptor vs the backbone's feature: {diff:e}");
+
+    let gem = GlobalDescriptor::imagenet(&weights(), Pooling::GEM, Device::Cpu).unwrap().describe(&images, 2);
+    let norms = gem.norm_scalaropt_dim(2, [1i64].as_slice(), false);
+    assert!((norms - 1.0).abs().max().double_value(&[]) < 1e-5);
+    assert!((&gem - &mean).abs().max().double_value(&[]) > 1e-3, "GeM is not the mean");
+    let scores = cosine_scores(&gem, &gem).unwrap();
+    for q in 0..3 {
+        let row = &scores[q * 3..q * 3 + 3];
+        let best = (0..3).max_by(|&a, &b| row[a].total_cmp(&row[b])).unwrap();
+        assert_eq!(best, q, "{row:?}");
+    }
+}
+
+/// Weights that do not fill the backbone are refused with the file's name, not used half-random.
+#[test]
+fn a_descriptor_from_foreign_weights_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("resnet-ish.safetensors");
+    Tensor::write_safetensors(&[("conv1.weight", Tensor::zeros([4, 3, 3, 3], tch::kind::FLOAT_CPU))], &path)
+        .unwrap();
+    let err =
+        model::descriptor::GlobalDescriptor::imagenet(&path, model::descriptor::Pooling::GEM, Device::Cpu)
+            .unwrap_err()
+            .to_string();
+    assert!(err.contains("resnet-ish.safetensors") && err.contains("not the EfficientNet-Lite0"), "{err}");
+}

@@ -20,17 +20,21 @@ pub struct Args {
     /// Working folder: OUT/scene (the rendered frames) and OUT/overlap (the ground truth).
     #[arg(long, short, default_value = "runs/demo")]
     pub out: PathBuf,
-    /// Frames to render (blocks of 50 follow the train/val/test split rule).
-    #[arg(long, default_value_t = 150, value_parser = ui::whole::<usize>(bounds::Whole::new("a number of frames", 5 * DEMO_BLOCK as i128, 100_000)))]
+    /// Frames to render (blocks of 5 follow the train/val/test split rule: 60% train).
+    #[arg(long, default_value_t = 300, value_parser = ui::whole::<usize>(bounds::Whole::new("a number of frames", 5 * DEMO_BLOCK as i128, 100_000)))]
     pub frames: usize,
     /// Image width (height is ¾ of it).
     #[arg(long, default_value_t = 320, value_parser = ui::whole::<u32>(bounds::Whole::new("an image width", 96, 2048)))]
     pub width: u32,
     #[arg(long, default_value_t = 0, value_parser = ui::seed)]
     pub seed: u64,
-    /// Training steps of each of the two small models (box, vector).
-    #[arg(long, default_value_t = 400, value_parser = ui::count::<u64>("a number of steps"))]
+    /// Training steps of the small box model (about 0.05 s each on 2 cores).
+    #[arg(long, default_value_t = 2000, value_parser = ui::count::<u64>("a number of steps"))]
     pub train_steps: u64,
+    /// Training steps of the small vector model (on this scene its validation score peaks
+    /// within the first few hundred).
+    #[arg(long, default_value_t = 400, value_parser = ui::count::<u64>("a number of steps"))]
+    pub vector_steps: u64,
 }
 
 pub fn run(args: &Args) -> Result<()> {
@@ -111,9 +115,10 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
     let (train_targets, val_targets, test_targets) =
         (part(scenes::Split::Train), part(scenes::Split::Val), part(scenes::Split::Test));
     println!(
-        "\n3/5 training a small box model and a small vector model ({} steps each) on {} frames; \
+        "\n3/5 training a small box model ({} steps) and a small vector model ({} steps) on {} frames; \
          validation on {}, test on {} frames",
         args.train_steps,
+        args.vector_steps,
         train_targets.len(),
         val_targets.len(),
         test_targets.len()
@@ -126,16 +131,20 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
     let (grids, big) = crate::data::crop_source(&scene, overlap_dir, &train_targets.names, input, &cache)?;
     let crop_rows = grids.grid.rows / 2;
     let crops = model::crops::CropSet { parts: vec![(0, grids)], images: big };
+    // The box model's scale term learns the geometric scale (`train --scale-target geometric`).
+    let scale_pairs = model::train::scale_supervised_pairs(&train_targets);
+    let scales = model::train::geometric_log_scales(&scene, &train_targets, &scale_pairs, &|| {})?;
     let train_set = TrainSet {
         images: images(&train_targets)?,
+        log_scales: Some(model::train::dense_log_scales(&[(0, scales)], train_targets.len())),
         targets: train_targets,
         crops: Some(crops),
-        log_scales: None,
     };
     let val = EvalSet::new(images(&val_targets)?, val_targets, 500, args.seed, &train_set.targets.names)?;
     let mut nets = Vec::new();
     let mut checkpoints = Vec::new();
     for head in [HeadKind::Box { volume: model::BoxVolume::default() }, HeadKind::Vector] {
+        let is_box = matches!(head, HeadKind::Box { .. });
         let config = TrainConfig {
             net: NetConfig::new(BackboneKind::Small, head, 32, input),
             target: model::Target::Nso,
@@ -147,16 +156,15 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
             decay: 0.99,
             adam: model::optim::AdamConfig::default(),
             augment: model::data::Augment::default(),
-            steps: args.train_steps,
+            steps: if is_box { args.train_steps } else { args.vector_steps },
             minutes: None,
             val_every: 100,
             seed: args.seed,
             select: model::train::Selection::Acc,
-            crops: matches!(head, HeadKind::Box { .. })
-                .then_some(model::crops::CropAugment { share: 0.25, min_rows: crop_rows }),
+            crops: is_box.then_some(model::crops::CropAugment { share: 0.25, min_rows: crop_rows }),
             keep_every: None,
-            scale_weight: 0.0,
-            scale_target: ScaleTarget::Nso,
+            scale_weight: if is_box { 0.05 } else { 0.0 },
+            scale_target: if is_box { ScaleTarget::Geometric } else { ScaleTarget::Nso },
             anneal: 0.0,
         };
         let out = args.out.join("models").join(head.name());
@@ -176,6 +184,7 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
             },
         )?;
         bar.finish_and_clear();
+        println!("{}: {} steps in {:.0} s", head.name(), outcome.state.step, outcome.state.elapsed_s);
         ui::training_curves(&out, &outcome.state.curves)?;
         let best = outcome.best.unwrap_or(outcome.last);
         checkpoints.push(best.clone());
@@ -321,8 +330,9 @@ fn localize_test_views(args: &Args, scene_dir: &Path, overlap_dir: &Path, learne
             ("vector".into(), learned.vector_model.clone()),
         ],
         nso_gt: Some(overlap_dir.to_owned()),
+        descriptor_weights: None,
         oracle_measure: scenes::Measure::Nso,
-        baselines: vec![localize::Baseline::Pose, localize::Baseline::Random],
+        baselines: vec![localize::Baseline::Pose, localize::Baseline::Random, localize::Baseline::Imagenet],
         k: vec![1],
         candidates: vec![1],
         pool: false,

@@ -28,6 +28,9 @@ use crate::ui;
     time     the gallery frame nearest in capture order (an oracle on video data)\n  \
     pose     the gallery camera nearest in centre among those looking within --max-angle (an oracle)\n  \
     random   a random gallery frame (a floor)\n  \
+    imagenet the most similar gallery image by an off-the-shelf global descriptor: the ImageNet EfficientNet-Lite0 \
+    backbone at 240×320, its last feature map GeM-pooled (p = 3) and L2-normalised, cosine similarity (hloc's \
+    NetVLAD / OpenIBL step without training; what a user would try first)\n  \
     nso      the largest true ½(NSO(q→g) + NSO(g→q)) from --nso-gt (the oracle the models imitate)\n  \
     NAME     each --model NAME=CHECKPOINT: ½(NBO(q→g) + NBO(g→q)) for boxes (smoothed NBO, as trained), \
     the vector overlap max(0, 1 − ‖f_q − f_g‖) for vectors\n\n\
@@ -96,9 +99,13 @@ pub struct Args {
     /// with `overlap --measure` (the method is then named after it, e.g. `superglue`).
     #[arg(long, default_value_t = scenes::Measure::Nso, value_parser = crate::ui::choice::<scenes::Measure>(), requires = "nso_gt")]
     pub oracle_measure: scenes::Measure,
-    /// Model-free methods to run (`none` for only --model and --nso-gt).
+    /// Methods that need no trained model (`none` for only --model and --nso-gt).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "time,pose,random")]
     pub baselines: Vec<Baseline>,
+    /// The ImageNet EfficientNet-Lite0 weights of the `imagenet` baseline [default: the
+    /// project's .venv/weights/efficientnet-lite0.safetensors, from scripts/setup-libtorch.sh].
+    #[arg(long)]
+    pub descriptor_weights: Option<PathBuf>,
     /// Ranks to localize against (1 = the best match; the paper also used 10 and 30).
     #[arg(long, value_delimiter = ',', default_value = "1", value_parser = crate::ui::whole::<usize>(RETRIEVED))]
     pub k: Vec<usize>,
@@ -140,12 +147,14 @@ pub struct Args {
     pub out: PathBuf,
 }
 
-/// Retrieval that needs no model.
+/// Retrieval that needs no trained model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Baseline {
     Time,
     Pose,
     Random,
+    /// The ImageNet descriptor's cosine similarity.
+    Imagenet,
     None,
 }
 
@@ -178,6 +187,7 @@ pub fn run(args: &Args) -> Result<()> {
         .inputs("--query-images", &args.query_images)
         .inputs("--model", models)
         .inputs("--nso-gt", &args.nso_gt)
+        .inputs("--descriptor-weights", &args.descriptor_weights)
         .output("--out", &args.out)
         .check()?;
     if let Some(gt) = &args.nso_gt {
@@ -352,6 +362,13 @@ fn build_methods(args: &Args, frames: &Frames<'_>) -> Result<Vec<Method>> {
             Baseline::Time => ("time", Ranker::Time),
             Baseline::Pose => ("pose", Ranker::Pose { max_angle: args.max_angle }),
             Baseline::Random => ("random", Ranker::Random { seed: args.seed }),
+            Baseline::Imagenet => {
+                let weights = match &args.descriptor_weights {
+                    Some(w) => w.clone(),
+                    None => crate::data::imagenet_weights()?,
+                };
+                ("imagenet", rankers::descriptor_ranker(&weights, frames, &args.out)?)
+            }
             Baseline::None => continue,
         };
         methods.push(Method { name: name.to_owned(), ranker });

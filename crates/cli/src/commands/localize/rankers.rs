@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Result};
 use localize::protocol::{Frames, Ranker};
+use model::descriptor::{GlobalDescriptor, Pooling};
 
 use crate::ui;
 
@@ -33,9 +34,12 @@ pub(super) fn nso_ranker(gt: &Path, measure: scenes::Measure, frames: &Frames<'_
     Ok(Ranker::Overlaps { forward, backward, directional: true, seconds_per_query: 0.0 })
 }
 
-/// Embeds queries and gallery with a checkpoint and predicts every query–gallery overlap.
-pub(super) fn model_ranker(checkpoint: &Path, frames: &Frames<'_>, out: &Path) -> Result<Ranker> {
-    let (net, _) = crate::data::load_model(checkpoint)?;
+/// The queries' images, then the gallery's, decoded at `input` (cached in OUT/cache).
+fn query_and_gallery_images(
+    frames: &Frames<'_>,
+    input: [i64; 2],
+    out: &Path,
+) -> Result<model::data::ImageSet> {
     let gallery = frames.gallery.iter().map(|&i| &frames.scene.frames[i]);
     let names: Vec<(String, PathBuf)> = frames
         .queries
@@ -44,13 +48,38 @@ pub(super) fn model_ranker(checkpoint: &Path, frames: &Frames<'_>, out: &Path) -
         .chain(gallery.map(|f| (f.name.clone(), f.image.clone())))
         .collect();
     let bar = ui::spinner("images");
-    let images = model::data::ImageSet::load(&names, net.config.input, Some(&out.join("cache")))?;
+    let images = model::data::ImageSet::load(&names, input, Some(&out.join("cache")))?;
     bar.finish_and_clear();
+    Ok(images)
+}
+
+/// The cosine similarity of the ImageNet descriptors ([`model::descriptor`]) of every
+/// query–gallery pair, the same score both ways.
+pub(super) fn descriptor_ranker(weights: &Path, frames: &Frames<'_>, out: &Path) -> Result<Ranker> {
+    let descriptor = GlobalDescriptor::imagenet(weights, Pooling::GEM, tch::Device::cuda_if_available())?;
+    let images = query_and_gallery_images(frames, model::descriptor::INPUT, out)?;
+    let bar = ui::spinner("ImageNet descriptors");
+    let started = Instant::now();
+    let scores = descriptor.query_gallery_scores(&images, frames.queries.len(), 32)?;
+    let seconds_per_image = started.elapsed().as_secs_f64() / images.len() as f64;
+    bar.finish_and_clear();
+    Ok(Ranker::Overlaps {
+        forward: scores.clone(),
+        backward: scores,
+        directional: false,
+        seconds_per_query: seconds_per_image,
+    })
+}
+
+/// Embeds queries and gallery with a checkpoint and predicts every query–gallery overlap.
+pub(super) fn model_ranker(checkpoint: &Path, frames: &Frames<'_>, out: &Path) -> Result<Ranker> {
+    let (net, _) = crate::data::load_model(checkpoint)?;
+    let images = query_and_gallery_images(frames, net.config.input, out)?;
     let bar = ui::spinner(&format!("embed {}", checkpoint.display()));
     let started = Instant::now();
     let embedding = model::infer::embed_images(&net, &images, 32);
-    let seconds_per_image = started.elapsed().as_secs_f64() / names.len() as f64;
-    let (nq, n) = (frames.queries.len() as i64, names.len() as i64);
+    let seconds_per_image = started.elapsed().as_secs_f64() / images.len() as f64;
+    let (nq, n) = (frames.queries.len() as i64, images.len() as i64);
     let block = |t: tch::Tensor| -> Result<Vec<f32>> {
         Ok(Vec::<f32>::try_from(t.to_kind(tch::Kind::Float).contiguous().flatten(0, -1))?)
     };

@@ -9,7 +9,7 @@ use model::crops::{CropAugment, CropSet};
 use model::data::{Augment, ImageSet};
 use model::optim::AdamConfig;
 use model::train::{self, EvalSet, Progress, ScaleTarget, Selection, Start, TrainConfig, TrainSet};
-use model::{OverlapTargets, Target};
+use model::OverlapTargets;
 
 use crate::data::open_scene_or_default;
 use crate::ui;
@@ -104,15 +104,7 @@ fn training_set(
     };
     let (augment, crops) = crops.map_or((None, None), |(a, c)| (Some(a), Some(c)));
     // Frames of different sets share no surface, so no scale: the blocks off the diagonal stay NaN.
-    let log_scales = (!log_scales.is_empty()).then(|| {
-        let mut dense = vec![f32::NAN; first * first];
-        for (offset, part) in &log_scales {
-            for &(x, y, log_s) in part {
-                dense[(offset + x) * first + offset + y] = log_s;
-            }
-        }
-        dense
-    });
+    let log_scales = (!log_scales.is_empty()).then(|| train::dense_log_scales(&log_scales, first));
     if parts.len() == 1 {
         let (targets, images, _, _) = parts.remove(0);
         return Ok((TrainSet { images, targets, crops, log_scales }, augment));
@@ -147,36 +139,22 @@ fn training_set(
     Ok((TrainSet { images: ImageSet { names, pixels }, targets, crops, log_scales }, augment))
 }
 
-/// `(x, y, ln s(x→y))`: the geometric relative scale of every directed pair of `targets`' frames
-/// that the scale term supervises (NSO ≥ [`train::SCALE_MIN_OVERLAP`] both ways), and
-/// ln s(x→x) = 0, from `scene`'s depth. Pairs that share no point are left out.
+/// [`train::geometric_log_scales`] of the supervised pairs, with a progress bar and a line
+/// on what it measured.
 fn training_log_scales(scene: &scenes::Scene, targets: &OverlapTargets) -> Result<Vec<(usize, usize, f32)>> {
-    let n = targets.len();
-    let nso = targets.matrix(Target::Nso);
-    let supervised = |x: usize, y: usize| {
-        let min = train::SCALE_MIN_OVERLAP;
-        x != y && nso[x * n + y] >= min && nso[y * n + x] >= min
-    };
-    let pairs: Vec<(usize, usize)> =
-        (0..n).flat_map(|x| (0..n).map(move |y| (x, y))).filter(|&(x, y)| supervised(x, y)).collect();
+    let pairs = train::scale_supervised_pairs(targets);
     let bar = ui::progress(scenes::ground_truth::frames_of(&pairs).len() as u64, "scales");
     let started = std::time::Instant::now();
-    let scales = scenes::ground_truth::scene_pair_scales(scene, &targets.names, &pairs, &|| bar.inc(1))?;
+    let scales = train::geometric_log_scales(scene, targets, &pairs, &|| bar.inc(1))?;
     bar.finish_and_clear();
     eprintln!(
         "geometric scales of {} of {} directed pairs (NSO ≥ {} both ways) in {:.0} s",
-        scales.iter().flatten().count(),
+        scales.len() - targets.len(),
         pairs.len(),
         train::SCALE_MIN_OVERLAP,
         started.elapsed().as_secs_f64()
     );
-    let diagonal = (0..n).map(|x| (x, x, 0.0));
-    Ok(pairs
-        .iter()
-        .zip(scales)
-        .filter_map(|(&(x, y), s)| Some((x, y, s?.ln() as f32)))
-        .chain(diagonal)
-        .collect())
+    Ok(scales)
 }
 
 /// The scene an `overlap` output folder was computed on (its overlap.json's `scene`).

@@ -2,18 +2,18 @@
 //! fly), in the files hloc and kapture read, and their recall against ground truth.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+
+mod recall;
 
 use anyhow::{bail, Context, Result};
 use boxes::{EmbeddingKind, Gallery, Hit, RankBy};
 use scenes::readers::SceneFormat;
-use scenes::retrieval::{
-    recall_at, relevant_images, symmetric_overlaps, write_retrieval_pairs, PairsFormat, Recall, RetrievalPair,
-};
+use scenes::retrieval::{write_retrieval_pairs, PairsFormat, RetrievalPair};
 use scenes::{Scene, Split};
 
 use crate::data::{FolderArgs, SceneOptions};
-use crate::ui;
+use recall::{RecallSets, RecallTable};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum FormatArg {
@@ -122,6 +122,15 @@ pub struct PairsArgs {
     /// Also write the recall table as JSON.
     #[arg(long, requires = "recall_gt")]
     pub recall_json: Option<PathBuf>,
+    /// Add a reference row to the recall table: the off-the-shelf ImageNet descriptor of
+    /// `localize --baselines imagenet` (EfficientNet-Lite0, GeM, cosine), what a user would
+    /// retrieve with before training anything. Reads the images of --scene's frames.
+    #[arg(long, requires = "recall_gt")]
+    pub recall_imagenet: bool,
+    /// The weights of --recall-imagenet [default: the project's
+    /// .venv/weights/efficientnet-lite0.safetensors, from scripts/setup-libtorch.sh].
+    #[arg(long, requires = "recall_imagenet")]
+    pub descriptor_weights: Option<PathBuf>,
 }
 
 /// The gallery and query embeddings (no queries: the gallery against itself), and the scene
@@ -180,6 +189,7 @@ pub fn run(args: &PairsArgs) -> Result<()> {
         .inputs("--query-images", &args.query_images)
         .inputs("--scene", &args.scene)
         .inputs("--recall-gt", &args.recall_gt)
+        .inputs("--descriptor-weights", &args.descriptor_weights)
         .output("--out", &args.out)
         .maybe_output("--recall-json", args.recall_json.as_deref())
         .check()?;
@@ -271,181 +281,9 @@ pub fn run(args: &PairsArgs) -> Result<()> {
     Ok(())
 }
 
-/// The images a recall is measured on.
-struct RecallSets<'a> {
-    gallery: &'a Gallery,
-    queries: &'a Gallery,
-    exclude_same: bool,
-    scene: Option<&'a Scene>,
-}
-
-/// One row of the recall table.
-#[derive(Debug, serde::Serialize)]
-struct RecallRow {
-    method: String,
-    /// (N, recall at N) for each --recall-at.
-    recall: Vec<(usize, Option<f64>)>,
-}
-
-/// The recall of a retrieval and of the reference rankings on the same queries.
-struct RecallTable {
-    truth: PathBuf,
-    queries: usize,
-    gallery: usize,
-    /// True best images per query.
-    relevant: Vec<usize>,
-    rows: Vec<RecallRow>,
-}
-
-impl RecallTable {
-    fn measure(
-        args: &PairsArgs,
-        gt: &Path,
-        sets: &RecallSets<'_>,
-        label: &str,
-        retrieved: Vec<Vec<usize>>,
-    ) -> Result<Self> {
-        match sets.scene {
-            Some(scene) => crate::data::check_ground_truth_scene(gt, scene)?,
-            // Galleries embedded from a scene record whose frames they hold.
-            None => {
-                for gallery in [sets.gallery, sets.queries] {
-                    if let Some(fingerprint) = gallery.scene_fingerprint() {
-                        scenes::ground_truth::Origin::check_fingerprint(
-                            gt,
-                            fingerprint,
-                            "the gallery's scene",
-                        )?;
-                    }
-                }
-            }
-        }
-        let (truth, npy) = crate::data::read_overlap_matrix(gt)?;
-        let query_names: Vec<&str> = sets.queries.names().iter().map(String::as_str).collect();
-        let gallery_names: Vec<&str> = sets.gallery.names().iter().map(String::as_str).collect();
-        let relevant = relevant_images(&truth, &npy, &query_names, &gallery_names, args.recall_threshold)?;
-        // Every reference ranks the whole gallery; a gallery against itself leaves the query out.
-        let without_self = |q: usize, order: Vec<usize>| -> Vec<usize> {
-            order.into_iter().filter(|&g| !(sets.exclude_same && g == q)).collect()
-        };
-        let by_scores = |rows: Vec<Vec<f32>>| -> Vec<Vec<usize>> {
-            rows.iter()
-                .enumerate()
-                .map(|(q, row)| without_self(q, localize::retrieval::ranked_by_score(row)))
-                .collect()
-        };
-        let mut rankings: Vec<(String, Vec<Vec<usize>>)> = vec![(label.to_owned(), retrieved)];
-        let listed = gt.join("pairs.csv");
-        if gt.is_dir() && listed.exists() {
-            let frustum = scenes::pairs::ListedPairs::read(gt)
-                .and_then(|l| l.frustum_matrix())
-                .with_context(|| format!("frustum overlaps of {}", listed.display()))?;
-            let overlaps = symmetric_overlaps(&frustum, &listed, &query_names, &gallery_names)?;
-            rankings.push(("frustum overlap of the true poses (oracle)".into(), by_scores(overlaps)));
-        } else {
-            eprintln!("note: {} has no pairs.csv: no frustum-overlap row", gt.display());
-        }
-        match sets.scene.map(|s| capture_order(s, &query_names, &gallery_names)) {
-            Some(Some((query_at, gallery_at))) => rankings.push((
-                "nearest in capture order (time oracle)".into(),
-                query_at
-                    .iter()
-                    .enumerate()
-                    .map(|(q, &at)| without_self(q, localize::retrieval::ranked_by_time(at, &gallery_at)))
-                    .collect(),
-            )),
-            Some(None) => eprintln!("note: not every image is a frame of --scene: no capture-order row"),
-            None => eprintln!("note: no --scene: no capture-order row"),
-        }
-        rankings.push((
-            format!("random (seed {RANDOM_SEED})"),
-            (0..query_names.len())
-                .map(|q| {
-                    without_self(
-                        q,
-                        localize::retrieval::random_order(gallery_names.len(), RANDOM_SEED, q as u64),
-                    )
-                })
-                .collect(),
-        ));
-        let truth_rows = symmetric_overlaps(&truth, &npy, &query_names, &gallery_names)?;
-        rankings.push(("NSO_sym itself (the ceiling)".into(), by_scores(truth_rows)));
-        let rows = rankings
-            .into_iter()
-            .map(|(method, ranked)| RecallRow {
-                method,
-                recall: args
-                    .recall_at
-                    .iter()
-                    .map(|&n| {
-                        let r: Recall = recall_at(&ranked, &relevant, n);
-                        (r.n, r.recall)
-                    })
-                    .collect(),
-            })
-            .collect();
-        Ok(Self {
-            truth: npy,
-            queries: query_names.len(),
-            gallery: gallery_names.len(),
-            relevant: relevant.iter().map(Vec::len).collect(),
-            rows,
-        })
-    }
-
-    /// Prints the table (and with --recall-json writes it).
-    fn print(&self, args: &PairsArgs) -> Result<()> {
-        let mut counts: Vec<usize> = self.relevant.iter().copied().filter(|&n| n > 0).collect();
-        counts.sort_unstable();
-        println!(
-            "recall of each query's true best images (NSO_sym ≥ {} in {}): {} of {} queries have any, median \
-             {} of {} gallery images",
-            args.recall_threshold,
-            self.truth.display(),
-            counts.len(),
-            self.queries,
-            counts.get(counts.len() / 2).copied().unwrap_or(0),
-            self.gallery
-        );
-        let mut header = vec!["retrieval".to_owned()];
-        header.extend(args.recall_at.iter().map(|n| format!("recall@{n}")));
-        let mut table = ui::table(header);
-        for row in &self.rows {
-            let mut cells = vec![row.method.clone()];
-            cells.extend(
-                row.recall.iter().map(|(_, r)| r.map_or("–".into(), |v| format!("{:.1}%", 100.0 * v))),
-            );
-            table.add_row(cells);
-        }
-        println!("{table}");
-        if let Some(path) = &args.recall_json {
-            let json = serde_json::json!({
-                "ground_truth": self.truth,
-                "threshold": args.recall_threshold,
-                "queries": self.queries,
-                "queries_with_true_best": counts.len(),
-                "gallery": self.gallery,
-                "true_best_per_query": self.relevant,
-                "rows": self.rows,
-            });
-            scenes::atomic::write_bytes_atomic(path, &serde_json::to_vec_pretty(&json)?)?;
-        }
-        Ok(())
-    }
-}
-
 fn kind_name(kind: EmbeddingKind) -> &'static str {
     match kind {
         EmbeddingKind::Box => "box",
         EmbeddingKind::Vector => "vector",
     }
-}
-
-/// The capture-order positions (index in the scene) of the queries and the gallery images,
-/// or None when one is not a frame of the scene.
-fn capture_order(scene: &Scene, queries: &[&str], gallery: &[&str]) -> Option<(Vec<usize>, Vec<usize>)> {
-    let at: HashMap<&str, usize> =
-        scene.frames.iter().enumerate().map(|(i, f)| (f.name.as_str(), i)).collect();
-    let positions = |names: &[&str]| names.iter().map(|n| at.get(n).copied()).collect::<Option<Vec<_>>>();
-    Some((positions(queries)?, positions(gallery)?))
 }

@@ -1,174 +1,13 @@
-//! `boxoverlap embed`, `query` and `scale`: what a user does with a trained model.
+//! `boxoverlap query`: a query image against a gallery, with Fig. 4.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use boxes::{
-    EmbeddingKind, Gallery, GalleryIndex, RankBy, Ranking, RelationThresholds, ScalePolicy, Strategy,
-};
+use boxes::{Gallery, GalleryIndex, RankBy, Ranking, RelationThresholds, ScalePolicy, Strategy};
 use scenes::readers::SceneFormat;
 
 use crate::data::{FolderArgs, SceneOptions};
 use crate::ui;
-
-#[derive(Debug, Clone, clap::Args)]
-#[command(
-    after_long_help = "Image sources (one of): a scene (--scene, any layout `overlap` reads, optionally \
-    one --split), a folder of .jpg/.png images (--images), or a text file with one image path per line (--list). \
-    Names in the gallery are the scene's frame names or the file names.\n\n\
-    The gallery (gallery.json + gallery.safetensors, see docs/src/using-boxes.md) records the checkpoint's identity; \
-    embedding into an existing gallery appends the images it does not hold yet, embeds again those whose \
-    file changed since (the gallery records each file's size and content hash), and refuses a gallery \
-    made by another checkpoint.\n\n\
-    Example:\n  boxoverlap embed --model runs/box/best --scene ../shared/data/7scenes-redkitchen --split train --out runs/gallery"
-)]
-pub struct EmbedArgs {
-    /// Checkpoint folder.
-    #[arg(long)]
-    pub model: PathBuf,
-    /// Scene whose frames to embed.
-    #[arg(long, conflicts_with_all = ["images", "list"])]
-    pub scene: Option<PathBuf>,
-    #[arg(long, default_value_t = SceneFormat::Auto, value_parser = crate::ui::choice::<SceneFormat>())]
-    pub format: SceneFormat,
-    #[command(flatten)]
-    pub folder: FolderArgs,
-    /// Only this split of the scene (frame blocks of 50; see `overlap --help`).
-    #[arg(long, requires = "scene")]
-    pub split: Option<scenes::Split>,
-    /// Frames per split block.
-    #[arg(long, default_value_t = scenes::split::BLOCK, value_parser = crate::ui::count::<usize>("a number of frames per block"))]
-    pub split_block: usize,
-    /// A folder of images.
-    #[arg(long, conflicts_with = "list")]
-    pub images: Option<PathBuf>,
-    /// A file listing image paths, one per line.
-    #[arg(long)]
-    pub list: Option<PathBuf>,
-    /// Gallery folder (created, or appended to).
-    #[arg(long, short)]
-    pub out: PathBuf,
-    /// Images per forward pass.
-    #[arg(long, default_value_t = 32, value_parser = crate::ui::whole::<usize>(bounds::IMAGE_BATCH))]
-    pub batch: usize,
-}
-
-/// (name, path) of each image to embed.
-type NamedImages = Vec<(String, PathBuf)>;
-
-/// The images to embed, and the fingerprint of the scene they are frames of.
-fn sources(args: &EmbedArgs) -> Result<(NamedImages, Option<String>)> {
-    if let Some(scene) = &args.scene {
-        let scene =
-            crate::data::open_scene_with(scene, &SceneOptions::with_folder(args.format, &args.folder))?;
-        return Ok((
-            crate::data::scene_images(&scene, args.split, args.split_block),
-            Some(scene.fingerprint()),
-        ));
-    }
-    let paths = match (&args.images, &args.list) {
-        (Some(dir), _) => crate::data::image_files(dir)?,
-        (None, Some(list)) => crate::data::image_folder_or_list(list)?,
-        (None, None) => bail!("give the images to embed: --scene, --images or --list"),
-    };
-    Ok((crate::data::named_files(paths), None))
-}
-
-/// `--window emin,emax,cmin,cmax`: two ranges of overlaps.
-fn parse_window(text: &str) -> Result<[f32; 4], String> {
-    let window = crate::ui::four_numbers::<String>(text)?;
-    let mut out = [0f32; 4];
-    for (o, v) in out.iter_mut().zip(&window) {
-        *o = bounds::OVERLAP.parse_f32(v).map_err(|e| e.to_string())?;
-    }
-    if out[0] > out[1] || out[2] > out[3] {
-        return Err(format!("{text}: each range must run from low to high (emin ≤ emax, cmin ≤ cmax)"));
-    }
-    Ok(out)
-}
-
-pub fn embed(args: &EmbedArgs) -> Result<()> {
-    atomic::Paths::new()
-        .input("--model", &args.model)
-        .inputs("--scene", &args.scene)
-        .inputs("--images", &args.images)
-        .inputs("--list", &args.list)
-        .output("--out", &args.out)
-        .check()?;
-    let _out = atomic::OutputFolder::lock(&args.out)?;
-    let (net, config) = crate::data::load_model(&args.model)?;
-    let (mut items, scene_fingerprint) = sources(args)?;
-    if items.is_empty() {
-        bail!("no images to embed");
-    }
-    // Refuse a foreign gallery before any work; skip what it already holds.
-    let existing = if args.out.join("gallery.json").exists() {
-        Some(Gallery::read_for(&args.out, &config.model_id())?)
-    } else {
-        None
-    };
-    let before = items.len();
-    let (mut changed, mut unstamped) = (0usize, 0usize);
-    // Stamps already taken to find the changed images, so that each file is hashed once.
-    let mut stamps = std::collections::HashMap::new();
-    if let Some(g) = &existing {
-        items.retain(|(name, path)| {
-            if !g.contains(name) {
-                return true;
-            }
-            let Some(stamp) = g.source(name) else {
-                unstamped += 1;
-                return false;
-            };
-            match boxes::file_stamp(path) {
-                Ok(now) if now == stamp => false,
-                Ok(now) => {
-                    stamps.insert(name.clone(), now);
-                    changed += 1;
-                    true
-                }
-                // An unreadable file is embedded again, which then names the problem.
-                Err(_) => {
-                    changed += 1;
-                    true
-                }
-            }
-        });
-    }
-    if unstamped > 0 {
-        eprintln!(
-            "note: {unstamped} images of {} carry no source stamp (an earlier version wrote them); they are \
-             kept without checking whether their files changed",
-            args.out.display()
-        );
-    }
-    let mut new = crate::data::embed_gallery(&net, &config, &args.model, &items, args.batch)?;
-    if let Some(fingerprint) = scene_fingerprint {
-        new.set_scene_fingerprint(fingerprint);
-    }
-    // Only a gallery that is kept records what its images were made from.
-    for (name, path) in &items {
-        let stamp = match stamps.remove(name) {
-            Some(stamp) => stamp,
-            None => boxes::file_stamp(path)?,
-        };
-        new.set_source(name, stamp)?;
-    }
-    let all = Gallery::update(&args.out, &new)?;
-    println!(
-        "{}: {} images ({} new, {changed} changed and embedded again, {} unchanged), {} D = {}",
-        args.out.display(),
-        all.len(),
-        new.len() - changed,
-        before - items.len(),
-        match all.kind() {
-            EmbeddingKind::Box => "boxes",
-            EmbeddingKind::Vector => "vectors",
-        },
-        all.dim()
-    );
-    Ok(())
-}
 
 #[derive(Debug, Clone, clap::Args)]
 #[command(
@@ -438,54 +277,15 @@ fn draw_figures(
     Ok(())
 }
 
-#[derive(Debug, Clone, clap::Args)]
-#[command(
-    after_long_help = "s = sqrt((N_b/N_a) · NBO(b→a)/NBO(a→b)) makes the shared surface as large in A as in B \
-    (N = pixel counts). By default only downsampling is used, as in the released code: if A would have to grow, \
-    B shrinks by 1/s instead.\n\n\
-    Example:\n  boxoverlap scale --model runs/box/best a.jpg b.jpg"
-)]
-pub struct ScaleArgs {
-    pub a: PathBuf,
-    pub b: PathBuf,
-    #[arg(long)]
-    pub model: PathBuf,
-    /// Allow upsampling A (apply s to A, leave B).
-    #[arg(long)]
-    pub allow_upsampling: bool,
-}
-
-pub fn scale(args: &ScaleArgs) -> Result<()> {
-    let (net, _) = crate::data::load_model(&args.model)?;
-    let (a, b) = (model::infer::embed_box(&net, &args.a)?, model::infer::embed_box(&net, &args.b)?);
-    let (ab, ba) = (boxes::hard_nbo(&a, &b)?, boxes::hard_nbo(&b, &a)?);
-    let pixels = |p: &Path| -> Result<u64> {
-        let (w, h) = image::image_dimensions(p)
-            .with_context(|| format!("{}: cannot read the image size", p.display()))?;
-        Ok(u64::from(w) * u64::from(h))
-    };
-    let policy = if args.allow_upsampling { ScalePolicy::ScaleFirst } else { ScalePolicy::DownsampleOnly };
-    let relation = RelationThresholds::default().classify(ab as f32, ba as f32);
-    let mut table =
-        ui::table(["NBO(A→B)", "NBO(B→A)", "relation of B to A", "s", "resize A by", "resize B by"]);
-    match boxes::relative_scale(ab, ba, pixels(&args.a)?, pixels(&args.b)?, policy) {
-        Ok(s) => table.add_row(vec![
-            format!("{ab:.3}"),
-            format!("{ba:.3}"),
-            relation.name().into(),
-            format!("{:.3}", s.raw),
-            format!("{:.3}", s.factor_x),
-            format!("{:.3}", s.factor_y),
-        ]),
-        Err(e) => table.add_row(vec![
-            format!("{ab:.3}"),
-            format!("{ba:.3}"),
-            relation.name().into(),
-            format!("undefined ({e})"),
-            "–".into(),
-            "–".into(),
-        ]),
-    };
-    println!("{table}");
-    Ok(())
+/// `--window emin,emax,cmin,cmax`: two ranges of overlaps.
+fn parse_window(text: &str) -> Result<[f32; 4], String> {
+    let window = crate::ui::four_numbers::<String>(text)?;
+    let mut out = [0f32; 4];
+    for (o, v) in out.iter_mut().zip(&window) {
+        *o = bounds::OVERLAP.parse_f32(v).map_err(|e| e.to_string())?;
+    }
+    if out[0] > out[1] || out[2] > out[3] {
+        return Err(format!("{text}: each range must run from low to high (emin ≤ emax, cmin ≤ cmax)"));
+    }
+    Ok(out)
 }
