@@ -97,6 +97,9 @@ impl ScaleTarget {
 /// `eval --scale` scores (a scale is only defined where both images see the shared surface).
 pub const SCALE_MIN_OVERLAP: f32 = 0.1;
 
+/// `(x, y, ln s(x→y))` for the directed pairs whose geometric relative scale is known.
+pub type LogScales = Vec<(usize, usize, f32)>;
+
 /// The directed pairs of `targets`' frames that the scale term supervises: NSO ≥
 /// [`SCALE_MIN_OVERLAP`] both ways.
 #[must_use]
@@ -117,7 +120,7 @@ pub fn geometric_log_scales(
     targets: &OverlapTargets,
     pairs: &[(usize, usize)],
     done: &(dyn Fn() + Sync),
-) -> Result<Vec<(usize, usize, f32)>> {
+) -> Result<LogScales> {
     let scales = scenes::ground_truth::scene_pair_scales(scene, &targets.names, pairs, done)?;
     let diagonal = (0..targets.len()).map(|x| (x, x, 0.0));
     Ok(pairs
@@ -132,7 +135,7 @@ pub fn geometric_log_scales(
 /// each training set, placed at its first frame's offset; NaN elsewhere (frames of different
 /// sets share no surface, so no scale).
 #[must_use]
-pub fn dense_log_scales(parts: &[(usize, Vec<(usize, usize, f32)>)], n: usize) -> Vec<f32> {
+pub fn dense_log_scales(parts: &[(usize, LogScales)], n: usize) -> Vec<f32> {
     let mut dense = vec![f32::NAN; n * n];
     for (offset, part) in parts {
         for &(x, y, log_s) in part {

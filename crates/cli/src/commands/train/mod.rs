@@ -141,7 +141,7 @@ fn training_set(
 
 /// [`train::geometric_log_scales`] of the supervised pairs, with a progress bar and a line
 /// on what it measured.
-fn training_log_scales(scene: &scenes::Scene, targets: &OverlapTargets) -> Result<Vec<(usize, usize, f32)>> {
+fn training_log_scales(scene: &scenes::Scene, targets: &OverlapTargets) -> Result<train::LogScales> {
     let pairs = train::scale_supervised_pairs(targets);
     let bar = ui::progress(scenes::ground_truth::frames_of(&pairs).len() as u64, "scales");
     let started = std::time::Instant::now();
