@@ -154,18 +154,24 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
             lr: 1e-3,
             // An "epoch" of this small scene is 9 steps; 0.95 per epoch would stall.
             decay: 0.99,
-            adam: model::optim::AdamConfig::default(),
+            // The redkitchen recipe (`train --crops 0.42 --scale-weight 0.05 --scale-target
+            // geometric --anneal 0.25 --weight-decay 0.5`) for the box model
+            // (docs/experiments/demo-recipe.md).
+            adam: model::optim::AdamConfig {
+                weight_decay: if is_box { 0.5 } else { 0.0 },
+                ..model::optim::AdamConfig::default()
+            },
             augment: model::data::Augment::default(),
             steps: if is_box { args.train_steps } else { args.vector_steps },
             minutes: None,
             val_every: 100,
             seed: args.seed,
             select: model::train::Selection::Acc,
-            crops: is_box.then_some(model::crops::CropAugment { share: 0.25, min_rows: crop_rows }),
+            crops: is_box.then_some(model::crops::CropAugment { share: 0.42, min_rows: crop_rows }),
             keep_every: None,
             scale_weight: if is_box { 0.05 } else { 0.0 },
             scale_target: if is_box { ScaleTarget::Geometric } else { ScaleTarget::Nso },
-            anneal: 0.0,
+            anneal: if is_box { 0.25 } else { 0.0 },
         };
         let out = args.out.join("models").join(head.name());
         let _ = std::fs::remove_dir_all(&out);
