@@ -78,6 +78,29 @@ impl QueryItem {
         }
     }
 
+    /// An image without a pose as a query, of `width` × `height` pixels: its camera from
+    /// `intrinsics` (fx, fy, cx, cy at its size, pixel centres at integer coordinates, as
+    /// OpenCV calibrations write them), or else the gallery camera's intrinsics scaled to its
+    /// size. Named by its file name.
+    pub fn unposed(
+        image: PathBuf,
+        (width, height): (u32, u32),
+        intrinsics: Option<[f64; 4]>,
+        gallery: &geometry::Camera,
+    ) -> std::result::Result<Self, geometry::GeometryError> {
+        let intrinsics = match intrinsics {
+            Some([fx, fy, cx, cy]) => geometry::Intrinsics::from_integer_centred(fx, fy, cx, cy)?,
+            None => gallery.intrinsics.scaled(
+                f64::from(width) / f64::from(gallery.width),
+                f64::from(height) / f64::from(gallery.height),
+            ),
+        };
+        let camera =
+            geometry::Camera { intrinsics, width, height, world_from_camera: geometry::Pose::identity() };
+        let name = image.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        Ok(QueryItem { name, image, camera, truth: None, scene_index: None })
+    }
+
     pub fn query(&self) -> Query<'_> {
         Query { name: &self.name, image: &self.image, camera: &self.camera, truth: self.truth.as_ref() }
     }
@@ -557,6 +580,28 @@ mod tests {
         // 2 of 5 failed: the median is the third smallest of all five.
         assert_eq!(median_with_failures(vec![5.0, 1.0, 4.0], 5), Some(5.0));
         assert_eq!(median_with_failures(vec![1.0, 2.0], 5), None);
+    }
+
+    #[test]
+    fn unposed_queries_take_the_given_camera_or_the_gallery_one_scaled() {
+        let gallery = geometry::Camera {
+            intrinsics: geometry::Intrinsics::new(585.0, 585.0, 320.0, 240.0).unwrap(),
+            width: 640,
+            height: 480,
+            world_from_camera: geometry::Pose::identity(),
+        };
+        let half = QueryItem::unposed("q/a.jpg".into(), (320, 240), None, &gallery).unwrap();
+        assert_eq!(half.name, "a.jpg");
+        assert_eq!((half.camera.width, half.camera.height), (320, 240));
+        let k = half.camera.intrinsics;
+        assert_eq!((k.fx, k.fy, k.cx, k.cy), (292.5, 292.5, 160.0, 120.0));
+        assert!(half.truth.is_none() && half.scene_index.is_none());
+        // Given in OpenCV's convention (pixel centres at integers): +0.5 on the principal point.
+        let given =
+            QueryItem::unposed("b.png".into(), (100, 80), Some([90.0, 91.0, 49.5, 39.5]), &gallery).unwrap();
+        let k = given.camera.intrinsics;
+        assert_eq!((k.fx, k.fy, k.cx, k.cy), (90.0, 91.0, 50.0, 40.0));
+        assert!(QueryItem::unposed("c.png".into(), (100, 80), Some([-1.0, 1.0, 0.0, 0.0]), &gallery).is_err());
     }
 
     fn method(name: &str, ranker: Ranker) -> Method {

@@ -337,20 +337,11 @@ fn unposed_queries(source: &Path, args: &Args, gallery_camera: &geometry::Camera
     paths
         .into_iter()
         .map(|image| {
-            let (width, height) = image::image_dimensions(&image)
+            let size = image::image_dimensions(&image)
                 .with_context(|| format!("{}: cannot read the image size", image.display()))?;
-            let intrinsics = match &args.query_intrinsics {
-                Some(k) => geometry::Intrinsics::from_integer_centred(k[0], k[1], k[2], k[3])
-                    .with_context(|| format!("--query-intrinsics {k:?}"))?,
-                None => gallery_camera.intrinsics.scaled(
-                    f64::from(width) / f64::from(gallery_camera.width),
-                    f64::from(height) / f64::from(gallery_camera.height),
-                ),
-            };
-            let camera =
-                geometry::Camera { intrinsics, width, height, world_from_camera: geometry::Pose::identity() };
-            let name = image.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            Ok(QueryItem { name, image, camera, truth: None, scene_index: None })
+            QueryItem::unposed(image, size, args.query_intrinsics, gallery_camera).with_context(|| {
+                format!("--query-intrinsics {:?}", args.query_intrinsics.unwrap_or_default())
+            })
         })
         .collect()
 }
