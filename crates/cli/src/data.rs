@@ -140,10 +140,24 @@ pub fn project_venv_python() -> Result<PathBuf> {
 
 /// The ImageNet EfficientNet-Lite0 weights that scripts/setup-libtorch.sh converts, looked
 /// up as [`project_venv_python`].
-pub fn imagenet_weights() -> Result<PathBuf> {
+fn imagenet_weights() -> Result<PathBuf> {
     project_venv_file("weights/efficientnet-lite0.safetensors").context(
         "no .venv/weights/efficientnet-lite0.safetensors: run scripts/setup-libtorch.sh, or pass --descriptor-weights",
     )
+}
+
+/// The ImageNet descriptor of `localize --baselines imagenet` and `pairs --recall-imagenet`
+/// (GeM, [`model::descriptor`]) from `weights`, or else from [`imagenet_weights`].
+pub fn imagenet_descriptor(weights: Option<&Path>) -> Result<model::descriptor::GlobalDescriptor> {
+    let weights = match weights {
+        Some(w) => w.to_owned(),
+        None => imagenet_weights()?,
+    };
+    Ok(model::descriptor::GlobalDescriptor::imagenet(
+        &weights,
+        model::descriptor::Pooling::GEM,
+        tch::Device::cuda_if_available(),
+    )?)
 }
 
 /// `.venv/RELATIVE` of the working directory, else of the source tree the binary was built from.

@@ -353,13 +353,10 @@ fn build_methods(args: &Args, frames: &Frames<'_>) -> Result<Vec<Method>> {
             Baseline::Time => ("time", Ranker::Time),
             Baseline::Pose => ("pose", Ranker::Pose { max_angle: args.max_angle }),
             Baseline::Random => ("random", Ranker::Random { seed: args.seed }),
-            Baseline::Imagenet => {
-                let weights = match &args.descriptor_weights {
-                    Some(w) => w.clone(),
-                    None => crate::data::imagenet_weights()?,
-                };
-                ("imagenet", rankers::descriptor_ranker(&weights, frames, &args.out)?)
-            }
+            Baseline::Imagenet => (
+                "imagenet",
+                rankers::descriptor_ranker(args.descriptor_weights.as_deref(), frames, &args.out)?,
+            ),
             Baseline::None => continue,
         };
         methods.push(Method { name: name.to_owned(), ranker });

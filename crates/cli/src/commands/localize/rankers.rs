@@ -6,7 +6,6 @@ use std::time::Instant;
 
 use anyhow::{bail, Result};
 use localize::protocol::{Frames, Ranker};
-use model::descriptor::{GlobalDescriptor, Pooling};
 
 use crate::ui;
 
@@ -55,8 +54,8 @@ fn query_and_gallery_images(
 
 /// The cosine similarity of the ImageNet descriptors ([`model::descriptor`]) of every
 /// query–gallery pair, the same score both ways.
-pub(super) fn descriptor_ranker(weights: &Path, frames: &Frames<'_>, out: &Path) -> Result<Ranker> {
-    let descriptor = GlobalDescriptor::imagenet(weights, Pooling::GEM, tch::Device::cuda_if_available())?;
+pub(super) fn descriptor_ranker(weights: Option<&Path>, frames: &Frames<'_>, out: &Path) -> Result<Ranker> {
+    let descriptor = crate::data::imagenet_descriptor(weights)?;
     let images = query_and_gallery_images(frames, model::descriptor::INPUT, out)?;
     let bar = ui::spinner("ImageNet descriptors");
     let started = Instant::now();

@@ -211,15 +211,7 @@ fn imagenet_scores(
             None => bail!("--recall-imagenet: image {n} is not a frame of {}", scene.root.display()),
         })
         .collect::<Result<Vec<(String, PathBuf)>>>()?;
-    let weights = match &args.descriptor_weights {
-        Some(w) => w.clone(),
-        None => crate::data::imagenet_weights()?,
-    };
-    let descriptor = model::descriptor::GlobalDescriptor::imagenet(
-        &weights,
-        model::descriptor::Pooling::GEM,
-        tch::Device::cuda_if_available(),
-    )?;
+    let descriptor = crate::data::imagenet_descriptor(args.descriptor_weights.as_deref())?;
     let bar = ui::spinner("ImageNet descriptors");
     let set = model::data::ImageSet::load(&items, model::descriptor::INPUT, None)?;
     let scores = descriptor.query_gallery_scores(&set, queries.len(), args.batch)?;
