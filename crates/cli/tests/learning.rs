@@ -278,8 +278,12 @@ fn crops_train_from_the_grids_of_overlap_and_are_refused_without_them() {
         let text = std::fs::read_to_string(run.join("last/state.json")).unwrap();
         serde_json::from_str::<serde_json::Value>(&text).unwrap()["config"]["crops"].clone()
     };
-    // Grids beside the ground truth: crops by default, a quarter of the images, 2× zooms at most.
+    // Grids beside the ground truth: crops by default, 42% of the box model's images (a
+    // quarter of the vector model's), 2× zooms at most.
     let (out, run) = train(&gt, "default", &[]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    assert_eq!(config(&run), serde_json::json!({"share": 0.42, "min_rows": 4}));
+    let (out, run) = train(&gt, "vector", &["--head", "vector"]);
     assert!(out.status.success(), "{}", common::stderr(&out));
     assert_eq!(config(&run), serde_json::json!({"share": 0.25, "min_rows": 4}));
     let (out, run) = train(&gt, "more", &["--crops", "0.75", "--crop-rows", "6"]);
@@ -297,7 +301,7 @@ fn crops_train_from_the_grids_of_overlap_and_are_refused_without_them() {
     let state: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("last/state.json")).unwrap()).unwrap();
     assert_eq!(state["config"]["scale_target"], "geometric");
-    let (out, run) = train(&gt, "unweighted", &["--scale-target", "geometric"]);
+    let (out, run) = train(&gt, "unweighted", &["--scale-target", "geometric", "--scale-weight", "0"]);
     let err = fails(&out);
     assert!(err.contains("--scale-weight"), "{err}");
     assert!(!run.exists(), "nothing written");
@@ -458,4 +462,83 @@ fn assert_predictions_reproduce_the_table(pairs_csv: &Path, predictions_csv: &Pa
         }
         assert_eq!(json["scale"][k]["pairs"].as_u64().unwrap(), scaled, "the scale table's pairs");
     }
+}
+
+/// `overlap --split train` keeps what `train` reads with the ground truth (crop grids and
+/// scales.csv), a training run that reads the stored scales is the very run that computes
+/// them, and train's defaults are the recipe, per head.
+#[test]
+fn a_training_split_keeps_its_crop_grids_and_scales_and_train_defaults_to_the_recipe() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (scene, gt) = (tmp.path().join("scene"), tmp.path().join("gt"));
+    synth(&scene, 10, [80, 64]);
+    let overlap = |extra: &[&str]| {
+        let mut args = vec!["overlap", s(&scene), "--split", "train", "--points", "300", "--out", s(&gt)];
+        args.extend_from_slice(extra);
+        ok(&boxoverlap(&args))
+    };
+    let log = overlap(&[]);
+    assert!(log.contains("crop grids (16×20 cells)") && log.contains("geometric scales of"), "{log}");
+    let text = std::fs::read_to_string(gt.join("scales.csv")).unwrap();
+    assert!(text.starts_with("name_a,name_b,scale_ab,scale_ba\n") && text.lines().count() > 1, "{text}");
+    // Asked for nothing, a rerun leaves none of the earlier run's extras to be read as its own.
+    let log = overlap(&["--no-crop-grid", "--no-scales"]);
+    assert!(!log.contains("crop grids") && !log.contains("geometric scales"), "{log}");
+    assert!(!gt.join("crops.safetensors").exists() && !gt.join("scales.csv").exists());
+    // Other splits get them on request only.
+    let val = tmp.path().join("val");
+    let log = ok(&boxoverlap(&["overlap", s(&scene), "--points", "300", "--scales", "--out", s(&val)]));
+    assert!(!val.join("crops.safetensors").exists() && val.join("scales.csv").exists(), "{log}");
+    overlap(&[]);
+
+    let small = ["--backbone", "small", "--input", "32x48", "--batch", "6", "--group", "3", "--dim", "8"];
+    let train = |gt: &Path, out: &str, extra: &[&str]| {
+        let out = tmp.path().join(out);
+        let mut args = vec!["train", s(&scene), "--train-gt", s(gt), "--steps", "2", "--out", s(&out)];
+        args.extend_from_slice(&small);
+        args.extend_from_slice(extra);
+        (boxoverlap(&args), out)
+    };
+    let state = |run: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(run.join("last/state.json")).unwrap()).unwrap()
+    };
+    let (out, stored) = train(&gt, "stored", &[]);
+    let log = common::stderr(&out);
+    assert!(out.status.success() && !log.contains("geometric scales of"), "read, not computed: {log}");
+    let config = state(&stored)["config"].clone();
+    for (key, value) in [
+        ("scale_weight", serde_json::json!(0.05)),
+        ("scale_target", serde_json::json!("geometric")),
+        ("anneal", serde_json::json!(0.25)),
+        ("decay_every", serde_json::json!(360)),
+        ("decay", serde_json::json!(0.95)),
+    ] {
+        assert_eq!(config[key], value, "{key} in {config}");
+    }
+    assert_eq!(config["adam"]["weight_decay"], serde_json::json!(0.5), "{config}");
+    // The same ground truth without its scales.csv: computed, and the same weights, bit for bit.
+    let bare = tmp.path().join("bare");
+    common::copy_tree(&gt, &bare);
+    std::fs::remove_file(bare.join("scales.csv")).unwrap();
+    let (out, computed) = train(&bare, "computed", &[]);
+    let log = common::stderr(&out);
+    assert!(out.status.success() && log.contains("geometric scales of"), "{log}");
+    let weights = |run: &Path| std::fs::read(run.join("last/model.safetensors")).unwrap();
+    assert!(weights(&stored) == weights(&computed), "stored and computed scales train the same model");
+    // The vector baseline keeps its own settings; the old schedule is a flag away.
+    let (out, vector) = train(&gt, "vector", &["--head", "vector", "--decay-per-epoch"]);
+    assert!(out.status.success(), "{}", common::stderr(&out));
+    let config = state(&vector)["config"].clone();
+    assert!(config.get("scale_weight").is_none() && config.get("anneal").is_none(), "{config}");
+    assert!(config.get("decay_every").is_none() && config["adam"]["weight_decay"] == 0.0, "{config}");
+    // A scales.csv that is not this ground truth's is refused, naming it.
+    std::fs::write(gt.join("scales.csv"), "name_a,name_b,scale_ab,scale_ba\n").unwrap();
+    let (out, run) = train(&gt, "stale", &[]);
+    let err = fails(&out);
+    assert!(err.contains("scales.csv") && err.contains("lists no scale"), "{err}");
+    assert!(!run.join("last").exists(), "no checkpoint");
+    std::fs::write(gt.join("scales.csv"), "name_a,name_b,scale_ab,scale_ba\nframe-000000,frame-000001,x,1\n")
+        .unwrap();
+    let err = fails(&train(&gt, "corrupt", &[]).0);
+    assert!(err.contains("scales.csv:2:") && err.contains("`x`"), "{err}");
 }

@@ -1,5 +1,5 @@
 //! Training: every directed pair inside a batch is supervised, batches are built from
-//! groups of overlapping frames, Adam with exponential decay per epoch, validation, best and
+//! groups of overlapping frames, Adam with exponential decay, validation, best and
 //! last checkpoints, and a resume that continues bit for bit.
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -31,9 +31,14 @@ pub struct TrainConfig {
     pub group: usize,
     pub partner_overlap: f32,
     pub lr: f64,
-    /// Learning-rate factor per epoch; an epoch is as many steps as it takes to see every
-    /// known directed training pair once (pairs / (B(B−1))).
+    /// Learning-rate factor per `decay_every` steps (per epoch where that is absent).
     pub decay: f64,
+    /// Steps between two learning-rate decays. Absent (runs from before it existed): an
+    /// epoch, as many steps as it takes to see every known directed training pair once
+    /// (pairs / (B(B−1))) — which makes one schedule mean different things on scenes of
+    /// different sizes (60 steps on TUM fr1 xyz's 244 training frames, 363 on redkitchen's 600).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decay_every: Option<u64>,
     pub adam: AdamConfig,
     pub augment: Augment,
     /// Step limit.
@@ -74,6 +79,57 @@ fn is_zero(x: &f64) -> bool {
     *x == 0.0
 }
 
+/// The settings of a run beyond the network's shape that `train` defaults to, per head: for
+/// the box head the recipe that measured best (docs/experiments/crops-42-seeds.md,
+/// docs/experiments/recipe-default.md), for the vector baseline the settings its Table-1 row
+/// was trained with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Recipe {
+    /// Step limit: a recipe's numbers are those of its steps, not of a machine's minutes.
+    pub steps: u64,
+    pub decay: f64,
+    pub decay_every: u64,
+    /// [`CropAugment::share`] where the ground truth has crop grids.
+    pub crop_share: f64,
+    pub scale_weight: f64,
+    pub scale_target: ScaleTarget,
+    pub anneal: f64,
+    pub weight_decay: f64,
+}
+
+impl Recipe {
+    /// `--crops 0.42 --scale-weight 0.05 --scale-target geometric --anneal 0.25 --weight-decay
+    /// 0.5`, 3,000 steps, ×0.95 every 360 steps (about one pass over redkitchen's 600 training
+    /// frames' pairs, the epoch the recipe was measured with).
+    pub const BOX: Recipe = Recipe {
+        steps: 3000,
+        decay: 0.95,
+        decay_every: 360,
+        crop_share: 0.42,
+        scale_weight: 0.05,
+        scale_target: ScaleTarget::Geometric,
+        anneal: 0.25,
+        weight_decay: 0.5,
+    };
+    /// The symmetric baseline: no scale term (it has no volumes), plain Adam, no anneal.
+    pub const VECTOR: Recipe = Recipe {
+        crop_share: 0.25,
+        scale_weight: 0.0,
+        scale_target: ScaleTarget::Nso,
+        anneal: 0.0,
+        weight_decay: 0.0,
+        ..Recipe::BOX
+    };
+
+    #[must_use]
+    pub fn of(head: HeadKind) -> Recipe {
+        match head {
+            HeadKind::Box { .. } => Recipe::BOX,
+            HeadKind::Vector => Recipe::VECTOR,
+        }
+    }
+}
+
 /// The log volume ratio that the relative-scale term of [`batch_loss`] trains towards.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -94,8 +150,8 @@ impl ScaleTarget {
 }
 
 /// The smallest NSO, both ways, of a pair that the relative-scale term supervises: the pairs
-/// `eval --scale` scores (a scale is only defined where both images see the shared surface).
-pub const SCALE_MIN_OVERLAP: f32 = 0.1;
+/// `eval --scale` scores and the ground truth's scales.csv lists.
+pub use scenes::ground_truth::SCALE_MIN_OVERLAP;
 
 /// `(x, y, ln s(x→y))` for the directed pairs whose geometric relative scale is known.
 pub type LogScales = Vec<(usize, usize, f32)>;
@@ -129,6 +185,34 @@ pub fn geometric_log_scales(
         .filter_map(|(&(x, y), s)| Some((x, y, s?.ln() as f32)))
         .chain(diagonal)
         .collect())
+}
+
+/// [`geometric_log_scales`] as a ground truth's scales.csv stored them
+/// (`scenes::ground_truth::PairScales`, computed with the same function when `overlap` ran):
+/// the same pairs, the same values. A supervised pair the file does not list means the file
+/// is another ground truth's: an error, not a silent gap.
+pub fn stored_log_scales(
+    targets: &OverlapTargets,
+    pairs: &[(usize, usize)],
+    stored: &scenes::ground_truth::PairScales,
+) -> Result<LogScales> {
+    let directed = stored.directed();
+    let mut scales = Vec::with_capacity(pairs.len() + targets.len());
+    for &(x, y) in pairs {
+        let (a, b) = (targets.names[x].as_str(), targets.names[y].as_str());
+        let Some(scale) = directed.get(&(a, b)) else {
+            return Err(ModelError::Data(format!(
+                "{} lists no scale for {a} → {b} (NSO ≥ {SCALE_MIN_OVERLAP} both ways): it was not \
+                 written with this ground truth",
+                scenes::ground_truth::SCALES_FILE
+            )));
+        };
+        if let Some(s) = scale {
+            scales.push((x, y, s.ln() as f32));
+        }
+    }
+    scales.extend((0..targets.len()).map(|x| (x, x, 0.0)));
+    Ok(scales)
 }
 
 /// The dense `n × n` matrix of [`TrainSet::log_scales`] from the [`geometric_log_scales`] of
@@ -269,8 +353,15 @@ impl TrainConfig {
                 self.batch, self.group
             )));
         }
-        if !(self.lr > 0.0 && self.decay > 0.0 && self.decay <= 1.0 && self.val_every > 0) {
-            return Err(ModelError::Config("need lr > 0, 0 < decay ≤ 1, val-every > 0".into()));
+        if !(self.lr > 0.0
+            && self.decay > 0.0
+            && self.decay <= 1.0
+            && self.val_every > 0
+            && self.decay_every != Some(0))
+        {
+            return Err(ModelError::Config(
+                "need lr > 0, 0 < decay ≤ 1, decay-every > 0, val-every > 0".into(),
+            ));
         }
         if !(0.0..=1.0).contains(&self.anneal) {
             return Err(ModelError::Config(format!(
@@ -330,14 +421,16 @@ impl TrainConfig {
     }
 
     /// The learning rate of step `step` (0-based) after `elapsed_s` seconds of training:
-    /// lr · decay^epoch, times (1 − p) / anneal once the run's progress p (the larger of
+    /// lr · decay^⌊step / period⌋ (the period: `decay_every`, else `steps_per_epoch`), times
+    /// (1 − p) / anneal once the run's progress p (the larger of
     /// step / steps and elapsed / minutes) is in its last `anneal` share. A run that ends on
     /// its minutes therefore ends at a learning rate near 0, whatever step that is; its
     /// schedule then depends on the wall clock, so such a run resumes without repeating bit
     /// for bit.
     #[must_use]
     pub fn learning_rate(&self, steps_per_epoch: u64, step: u64, elapsed_s: f64) -> f64 {
-        let decayed = self.lr * self.decay.powi((step / steps_per_epoch.max(1)) as i32);
+        let period = self.decay_every.unwrap_or(steps_per_epoch).max(1);
+        let decayed = self.lr * self.decay.powi((step / period) as i32);
         if self.anneal == 0.0 {
             return decayed;
         }

@@ -25,6 +25,7 @@ fn train_config(steps: u64) -> TrainConfig {
         partner_overlap: 0.1,
         lr: 1e-3,
         decay: 0.95,
+        decay_every: None,
         adam: AdamConfig::default(),
         augment: Augment::default(),
         steps,
@@ -524,7 +525,7 @@ fn a_scale_term_without_boxes_is_refused() {
     }
 }
 
-/// lr · decay^epoch until the last `anneal` share of the run, then linearly to 0: by steps
+/// lr · decay^epoch (or per `decay_every` steps) until the last `anneal` share of the run, then linearly to 0: by steps
 /// for a step limit, by the clock for a time limit, whichever is further along.
 #[test]
 fn the_learning_rate_anneals_to_zero_over_the_last_share_of_the_run() {
@@ -541,6 +542,11 @@ fn the_learning_rate_anneals_to_zero_over_the_last_share_of_the_run() {
     assert!(close(lr(5, 450.0), 1e-3), "75% of the minutes");
     assert!(close(lr(5, 540.0), 1e-3 * 0.5), "90% of the minutes");
     assert!(close(lr(5, 700.0), 0.0), "past the limit");
+    let every = TrainConfig { decay_every: Some(4), ..config.clone() };
+    assert!(
+        close(every.learning_rate(10, 15, 0.0), 1e-3 * 0.5f64.powi(3)),
+        "per 4 steps, whatever the epoch"
+    );
     let off = TrainConfig { anneal: 0.0, ..config };
     assert!(close(off.learning_rate(10, 99, 0.0), 1e-3 * 0.5f64.powi(9)), "no anneal");
     let (dir, set, val) = small_problem(6, 1, 10, &[]);

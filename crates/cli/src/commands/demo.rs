@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use model::net::{HeadKind, NetConfig};
-use model::train::{EvalSet, Progress, ScaleTarget, Start, TrainConfig, TrainSet};
+use model::train::{EvalSet, Progress, Start, TrainConfig, TrainSet};
 use model::BackboneKind;
 use scenes::synth::FrameKind;
 
@@ -75,6 +75,9 @@ pub fn run(args: &Args) -> Result<()> {
         outputs: overlap::Outputs::Dense,
         shard: None,
         crop_grid: Some(geometry::CellGrid::DEFAULT),
+        no_crop_grid: false,
+        scales: false,
+        no_scales: false,
         no_prune: false,
         measures: Vec::new(),
     };
@@ -145,6 +148,9 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
     let mut checkpoints = Vec::new();
     for head in [HeadKind::Box { volume: model::BoxVolume::default() }, HeadKind::Vector] {
         let is_box = matches!(head, HeadKind::Box { .. });
+        // `train`'s recipe for the box model (docs/experiments/demo-recipe.md); the vector
+        // model trains without crops here.
+        let recipe = model::train::Recipe::of(head);
         let config = TrainConfig {
             net: NetConfig::new(BackboneKind::Small, head, 32, input),
             target: model::Target::Nso,
@@ -154,11 +160,9 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
             lr: 1e-3,
             // An "epoch" of this small scene is 9 steps; 0.95 per epoch would stall.
             decay: 0.99,
-            // The redkitchen recipe (`train --crops 0.42 --scale-weight 0.05 --scale-target
-            // geometric --anneal 0.25 --weight-decay 0.5`) for the box model
-            // (docs/experiments/demo-recipe.md).
+            decay_every: None,
             adam: model::optim::AdamConfig {
-                weight_decay: if is_box { 0.5 } else { 0.0 },
+                weight_decay: recipe.weight_decay,
                 ..model::optim::AdamConfig::default()
             },
             augment: model::data::Augment::default(),
@@ -167,11 +171,12 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
             val_every: 100,
             seed: args.seed,
             select: model::train::Selection::Acc,
-            crops: is_box.then_some(model::crops::CropAugment { share: 0.42, min_rows: crop_rows }),
+            crops: is_box
+                .then_some(model::crops::CropAugment { share: recipe.crop_share, min_rows: crop_rows }),
             keep_every: None,
-            scale_weight: if is_box { 0.05 } else { 0.0 },
-            scale_target: if is_box { ScaleTarget::Geometric } else { ScaleTarget::Nso },
-            anneal: if is_box { 0.25 } else { 0.0 },
+            scale_weight: recipe.scale_weight,
+            scale_target: recipe.scale_target,
+            anneal: recipe.anneal,
         };
         let out = args.out.join("models").join(head.name());
         let _ = std::fs::remove_dir_all(&out);

@@ -35,6 +35,8 @@ pub const OUTPUT_ENTRIES: &[&str] = &[
     "nso.svg",
     "nso_hist.png",
     "nso_hist.svg",
+    super::CROPS_FILE,
+    super::SCALES_FILE,
 ];
 
 /// What the caller knows about a run that the job does not: recorded in every shard, so a

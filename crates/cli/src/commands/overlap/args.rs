@@ -121,10 +121,22 @@ pub struct Args {
     pub shard: Option<Shard>,
     /// Also write crops.safetensors: every overlapping directed pair accounted per cell of a
     /// ROWSxCOLS grid, so that `train --crops` can train on crops of whole cells (zooms) with
-    /// their exact overlaps (a second pass over the pairs, about as long as the first;
-    /// `16x20` suits 4:3 frames). Not with --shard.
-    #[arg(long, value_name = "ROWSxCOLS", value_parser = parse_grid, conflicts_with = "shard")]
+    /// their exact overlaps (a second pass over the pairs, a seventh to a half as long as the
+    /// first; `16x20` suits 4:3 frames) [default: 16x20 with --split train, which train
+    /// reads; none otherwise]. Not with --shard.
+    #[arg(long, value_name = "ROWSxCOLS", value_parser = parse_grid, conflicts_with_all = ["shard", "no_crop_grid"])]
     pub crop_grid: Option<geometry::CellGrid>,
+    /// Write no crop grids, also with --split train.
+    #[arg(long)]
+    pub no_crop_grid: bool,
+    /// Also write scales.csv: the geometric relative scale of every pair with NSO ≥ 0.1 both
+    /// ways, which `train`'s scale term learns (about a tenth of the pairs' time) [default:
+    /// with --split train]. Not with --shard.
+    #[arg(long, overrides_with = "no_scales", conflicts_with = "shard")]
+    pub scales: bool,
+    /// Write no scales.csv, also with --split train.
+    #[arg(long, overrides_with = "scales")]
+    pub no_scales: bool,
     /// Search every pair, also those the footprints prove disjoint (the same numbers, slower;
     /// for checking the pruning).
     #[arg(long, hide_short_help = true)]
@@ -209,6 +221,29 @@ impl From<Count> for PointCount {
 }
 
 impl Args {
+    /// Whether this run computes a training split's ground truth, which gets what `train`
+    /// reads beside it by default: every pair of `--split train`, in one piece.
+    fn is_training_split(&self) -> bool {
+        self.split == Some(Split::Train)
+            && self.against.is_none()
+            && self.shard.is_none()
+            && matches!(self.pairs, Count::All)
+    }
+
+    /// The crop grid to write, if any.
+    pub fn crop_grid(&self) -> Option<geometry::CellGrid> {
+        match self.crop_grid {
+            Some(grid) => Some(grid),
+            None if !self.no_crop_grid && self.is_training_split() => Some(geometry::CellGrid::DEFAULT),
+            None => None,
+        }
+    }
+
+    /// Whether to write scales.csv.
+    pub fn scales(&self) -> bool {
+        self.scales || (!self.no_scales && self.is_training_split())
+    }
+
     /// The job's settings for a scene in `units`, and why the radius is what it is
     /// ([`OverlapConfig::for_units`], which the Python package calls too).
     pub fn config(&self, units: Units) -> (OverlapConfig, String) {

@@ -62,6 +62,14 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
     if let Some(grid) = args.crop_grid {
         check_crop_grid(grid, &frames)?;
     }
+    // The default grid is left out, with a note, where the frames are too small for it.
+    let crop_grid = args.crop_grid().filter(|&grid| {
+        let fits = check_crop_grid(grid, &frames);
+        if let Err(e) = &fits {
+            eprintln!("note: no crop grids ({e:#})");
+        }
+        fits.is_ok()
+    });
     atomic::Paths::new().input("the scene", &scene_path).output("--out", &args.out).check()?;
     let _out = atomic::OutputFolder::lock(&args.out)?;
     let options = JobOptions {
@@ -135,9 +143,18 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
     let truth = GroundTruth { names: job.names(), pairs: job.pairs().to_vec(), results };
     let listed = args.outputs.listed(truth.names.len());
     let mut summary = Summary::new(meta, job.config().clone(), &truth, listed, report(vec![stats]))?;
+    // What an earlier run into this folder wrote beside its pairs must not be read as this
+    // one's: it goes before the new pairs come (and is written again where asked).
+    for name in [scenes::ground_truth::CROPS_FILE, scenes::ground_truth::SCALES_FILE] {
+        let path = args.out.join(name);
+        if path.is_file() {
+            std::fs::remove_file(&path)
+                .with_context(|| format!("removing the earlier run's {}", path.display()))?;
+        }
+    }
     write_all(&args.out, &truth, &mut summary)?;
     print_summary(&summary, &args.out);
-    if let Some(grid) = args.crop_grid {
+    if let Some(grid) = crop_grid {
         // Before the resume log goes: a failed pass reruns without the first one.
         let started = Instant::now();
         let with_hits = truth.results.values().filter(|d| d.hits > 0).count() as u64;
@@ -153,6 +170,21 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
             grids.pairs.len(),
             started.elapsed().as_secs_f64(),
             path.display()
+        );
+    }
+    let scales_path = args.out.join(scenes::ground_truth::SCALES_FILE);
+    if args.scales() {
+        let started = Instant::now();
+        let bar = ui::progress(truth.names.len() as u64, "scales");
+        let scales = scenes::ground_truth::PairScales::compute(&scene, &truth, &|| bar.inc(1))?;
+        bar.finish_and_clear();
+        scales.write(&scales_path)?;
+        println!(
+            "geometric scales of {} pairs (NSO ≥ {} both ways) in {:.0} s: {}",
+            scales.pairs.len(),
+            scenes::ground_truth::SCALE_MIN_OVERLAP,
+            started.elapsed().as_secs_f64(),
+            scales_path.display()
         );
     }
     log.finish()?;

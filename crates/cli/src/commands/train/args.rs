@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use model::net::{HeadKind, NetConfig};
+use model::train::{Recipe, ScaleTarget};
 use model::{BackboneKind, BoxVolume, Target};
 
 use crate::data::SceneOptions;
@@ -24,7 +25,7 @@ use crate::ui;
     cache/         the decoded, resized images (reused by the next run)\n\n\
     Examples:\n  \
     boxoverlap overlap --split train --out runs/gt-train && boxoverlap overlap --split val --out runs/gt-val\n  \
-    boxoverlap train --train-gt runs/gt-train --val-gt runs/gt-val --minutes 60 --out runs/box\n  \
+    boxoverlap train --train-gt runs/gt-train --val-gt runs/gt-val --out runs/box    # the recipe, 3,000 steps\n  \
     boxoverlap train --train-gt runs/gt-train --val-gt runs/gt-val --head vector --out runs/vector\n  \
     boxoverlap train … --out runs/box --resume       # after an interruption")]
 pub struct Args {
@@ -78,27 +79,38 @@ pub struct Args {
     /// Adam learning rate.
     #[arg(long, default_value_t = 1e-4, value_parser = ui::real(LEARNING_RATE))]
     pub lr: f64,
-    /// Learning-rate factor per epoch (an epoch sees every training pair once).
-    #[arg(long, default_value_t = 0.95, value_parser = ui::real(bounds::Real::above("a learning-rate factor", 0.0, 1.0)))]
+    /// Learning-rate factor per --decay-every steps.
+    #[arg(long, default_value_t = Recipe::BOX.decay, value_parser = ui::real(bounds::Real::above("a learning-rate factor", 0.0, 1.0)))]
     pub decay: f64,
+    /// Steps between two learning-rate decays: the same schedule on every scene (360 is about
+    /// one pass over redkitchen's training pairs, where the recipe was measured).
+    #[arg(long, value_name = "STEPS", default_value_t = Recipe::BOX.decay_every, value_parser = ui::count::<u64>("a number of steps"))]
+    pub decay_every: u64,
+    /// Decay once per epoch instead (a pass over every training pair: its steps depend on the
+    /// scene's size), as runs did before --decay-every.
+    #[arg(long, conflicts_with = "decay_every")]
+    pub decay_per_epoch: bool,
     /// The last share of the run (of --minutes or --steps, whichever ends it first) in which
     /// the learning rate falls linearly to 0, so that the last checkpoint is a settled one
-    /// rather than wherever the clock stopped. 0 keeps the per-epoch decay to the end.
-    #[arg(long, value_name = "SHARE", default_value_t = 0.0, value_parser = crate::ui::share)]
-    pub anneal: f64,
-    /// Decoupled (AdamW) weight decay.
-    #[arg(long, default_value_t = 0.0, value_parser = ui::real(bounds::Real::closed("a weight decay", 0.0, 1e3)))]
-    pub weight_decay: f64,
+    /// rather than wherever the clock stopped. 0 keeps the decay to the end [default: 0.25
+    /// for box, 0 for vector].
+    #[arg(long, value_name = "SHARE", value_parser = crate::ui::share)]
+    pub anneal: Option<f64>,
+    /// Decoupled (AdamW) weight decay [default: 0.5 for box, 0 for vector].
+    #[arg(long, value_parser = ui::real(bounds::Real::closed("a weight decay", 0.0, 1e3)))]
+    pub weight_decay: Option<f64>,
     /// Probability of flipping an image horizontally (NSO does not change).
     #[arg(long, default_value_t = 0.5, value_parser = ui::share)]
     pub flip: f64,
     /// Brightness / contrast jitter: factors in [1 − j, 1 + j].
     #[arg(long, default_value_t = 0.2, value_parser = ui::real(bounds::Real::closed("a jitter", 0.0, 1.0)))]
     pub jitter: f64,
-    /// Step limit (at least 1).
-    #[arg(long, default_value_t = 1_000_000, value_parser = ui::count::<u64>("a number of steps"))]
+    /// Step limit (at least 1): the recipe's numbers are those of its 3,000 steps (about an
+    /// hour on 2 CPU cores), whatever the machine's speed.
+    #[arg(long, default_value_t = Recipe::BOX.steps, value_parser = ui::count::<u64>("a number of steps"))]
     pub steps: u64,
-    /// Time limit in minutes (summed over resumed runs; positive, at most a year).
+    /// Time limit in minutes as well (summed over resumed runs; positive, at most a year);
+    /// the run ends at whichever limit comes first.
     #[arg(long, value_parser = ui::real(MINUTES))]
     pub minutes: Option<f64>,
     /// Validate and checkpoint every N steps.
@@ -123,8 +135,8 @@ pub struct Args {
     pub seed: u64,
     /// Probability that a batch image is replaced by a crop of whole cells of its frame
     /// (resized to the input: a true zoom), trained with its exact overlaps from the ground
-    /// truth's crops.safetensors (`overlap --crop-grid 16x20`) [default: 0.25 when every
-    /// --train-gt has crop grids, else 0]. 0 turns crops off.
+    /// truth's crops.safetensors (`overlap --split train` writes them) [default where every
+    /// --train-gt has crop grids: 0.42 for box, 0.25 for vector; else 0]. 0 turns crops off.
     #[arg(long, value_name = "SHARE", value_parser = crate::ui::share)]
     pub crops: Option<f64>,
     /// The smallest crop in grid rows (columns keep the aspect ratio) [default: half the
@@ -135,15 +147,17 @@ pub struct Args {
     /// averaged over the pairs with NSO ≥ 0.1 both ways, added to the squared error. It trains
     /// the box volumes that `scale` and `eval --scale` read. 0 is the paper's loss alone; at
     /// 0.05 it cut the scale error by a fifth to a half, at a split-dependent cost in
-    /// Acc<0.1 (docs/experiments/scale-term.md).
-    #[arg(long, value_name = "W", default_value_t = 0.0, value_parser = ui::real(bounds::Real::closed("a weight", 0.0, 1e3)))]
-    pub scale_weight: f64,
+    /// Acc<0.1 (docs/experiments/scale-term.md) [default: 0.05 for box; a vector has no volumes].
+    #[arg(long, value_name = "W", value_parser = ui::real(bounds::Real::closed("a weight", 0.0, 1e3)))]
+    pub scale_weight: Option<f64>,
     /// What the scale term calibrates the volume ratio against: nso, the ratio of the overlaps
     /// (ln NSO(a→b)/NSO(b→a)), or geometric, the relative scale from depth and poses that
-    /// `eval --scale` scores (−2 ln s(a→b); computed for every training pair with NSO ≥ 0.1
-    /// both ways before the first step; crops take their parent's scale times their zoom).
-    #[arg(long, value_enum, default_value_t = ScaleTargetArg::Nso)]
-    pub scale_target: ScaleTargetArg,
+    /// `eval --scale` scores (−2 ln s(a→b), for every training pair with NSO ≥ 0.1 both ways:
+    /// read from the ground truth's scales.csv, which `overlap --split train` writes, or
+    /// computed before the first step; crops take their parent's scale times their zoom)
+    /// [default: geometric where the scale term is on].
+    #[arg(long, value_enum)]
+    pub scale_target: Option<ScaleTargetArg>,
     /// libtorch threads [default: all cores].
     #[arg(long, allow_negative_numbers = true, value_parser = ui::whole::<i32>(bounds::THREADS))]
     pub threads: Option<i32>,
@@ -224,5 +238,40 @@ impl NetArgs {
             },
         };
         NetConfig::new(self.backbone, head, self.dim, self.input)
+    }
+}
+
+impl Args {
+    /// The settings --net's head defaults to ([`Recipe::of`]).
+    pub fn recipe(&self) -> Recipe {
+        Recipe::of(self.net.config().head)
+    }
+
+    pub fn scale_weight(&self) -> f64 {
+        self.scale_weight.unwrap_or(self.recipe().scale_weight)
+    }
+
+    /// The given target, else the recipe's where the scale term is on (and NSO, which then
+    /// nothing reads, where it is off).
+    pub fn scale_target(&self) -> ScaleTarget {
+        match self.scale_target {
+            Some(ScaleTargetArg::Nso) => ScaleTarget::Nso,
+            Some(ScaleTargetArg::Geometric) => ScaleTarget::Geometric,
+            None if self.scale_weight() > 0.0 => self.recipe().scale_target,
+            None => ScaleTarget::Nso,
+        }
+    }
+
+    pub fn anneal(&self) -> f64 {
+        self.anneal.unwrap_or(self.recipe().anneal)
+    }
+
+    pub fn weight_decay(&self) -> f64 {
+        self.weight_decay.unwrap_or(self.recipe().weight_decay)
+    }
+
+    /// `None`: decay per epoch.
+    pub fn decay_every(&self) -> Option<u64> {
+        (!self.decay_per_epoch).then_some(self.decay_every)
     }
 }

@@ -14,7 +14,7 @@ use model::OverlapTargets;
 use crate::data::open_scene_or_default;
 use crate::ui;
 
-pub use args::{Args, ScaleTargetArg, SelectArg};
+pub use args::{Args, SelectArg};
 
 /// The training frames and targets of every --train-gt: the first of `scene`, the others of
 /// their --train-scene or the scene their overlap.json names. Frames of the later sets are
@@ -67,8 +67,8 @@ fn training_set(
         };
         crate::data::check_ground_truth_scene(gt, set_scene)?;
         let images = crate::data::load_images(set_scene, &targets.names, input, cache)?;
-        if args.scale_target == ScaleTargetArg::Geometric {
-            let part = training_log_scales(set_scene, &targets)
+        if args.scale_target() == ScaleTarget::Geometric {
+            let part = training_log_scales(set_scene, &targets, gt)
                 .with_context(|| format!("the geometric scales of {}", gt.display()))?;
             log_scales.push((first, part));
         }
@@ -94,7 +94,7 @@ fn training_set(
                 )));
             }
             let augment = CropAugment {
-                share: share.unwrap_or(0.25),
+                share: share.unwrap_or(args.recipe().crop_share),
                 min_rows: args.crop_rows.unwrap_or(rows / 2).max(1),
             };
             let pixels = tch::Tensor::cat(&big_images.iter().map(|i| &i.pixels).collect::<Vec<_>>(), 0);
@@ -139,16 +139,27 @@ fn training_set(
     Ok((TrainSet { images: ImageSet { names, pixels }, targets, crops, log_scales }, augment))
 }
 
-/// [`train::geometric_log_scales`] of the supervised pairs, with a progress bar and a line
-/// on what it measured.
-fn training_log_scales(scene: &scenes::Scene, targets: &OverlapTargets) -> Result<train::LogScales> {
+/// The geometric scales of the supervised pairs: those `gt`'s scales.csv holds, else
+/// [`train::geometric_log_scales`] with a progress bar and a line on what it measured.
+fn training_log_scales(
+    scene: &scenes::Scene,
+    targets: &OverlapTargets,
+    gt: &Path,
+) -> Result<train::LogScales> {
     let pairs = train::scale_supervised_pairs(targets);
+    let stored = gt.join(scenes::ground_truth::SCALES_FILE);
+    if stored.is_file() {
+        let scales = scenes::ground_truth::PairScales::read(&stored)?;
+        return train::stored_log_scales(targets, &pairs, &scales)
+            .with_context(|| stored.display().to_string());
+    }
     let bar = ui::progress(scenes::ground_truth::frames_of(&pairs).len() as u64, "scales");
     let started = std::time::Instant::now();
     let scales = train::geometric_log_scales(scene, targets, &pairs, &|| bar.inc(1))?;
     bar.finish_and_clear();
     eprintln!(
-        "geometric scales of {} of {} directed pairs (NSO ≥ {} both ways) in {:.0} s",
+        "geometric scales of {} of {} directed pairs (NSO ≥ {} both ways) in {:.0} s (`overlap --scales` \
+         keeps them with the ground truth)",
         scales.len() - targets.len(),
         pairs.len(),
         train::SCALE_MIN_OVERLAP,
@@ -183,8 +194,9 @@ pub fn run(args: &Args) -> Result<()> {
         partner_overlap: args.partner_overlap,
         lr: args.lr,
         decay: args.decay,
-        anneal: args.anneal,
-        adam: AdamConfig { weight_decay: args.weight_decay, ..AdamConfig::default() },
+        decay_every: args.decay_every(),
+        anneal: args.anneal(),
+        adam: AdamConfig { weight_decay: args.weight_decay(), ..AdamConfig::default() },
         augment: Augment { flip: args.flip, jitter: args.jitter },
         steps: args.steps,
         minutes: args.minutes,
@@ -196,11 +208,8 @@ pub fn run(args: &Args) -> Result<()> {
         },
         crops: None,
         keep_every: args.keep_every,
-        scale_weight: args.scale_weight,
-        scale_target: match args.scale_target {
-            ScaleTargetArg::Nso => ScaleTarget::Nso,
-            ScaleTargetArg::Geometric => ScaleTarget::Geometric,
-        },
+        scale_weight: args.scale_weight(),
+        scale_target: args.scale_target(),
     };
     config.net.check()?;
     // `TrainConfig::check` refuses this too, but only after the scales took their minutes.
