@@ -2,7 +2,7 @@
 //! relative-scale rows ([`model::table`]).
 
 use boxes::{Relation, RelationConfusion, RelationThresholds, CLEAR_MARGIN};
-use model::table::{Row, ScaleRow};
+use model::table::{Row, ScaleRow, SeedRow, Spread};
 
 use crate::ui;
 
@@ -63,6 +63,46 @@ pub fn print_confusion(name: &str, c: &RelationConfusion) {
         100.0 * c.agreement(),
         c.total()
     );
+}
+
+/// The rows over seeds: mean ± standard deviation.
+pub fn print_seed_rows(rows: &[SeedRow]) {
+    let mut table = ui::table([
+        "predictor",
+        "runs",
+        "steps",
+        "L1",
+        "RMSE",
+        "Acc<0.1",
+        "relations",
+        "zoom-in recall",
+        "zoom-out recall",
+        "zoom-in precision",
+        "zoom-out precision",
+        "scale",
+    ]);
+    let number = |s: Option<Spread>| s.map_or("–".into(), |s| format!("{:.3} ± {:.3}", s.mean, s.sd));
+    let share = |s: Option<Spread>| {
+        s.map_or("–".into(), |s| format!("{:.1} ± {:.1}%", 100.0 * s.mean, 100.0 * s.sd))
+    };
+    for r in rows {
+        let steps: Vec<String> = r.steps.iter().map(|s| s.map_or("?".into(), |s| s.to_string())).collect();
+        table.add_row(vec![
+            r.name.clone(),
+            r.models.len().to_string(),
+            steps.join(", "),
+            number(r.l1),
+            number(r.rmse),
+            share(r.acc_01),
+            share(r.relations),
+            share(r.zoom_in_recall),
+            share(r.zoom_out_recall),
+            share(r.zoom_in_precision),
+            share(r.zoom_out_precision),
+            number(r.scale),
+        ]);
+    }
+    println!("over the runs of each NAME (mean ± sample standard deviation):\n{table}");
 }
 
 /// The relative-scale table.

@@ -117,6 +117,22 @@ pub fn length(text: &str) -> Result<f64, String> {
     bounds::LENGTH.parse(text).map_err(|e| e.to_string())
 }
 
+/// `NAME=PATH` as (Some(NAME), PATH), a bare PATH as (None, PATH): the part before the first
+/// `=` is a name when it holds no path separator.
+pub fn maybe_named_path(text: &str) -> Result<(Option<String>, std::path::PathBuf), String> {
+    match text.split_once('=') {
+        Some((name, path)) if !name.contains(['/', '\\']) => {
+            if name.is_empty() || path.is_empty() {
+                Err(format!("expected NAME=PATH or PATH, got {text:?}"))
+            } else {
+                Ok((Some(name.to_owned()), path.into()))
+            }
+        }
+        _ if text.is_empty() => Err("expected a path".into()),
+        _ => Ok((None, text.into())),
+    }
+}
+
 /// A usage error found after parsing (options that contradict each other or the input):
 /// `main` prints it as clap prints its own and exits 2.
 #[derive(Debug, thiserror::Error)]

@@ -119,6 +119,35 @@ fn train_eval_embed_query_scale() {
     let nso_row = table.lines().find(|l| l.contains("NSO_sym")).unwrap();
     assert!(table.contains("top-1") && nso_row.trim_end_matches(['│', ' ']).ends_with("100.0%"), "{table}");
     assert!(table.lines().find(|l| l.contains("constant")).unwrap().contains('—'), "{table}");
+    // NAME=CHECKPOINT: the rows of one name get their mean ± sd, with each run's step.
+    let seeds_json = tmp.path().join("seeds.json");
+    let named = |m: &Path| format!("two={}", m.display());
+    let (best_named, averaged_named) = (named(&run.join("best")), named(&averaged));
+    let table = ok(&boxoverlap(&[
+        "eval",
+        s(&scene),
+        "--model",
+        &best_named,
+        "--model",
+        &averaged_named,
+        "--gt",
+        s(&gt),
+        "--cache",
+        s(&tmp.path().join("cache")),
+        "--json",
+        s(&seeds_json),
+        "--scale",
+    ]));
+    assert!(table.contains("over the runs of each NAME") && table.contains(" ± "), "{table}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&seeds_json).unwrap()).unwrap();
+    let (rows, seeds) = (json["rows"].as_array().unwrap(), &json["seeds"][0]);
+    let l1: Vec<f64> = rows[..2].iter().map(|r| r["l1"].as_f64().unwrap()).collect();
+    let (mean, sd) = ((l1[0] + l1[1]) / 2.0, (l1[0] - l1[1]).abs() / 2f64.sqrt());
+    assert_eq!(seeds["name"], "two");
+    assert!((seeds["l1"]["mean"].as_f64().unwrap() - mean).abs() < 1e-12, "{seeds}");
+    assert!((seeds["l1"]["sd"].as_f64().unwrap() - sd).abs() < 1e-12, "{seeds}");
+    assert!(seeds["steps"][0].as_u64().is_some() && seeds["scale"]["runs"] == 2, "{seeds}");
 
     let gallery = tmp.path().join("gallery");
     let best = run.join("best");

@@ -187,6 +187,87 @@ pub fn mean_overlap(t: &OverlapTargets) -> f32 {
     (sum / count.max(1) as f64) as f32
 }
 
+/// The mean and the sample standard deviation of one number over runs (seeds).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Spread {
+    pub mean: f64,
+    /// With n − 1 in the denominator; 0 for a single run.
+    pub sd: f64,
+    pub runs: usize,
+}
+
+impl Spread {
+    /// Over the values that are defined; none when no run defines it.
+    pub fn of(values: impl IntoIterator<Item = Option<f64>>) -> Option<Spread> {
+        let values: Vec<f64> = values.into_iter().flatten().collect();
+        let runs = values.len();
+        if runs == 0 {
+            return None;
+        }
+        let mean = values.iter().sum::<f64>() / runs as f64;
+        let sd = if runs < 2 {
+            0.0
+        } else {
+            (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (runs - 1) as f64).sqrt()
+        };
+        Some(Spread { mean, sd, runs })
+    }
+}
+
+/// One learned row of Table 1 over several runs of the same recipe (seeds): each number's
+/// mean ± standard deviation, with every run's step count.
+#[derive(Debug, Clone, Serialize)]
+pub struct SeedRow {
+    pub name: String,
+    /// The checkpoints, in the order given.
+    pub models: Vec<String>,
+    /// The training step each checkpoint was written at, where it records one.
+    pub steps: Vec<Option<u64>>,
+    pub l1: Option<Spread>,
+    pub rmse: Option<Spread>,
+    pub acc_01: Option<Spread>,
+    pub top1: Option<Spread>,
+    /// Share of the pairs whose relation agrees with the truth (box models).
+    pub relations: Option<Spread>,
+    pub zoom_in_recall: Option<Spread>,
+    pub zoom_out_recall: Option<Spread>,
+    pub zoom_in_precision: Option<Spread>,
+    pub zoom_out_precision: Option<Spread>,
+    /// The recall over the true zooms with a clear margin ([`boxes::CLEAR_MARGIN`]).
+    pub clear_zoom_in_recall: Option<Spread>,
+    pub clear_zoom_out_recall: Option<Spread>,
+    /// Median |log2 error| of the relative scale, where it was measured.
+    pub scale: Option<Spread>,
+}
+
+/// The [`SeedRow`] named `name` of `runs`: each run's Table-1 row, its scale row if measured,
+/// and the step its checkpoint was written at.
+#[must_use]
+pub fn seed_row(name: &str, runs: &[(&Row, Option<&ScaleRow>, Option<u64>)]) -> SeedRow {
+    use boxes::Relation::{ZoomIn, ZoomOut};
+    let over =
+        |f: &dyn Fn(&Row, Option<&ScaleRow>) -> Option<f64>| Spread::of(runs.iter().map(|r| f(r.0, r.1)));
+    let confusion =
+        |f: &dyn Fn(&RelationConfusion) -> Option<f64>| over(&|r, _| r.relations.as_ref().and_then(f));
+    SeedRow {
+        name: name.to_owned(),
+        models: runs.iter().map(|r| r.0.name.clone()).collect(),
+        steps: runs.iter().map(|r| r.2).collect(),
+        l1: over(&|r, _| Some(r.metrics.l1)),
+        rmse: over(&|r, _| Some(r.metrics.rmse)),
+        acc_01: over(&|r, _| Some(r.metrics.acc_01)),
+        top1: over(&|r, _| r.top1),
+        relations: confusion(&|c| Some(c.agreement())),
+        zoom_in_recall: confusion(&|c| c.recall(ZoomIn)),
+        zoom_out_recall: confusion(&|c| c.recall(ZoomOut)),
+        zoom_in_precision: confusion(&|c| c.precision(ZoomIn)),
+        zoom_out_precision: confusion(&|c| c.precision(ZoomOut)),
+        clear_zoom_in_recall: confusion(&|c| c.clear_recall(ZoomIn)),
+        clear_zoom_out_recall: confusion(&|c| c.clear_recall(ZoomOut)),
+        scale: over(&|_, s| s.map(|s| s.median_abs_log2)),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -214,6 +295,57 @@ mod tests {
         assert!((rows[1].within_quarter_octave - 0.5).abs() < 1e-12);
         // s = 1 is 1 octave off the first pair and right on the second.
         assert!((rows[3].median_abs_log2 - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_spread_is_the_mean_and_the_sample_deviation_of_the_defined_values() {
+        // 1, 2, 6: mean 3, squares 4 + 1 + 9 = 14 over n − 1 = 2: sd √7.
+        let s = Spread::of([Some(1.0), None, Some(2.0), Some(6.0)]).unwrap();
+        assert_eq!((s.mean, s.runs), (3.0, 3));
+        assert!((s.sd - 7f64.sqrt()).abs() < 1e-12);
+        assert_eq!(Spread::of([Some(0.5)]), Some(Spread { mean: 0.5, sd: 0.0, runs: 1 }));
+        assert_eq!(Spread::of([None]), None);
+    }
+
+    #[test]
+    fn a_seed_row_averages_each_number_of_its_runs() {
+        let pairs = [(0, 1, [0.2f32, 0.8]), (1, 2, [0.3, 0.3])];
+        let row = |name: &str, predicted: [[f32; 2]; 2]| {
+            let predictions: Vec<PairPrediction> = pairs
+                .iter()
+                .zip(predicted)
+                .map(|(p, q)| PairPrediction { truth: p.2, predicted: q })
+                .collect();
+            Row {
+                name: name.into(),
+                kind: "box".into(),
+                metrics: Metrics::of(&predictions).unwrap(),
+                top1: None,
+                relations: Some(relation_confusion(&predictions)),
+                predictions: Some(predictions),
+            }
+        };
+        let (a, b) = (row("a", [[0.2, 0.8], [0.3, 0.3]]), row("b", [[0.2, 0.8], [0.9, 0.9]]));
+        let scale = |m: f64| ScaleRow {
+            name: String::new(),
+            pairs: 2,
+            median_abs_log2: m,
+            within_quarter_octave: 1.0,
+        };
+        let (sa, sb) = (scale(0.1), scale(0.3));
+        let seeds = seed_row("box", &[(&a, Some(&sa), Some(10)), (&b, Some(&sb), None)]);
+        assert_eq!(seeds.models, ["a", "b"]);
+        assert_eq!(seeds.steps, [Some(10), None]);
+        let mean = |s: Option<Spread>| s.unwrap().mean;
+        assert!((mean(seeds.l1) - (a.metrics.l1 + b.metrics.l1) / 2.0).abs() < 1e-12);
+        assert!((mean(seeds.acc_01) - (a.metrics.acc_01 + b.metrics.acc_01) / 2.0).abs() < 1e-12);
+        assert!(
+            (mean(seeds.scale) - 0.2).abs() < 1e-12
+                && (seeds.scale.unwrap().sd - 0.02f64.sqrt()).abs() < 1e-12
+        );
+        // Run a reads both relations right, run b the second one wrong: 100% and 50%.
+        assert!((mean(seeds.relations) - 0.75).abs() < 1e-12);
+        assert!(seeds.top1.is_none(), "no run ranked");
     }
 
     #[test]

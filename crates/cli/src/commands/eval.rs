@@ -5,10 +5,12 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use boxes::RelationThresholds;
-use model::table::{box_predictions, mean_overlap, scale_of, scale_rows, table_rows, Row};
+use model::table::{
+    box_predictions, mean_overlap, scale_of, scale_rows, seed_row, table_rows, Row, ScaleRow, SeedRow,
+};
 
 use crate::data::{geometric_scales, load_images, load_model, SceneOptions};
-use crate::tables::{print_confusion, print_rows, print_scale_rows};
+use crate::tables::{print_confusion, print_rows, print_scale_rows, print_seed_rows};
 use crate::ui;
 
 #[derive(Debug, Clone, clap::Args)]
@@ -31,12 +33,16 @@ use crate::ui;
     Examples:\n  \
     boxoverlap eval --model runs/box/best --model runs/vector/best --gt runs/gt-test --train-gt runs/gt-train\n  \
     boxoverlap eval --model runs/box/best --gt runs/gt-val --pairs 1000 --json runs/box/val.json\n  \
-    boxoverlap eval --model runs/box/best --gt runs/gt-test --scale"
+    boxoverlap eval --model runs/box/best --gt runs/gt-test --scale\n  \
+    boxoverlap eval --model box=runs/box-s0/last --model box=runs/box-s1/last --model box=runs/box-s2/last \
+    --gt runs/gt-test --train-gt runs/gt-train --scale     # and the mean ± sd over the seeds"
 )]
 pub struct Args {
-    /// Checkpoint folders (`best/` or `last/` of a training run); one table row each.
-    #[arg(long = "model", required = true)]
-    pub models: Vec<PathBuf>,
+    /// Checkpoint folders (`best/` or `last/` of a training run); one table row each. As
+    /// NAME=CHECKPOINT, the checkpoints of one NAME (the seeds of one recipe) also get a row of
+    /// the mean ± sample standard deviation of every number, with each run's step count.
+    #[arg(long = "model", required = true, value_name = "[NAME=]CHECKPOINT", value_parser = ui::maybe_named_path)]
+    pub models: Vec<(Option<String>, PathBuf)>,
     /// Ground truth of the evaluated frames: an `overlap` output folder or its pairs.csv.
     #[arg(long)]
     pub gt: PathBuf,
@@ -87,11 +93,14 @@ struct Evaluation {
     pairs: Vec<(usize, usize, [f32; 2])>,
     rows: Vec<Row>,
     scale_truth: Option<Vec<Option<f64>>>,
+    /// The training step of each --model's checkpoint, where it records one.
+    steps: Vec<Option<u64>>,
 }
 
 pub fn run(args: &Args) -> Result<()> {
-    let Evaluation { names, pairs, rows, scale_truth } = evaluate(args)?;
+    let Evaluation { names, pairs, rows, scale_truth, steps } = evaluate(args)?;
     let scales = scale_truth.as_ref().map(|truth| scale_rows(&box_predictions(&rows), &pairs, truth));
+    let seeds = seed_rows(args, &rows, scales.as_deref(), &steps);
     print_rows(&rows);
     for row in &rows {
         if let Some(confusion) = &row.relations {
@@ -104,10 +113,17 @@ pub fn run(args: &Args) -> Result<()> {
             scales,
         );
     }
+    if !seeds.is_empty() {
+        print_seed_rows(&seeds);
+    }
     if let Some(path) = &args.json {
-        let json = serde_json::to_vec_pretty(&serde_json::json!({
+        let mut json = serde_json::json!({
             "gt": args.gt, "pairs": args.pairs, "seed": args.seed, "rows": rows, "scale": scales,
-        }))?;
+        });
+        if !seeds.is_empty() {
+            json["seeds"] = serde_json::to_value(&seeds)?;
+        }
+        let json = serde_json::to_vec_pretty(&json)?;
         scenes::atomic::write_bytes_atomic(path, &json)?;
     }
     if let Some(path) = &args.predictions {
@@ -115,6 +131,34 @@ pub fn run(args: &Args) -> Result<()> {
         println!("per-pair predictions: {}", path.display());
     }
     Ok(())
+}
+
+/// A [`SeedRow`] per NAME of --model, in the order the names first appear.
+fn seed_rows(args: &Args, rows: &[Row], scales: Option<&[ScaleRow]>, steps: &[Option<u64>]) -> Vec<SeedRow> {
+    let mut names: Vec<&str> = Vec::new();
+    for name in args.models.iter().filter_map(|(n, _)| n.as_deref()) {
+        if !names.contains(&name) {
+            names.push(name);
+        }
+    }
+    // The trained rows come first, in --model's order; the scale rows of the box models too.
+    names
+        .into_iter()
+        .map(|name| {
+            let runs: Vec<_> = args
+                .models
+                .iter()
+                .zip(rows)
+                .zip(steps)
+                .filter(|(((n, _), _), _)| n.as_deref() == Some(name))
+                .map(|((_, row), &step)| {
+                    let scale = scales.and_then(|s| s.iter().find(|s| s.name == row.name));
+                    (row, scale, step)
+                })
+                .collect();
+            seed_row(name, &runs)
+        })
+        .collect()
 }
 
 /// The `--predictions` CSV: one line per trained model of `rows` and pair of `pairs`.
@@ -172,15 +216,21 @@ fn evaluate(args: &Args) -> Result<Evaluation> {
     let pairs = targets.sample_pairs(args.pairs, args.seed);
     anyhow::ensure!(!pairs.is_empty(), "{}: no pair with both directions known", args.gt.display());
     // Every checkpoint is read before any image is decoded.
+    let mut steps = Vec::with_capacity(args.models.len());
     let nets = args
         .models
         .iter()
-        .map(|m| Ok((m.display().to_string(), load_model(m)?.0)))
+        .map(|(_, m)| {
+            let (net, config) = load_model(m)?;
+            steps.push(config.step());
+            Ok((m.display().to_string(), net))
+        })
         .collect::<Result<Vec<_>>>()?;
+    let model_paths: Vec<PathBuf> = args.models.iter().map(|(_, m)| m.clone()).collect();
     let scene = crate::data::open_scene_or_default(args.scene.as_deref(), &args.scene_options)?;
     atomic::Paths::new()
         .input("the scene", &scene.root)
-        .inputs("--model", &args.models)
+        .inputs("--model", &model_paths)
         .input("--gt", &args.gt)
         .inputs("--train-gt", &args.train_gt)
         .maybe_output("--json", args.json.as_deref())
@@ -210,5 +260,5 @@ fn evaluate(args: &Args) -> Result<Evaluation> {
         .scale
         .then(|| geometric_scales(&scene, &targets.names, &pairs, args.scale_min_overlap))
         .transpose()?;
-    Ok(Evaluation { names: targets.names, pairs, rows, scale_truth })
+    Ok(Evaluation { names: targets.names, pairs, rows, scale_truth, steps })
 }

@@ -159,8 +159,8 @@ pub enum Baseline {
 }
 
 fn parse_named(s: &str) -> Result<(String, PathBuf), String> {
-    match s.split_once('=') {
-        Some((name, path)) if !name.is_empty() && !path.is_empty() => Ok((name.to_owned(), path.into())),
+    match crate::ui::maybe_named_path(s) {
+        Ok((Some(name), path)) => Ok((name, path)),
         _ => Err(format!("expected NAME=CHECKPOINT (e.g. box=runs/box/best), got {s:?}")),
     }
 }
