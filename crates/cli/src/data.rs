@@ -287,14 +287,37 @@ pub fn crop_source(
 }
 
 /// The geometric scale ([`scenes::ground_truth::scene_pair_scales`]) of each pair whose NSO
-/// is at least `min_overlap` both ways (None otherwise), from the frames' depth.
+/// is at least `min_overlap` both ways (None otherwise): read from the scales.csv of the
+/// ground-truth folder `gt` where it has one that covers them (the same values), else
+/// computed from the frames' depth.
 pub fn geometric_scales(
     scene: &scenes::Scene,
+    gt: Option<&Path>,
     names: &[String],
     pairs: &[(usize, usize, [f32; 2])],
     min_overlap: f32,
 ) -> Result<Vec<Option<f64>>> {
     let kept = |p: &(usize, usize, [f32; 2])| p.2[0] >= min_overlap && p.2[1] >= min_overlap;
+    let stored = gt.map(|gt| gt.join(scenes::ground_truth::SCALES_FILE)).filter(|p| p.is_file());
+    if let Some(path) = stored.filter(|_| min_overlap >= scenes::ground_truth::SCALE_MIN_OVERLAP) {
+        let file = scenes::ground_truth::PairScales::read(&path)?;
+        let directed = file.directed();
+        return pairs
+            .iter()
+            .map(|p| {
+                if !kept(p) {
+                    return Ok(None);
+                }
+                let (a, b) = (names[p.0].as_str(), names[p.1].as_str());
+                directed.get(&(a, b)).copied().with_context(|| {
+                    format!(
+                        "{}: lists no scale for {a} → {b}: it was not written with this ground truth",
+                        path.display()
+                    )
+                })
+            })
+            .collect();
+    }
     let kept_pairs: Vec<(usize, usize)> = pairs.iter().filter(|p| kept(p)).map(|p| (p.0, p.1)).collect();
     let bar = crate::ui::progress(scenes::ground_truth::frames_of(&kept_pairs).len() as u64, "surfaces");
     let scales = scenes::ground_truth::scene_pair_scales(scene, names, &kept_pairs, &|| bar.inc(1))?;

@@ -560,6 +560,29 @@ fn a_training_split_keeps_its_crop_grids_and_scales_and_train_defaults_to_the_re
     let config = state(&vector)["config"].clone();
     assert!(config.get("scale_weight").is_none() && config.get("anneal").is_none(), "{config}");
     assert!(config.get("decay_every").is_none() && config["adam"]["weight_decay"] == 0.0, "{config}");
+    // eval --scale reads them too: the same scale table as computing them.
+    let scale_table = |gt: &Path| {
+        let json = tmp.path().join(format!("{}.json", gt.file_name().unwrap().to_string_lossy()));
+        let cache = tmp.path().join("eval-cache");
+        let model = stored.join("last");
+        ok(&boxoverlap(&[
+            "eval",
+            s(&scene),
+            "--model",
+            s(&model),
+            "--gt",
+            s(gt),
+            "--scale",
+            "--cache",
+            s(&cache),
+            "--json",
+            s(&json),
+        ]));
+        let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+        value["scale"].clone()
+    };
+    let (read, computed) = (scale_table(&gt), scale_table(&bare));
+    assert!(read == computed && read[0]["pairs"].as_u64() > Some(0), "{read} / {computed}");
     // A scales.csv that is not this ground truth's is refused, naming it.
     std::fs::write(gt.join("scales.csv"), "name_a,name_b,scale_ab,scale_ba\n").unwrap();
     let (out, run) = train(&gt, "stale", &[]);
@@ -570,4 +593,16 @@ fn a_training_split_keeps_its_crop_grids_and_scales_and_train_defaults_to_the_re
         .unwrap();
     let err = fails(&train(&gt, "corrupt", &[]).0);
     assert!(err.contains("scales.csv:2:") && err.contains("`x`"), "{err}");
+    let err = fails(&boxoverlap(&[
+        "eval",
+        s(&scene),
+        "--model",
+        s(&stored.join("last")),
+        "--gt",
+        s(&gt),
+        "--scale",
+        "--cache",
+        s(&tmp.path().join("eval-cache")),
+    ]));
+    assert!(err.contains("scales.csv:2:"), "{err}");
 }

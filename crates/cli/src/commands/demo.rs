@@ -230,7 +230,7 @@ fn read_the_boxes(args: &Args, scene_dir: &Path, overlap_dir: &Path, learned: &L
         }
     }
     let scene = crate::data::open_scene(scene_dir, scenes::readers::SceneFormat::Folder)?;
-    let truth = crate::data::geometric_scales(&scene, &learned.test_names, &learned.pairs, 0.1)?;
+    let truth = crate::data::geometric_scales(&scene, None, &learned.test_names, &learned.pairs, 0.1)?;
     let scales =
         model::table::scale_rows(&model::table::box_predictions(&learned.rows), &learned.pairs, &truth);
     crate::tables::print_scale_rows(

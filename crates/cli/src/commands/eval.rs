@@ -258,7 +258,7 @@ fn evaluate(args: &Args) -> Result<Evaluation> {
     })?;
     let scale_truth = args
         .scale
-        .then(|| geometric_scales(&scene, &targets.names, &pairs, args.scale_min_overlap))
+        .then(|| geometric_scales(&scene, Some(&args.gt), &targets.names, &pairs, args.scale_min_overlap))
         .transpose()?;
     Ok(Evaluation { names: targets.names, pairs, rows, scale_truth, steps })
 }
