@@ -554,6 +554,74 @@ impl Gallery {
     }
 }
 
+/// What an update of a gallery must embed ([`PendingImages::of`]).
+#[derive(Debug, Default)]
+pub struct PendingImages {
+    /// (name, path) of the images to embed: those the gallery does not hold, and those whose
+    /// file changed since it was embedded.
+    pub items: Vec<(String, PathBuf)>,
+    /// The stamps already taken of changed files, so that each file is hashed once.
+    stamps: HashMap<String, String>,
+    /// Of `items`, the images the gallery holds whose file changed (or cannot be read: embedding
+    /// it again names the problem).
+    pub changed: usize,
+    /// Images the gallery holds with an unchanged file, left out.
+    pub unchanged: usize,
+    /// Images the gallery holds without a source stamp (written by an earlier version): kept
+    /// without checking their files.
+    pub unstamped: usize,
+}
+
+impl PendingImages {
+    /// The images of `items` that an update of `existing` (none: a new gallery) must embed.
+    #[must_use]
+    pub fn of(existing: Option<&Gallery>, mut items: Vec<(String, PathBuf)>) -> Self {
+        let mut pending = PendingImages::default();
+        let Some(gallery) = existing else {
+            pending.items = items;
+            return pending;
+        };
+        let before = items.len();
+        items.retain(|(name, path)| {
+            if !gallery.contains(name) {
+                return true;
+            }
+            let Some(stamp) = gallery.source(name) else {
+                pending.unstamped += 1;
+                return false;
+            };
+            match file_stamp(path) {
+                Ok(now) if now == stamp => false,
+                Ok(now) => {
+                    pending.stamps.insert(name.clone(), now);
+                    pending.changed += 1;
+                    true
+                }
+                Err(_) => {
+                    pending.changed += 1;
+                    true
+                }
+            }
+        });
+        pending.unchanged = before - items.len() - pending.unstamped;
+        pending.items = items;
+        pending
+    }
+
+    /// Records in `embedded` (the gallery of [`PendingImages::items`]) the source stamp of each
+    /// of its images, so that a later update can tell a changed file.
+    pub fn stamp(mut self, embedded: &mut Gallery) -> Result<()> {
+        for (name, path) in &self.items {
+            let stamp = match self.stamps.remove(name) {
+                Some(stamp) => stamp,
+                None => file_stamp(path)?,
+            };
+            embedded.set_source(name, stamp)?;
+        }
+        Ok(())
+    }
+}
+
 /// A source stamp of the file at `path`: its size and the FNV-1a hash of its bytes, which
 /// change when the file does (a copy keeps them, unlike a modification time).
 pub fn file_stamp(path: &Path) -> Result<String> {

@@ -15,7 +15,7 @@ pub mod retrieve;
 
 pub use algebra::{hard_nbo, smooth_nbo, BoxEmbedding, GumbelParams};
 pub use error::{BoxesError, Result};
-pub use gallery::{file_stamp, fnv1a64, EmbeddingKind, Gallery};
+pub use gallery::{file_stamp, fnv1a64, EmbeddingKind, Gallery, PendingImages};
 pub use index::{GalleryIndex, Hit, RankBy, Ranking, Strategy};
 pub use relation::{
     relative_scale, Relation, RelationConfusion, RelationThresholds, RelativeScale, ScalePolicy, CLEAR_MARGIN,

@@ -215,3 +215,33 @@ fn corrupt_or_mismatched_files_name_the_file() {
     let msg = Gallery::read(none.path()).unwrap_err().to_string();
     assert!(msg.contains(GALLERY_JSON), "{msg}");
 }
+
+/// An update embeds the images a gallery lacks and those whose file changed (hashing each
+/// file once), keeps the unchanged ones, and keeps unstamped ones without a check.
+#[test]
+fn pending_images_are_the_new_and_the_changed_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = |name: &str, bytes: &[u8]| {
+        let path = dir.path().join(name);
+        fs::write(&path, bytes).unwrap();
+        (name.to_owned(), path)
+    };
+    let items = vec![file("a.png", b"a"), file("b.png", b"b"), file("c.png", b"c")];
+    let mut held = boxes_gallery("ckpt", &["a.png", "b.png", "old.png"]);
+    let everything = boxes::PendingImages::of(None, items.clone());
+    assert_eq!((everything.items.len(), everything.changed, everything.unchanged), (3, 0, 0));
+    everything.stamp(&mut boxes_gallery("ckpt", &["a.png", "b.png", "c.png"])).unwrap();
+    held.set_source("a.png", boxes::file_stamp(&items[0].1).unwrap()).unwrap();
+    held.set_source("b.png", boxes::file_stamp(&items[1].1).unwrap()).unwrap();
+    let unstamped = [file("old.png", b"o")];
+    let items = [items, unstamped.to_vec()].concat();
+    fs::write(&items[1].1, b"b, edited").unwrap();
+    let pending = boxes::PendingImages::of(Some(&held), items.clone());
+    let names: Vec<&str> = pending.items.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["b.png", "c.png"]);
+    assert_eq!((pending.changed, pending.unchanged, pending.unstamped), (1, 1, 1));
+    let mut embedded = boxes_gallery("ckpt", &["b.png", "c.png"]);
+    pending.stamp(&mut embedded).unwrap();
+    assert_eq!(embedded.source("b.png").unwrap(), boxes::file_stamp(&items[1].1).unwrap());
+    assert_eq!(embedded.source("c.png").unwrap(), boxes::file_stamp(&items[2].1).unwrap());
+}

@@ -3,7 +3,7 @@
 
 mod common;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use common::{boxoverlap, fails, ok, s, synth};
 
@@ -285,6 +285,20 @@ fn two_scenes_train_together_with_their_cross_pairs_as_zero_overlap() {
     assert!(err.contains("2 --train-scene for 2 --train-gt"), "{err}");
 }
 
+/// Two steps of a small model on `gt` of `scene` into `out`.
+fn two_small_steps(scene: &Path, gt: &Path, out: &Path, extra: &[&str]) -> (std::process::Output, PathBuf) {
+    let small = ["--backbone", "small", "--input", "32x48", "--batch", "6", "--group", "3", "--dim", "8"];
+    let mut args = vec!["train", s(scene), "--train-gt", s(gt), "--steps", "2", "--out", s(out)];
+    args.extend_from_slice(&small);
+    args.extend_from_slice(extra);
+    (boxoverlap(&args), out.to_owned())
+}
+
+/// The training state a run's `last/` checkpoint records.
+fn last_state(run: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(run.join("last/state.json")).unwrap()).unwrap()
+}
+
 #[test]
 fn crops_train_from_the_grids_of_overlap_and_are_refused_without_them() {
     let tmp = tempfile::tempdir().unwrap();
@@ -295,18 +309,9 @@ fn crops_train_from_the_grids_of_overlap_and_are_refused_without_them() {
     assert!(log.contains("crop grids (8×10 cells)"), "{log}");
     assert!(gt.join("crops.safetensors").exists() && !gt.join("overlap.partial.jsonl").exists());
     ok(&boxoverlap(&["overlap", s(&scene), "--points", "300", "--out", s(&plain)]));
-    let small = ["--backbone", "small", "--input", "32x48", "--batch", "6", "--group", "3", "--dim", "8"];
-    let train = |gt: &Path, out: &str, extra: &[&str]| {
-        let out = tmp.path().join(out);
-        let mut args = vec!["train", s(&scene), "--train-gt", s(gt), "--steps", "2", "--out", s(&out)];
-        args.extend_from_slice(&small);
-        args.extend_from_slice(extra);
-        (boxoverlap(&args), out)
-    };
-    let config = |run: &Path| -> serde_json::Value {
-        let text = std::fs::read_to_string(run.join("last/state.json")).unwrap();
-        serde_json::from_str::<serde_json::Value>(&text).unwrap()["config"]["crops"].clone()
-    };
+    let train =
+        |gt: &Path, out: &str, extra: &[&str]| two_small_steps(&scene, gt, &tmp.path().join(out), extra);
+    let config = |run: &Path| last_state(run)["config"]["crops"].clone();
     // Grids beside the ground truth: crops by default, 42% of the box model's images (a
     // quarter of the vector model's), 2× zooms at most.
     let (out, run) = train(&gt, "default", &[]);
@@ -327,9 +332,7 @@ fn crops_train_from_the_grids_of_overlap_and_are_refused_without_them() {
     let (out, run) = train(&gt, "geometric", &geometric);
     let log = common::stderr(&out);
     assert!(out.status.success() && log.contains("geometric scales of"), "{log}");
-    let state: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.join("last/state.json")).unwrap()).unwrap();
-    assert_eq!(state["config"]["scale_target"], "geometric");
+    assert_eq!(last_state(&run)["config"]["scale_target"], "geometric");
     let (out, run) = train(&gt, "unweighted", &["--scale-target", "geometric", "--scale-weight", "0"]);
     let err = fails(&out);
     assert!(err.contains("--scale-weight"), "{err}");
@@ -520,21 +523,12 @@ fn a_training_split_keeps_its_crop_grids_and_scales_and_train_defaults_to_the_re
     assert!(!val.join("crops.safetensors").exists() && val.join("scales.csv").exists(), "{log}");
     overlap(&[]);
 
-    let small = ["--backbone", "small", "--input", "32x48", "--batch", "6", "--group", "3", "--dim", "8"];
-    let train = |gt: &Path, out: &str, extra: &[&str]| {
-        let out = tmp.path().join(out);
-        let mut args = vec!["train", s(&scene), "--train-gt", s(gt), "--steps", "2", "--out", s(&out)];
-        args.extend_from_slice(&small);
-        args.extend_from_slice(extra);
-        (boxoverlap(&args), out)
-    };
-    let state = |run: &Path| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(run.join("last/state.json")).unwrap()).unwrap()
-    };
+    let train =
+        |gt: &Path, out: &str, extra: &[&str]| two_small_steps(&scene, gt, &tmp.path().join(out), extra);
     let (out, stored) = train(&gt, "stored", &[]);
     let log = common::stderr(&out);
     assert!(out.status.success() && !log.contains("geometric scales of"), "read, not computed: {log}");
-    let config = state(&stored)["config"].clone();
+    let config = last_state(&stored)["config"].clone();
     for (key, value) in [
         ("scale_weight", serde_json::json!(0.05)),
         ("scale_target", serde_json::json!("geometric")),
@@ -557,7 +551,7 @@ fn a_training_split_keeps_its_crop_grids_and_scales_and_train_defaults_to_the_re
     // The vector baseline keeps its own settings; the old schedule is a flag away.
     let (out, vector) = train(&gt, "vector", &["--head", "vector", "--decay-per-epoch"]);
     assert!(out.status.success(), "{}", common::stderr(&out));
-    let config = state(&vector)["config"].clone();
+    let config = last_state(&vector)["config"].clone();
     assert!(config.get("scale_weight").is_none() && config.get("anneal").is_none(), "{config}");
     assert!(config.get("decay_every").is_none() && config["adam"]["weight_decay"] == 0.0, "{config}");
     // eval --scale reads them too: the same scale table as computing them.

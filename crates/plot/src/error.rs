@@ -20,6 +20,9 @@ pub enum PlotError {
     /// A photo for a thumbnail could not be decoded (the message names the file).
     #[error("{}: cannot decode the image: {error}", path.display())]
     DecodeImage { path: PathBuf, error: image::ImageError },
+    /// A result to draw has no image file.
+    #[error("gallery image `{name}` is not in {}", folder.display())]
+    MissingImage { name: String, folder: PathBuf },
     /// An image could not be encoded (into the PNG, or as the SVG's embedded PNG or JPEG).
     #[error(transparent)]
     Encode(#[from] image::ImageError),

@@ -3,7 +3,8 @@
 //! its thumbnail at the nearest free spot, and a grid of the best results per relation with
 //! predicted and true values.
 
-use std::path::Path;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
 
 use boxes::{Relation, RelationThresholds};
 use image::{imageops, RgbImage};
@@ -423,9 +424,129 @@ pub fn relation_grid(
     super::write(stem, &Grid { query, items, counts, per_row, thresholds })
 }
 
+/// Thumbnail widths and how many results per relation the grid shows.
+const MAP_THUMB: u32 = 72;
+const MAP_QUERY_THUMB: u32 = 160;
+const GRID_THUMB: u32 = 150;
+const GRID_PER_RELATION: usize = 5;
+
+/// Fig. 4 of one query into `dir` (`enclosure_concentration` and `relations`, .png and .svg):
+/// `ranked` is every result best first as (name, predicted (enclosure, concentration)), of
+/// which up to `count` go on the map ([`spread`]); `images` holds each result's image file
+/// (`images_from` names where they were looked up, for the error) and `truth` the true
+/// overlaps where known.
+#[allow(clippy::too_many_arguments, reason = "one picture's inputs, each a different thing")]
+pub fn query_figures(
+    dir: &Path,
+    query: (&str, &Path),
+    ranked: &[(&str, (f32, f32))],
+    images: &HashMap<String, PathBuf>,
+    images_from: &Path,
+    truth: &HashMap<&str, (f32, f32)>,
+    count: usize,
+    thresholds: &RelationThresholds,
+) -> Result<()> {
+    use rayon::prelude::*;
+    let mut counts = [0usize; 5];
+    for (_, p) in ranked {
+        counts[thresholds.classify(p.0, p.1).index()] += 1;
+    }
+    let build = |items: &[(&str, (f32, f32))], width: u32| -> Result<Vec<Placed>> {
+        items
+            .par_iter()
+            .map(|&(name, predicted)| {
+                let path = images.get(name).ok_or_else(|| PlotError::MissingImage {
+                    name: name.to_owned(),
+                    folder: images_from.to_owned(),
+                })?;
+                Ok(Placed {
+                    name: name.to_owned(),
+                    thumbnail: thumbnail(path, width)?,
+                    predicted,
+                    truth: truth.get(name).copied(),
+                })
+            })
+            .collect()
+    };
+    let placed_query = |width: u32| -> Result<Placed> {
+        Ok(Placed {
+            name: query.0.to_owned(),
+            thumbnail: thumbnail(query.1, width)?,
+            predicted: (1.0, 1.0),
+            truth: None,
+        })
+    };
+    std::fs::create_dir_all(dir).map_err(|e| scenes::ScenesError::io(dir, e))?;
+    enclosure_concentration_map(
+        &dir.join("enclosure_concentration"),
+        &placed_query(MAP_QUERY_THUMB)?,
+        &build(&spread(ranked, count.max(1), thresholds), MAP_THUMB)?,
+        thresholds,
+    )?;
+    relation_grid(
+        &dir.join("relations"),
+        &placed_query(GRID_THUMB)?,
+        &build(&spread(ranked, 4 * GRID_PER_RELATION, thresholds), GRID_THUMB)?,
+        &counts,
+        GRID_PER_RELATION,
+        thresholds,
+    )
+}
+
+/// The results shown in pictures, from all results best first: up to `count / 4` of each
+/// relation but `unrelated` (so that every quadrant of the map is populated when the gallery
+/// allows), then the best of the rest until `count`.
+#[must_use]
+pub fn spread<'a>(
+    ranked: &[(&'a str, (f32, f32))],
+    count: usize,
+    thresholds: &RelationThresholds,
+) -> Vec<(&'a str, (f32, f32))> {
+    let relation = |p: (f32, f32)| thresholds.classify(p.0, p.1);
+    let mut taken = vec![false; ranked.len()];
+    let mut per_relation = [0usize; 5];
+    for (i, &(_, p)) in ranked.iter().enumerate() {
+        let r = relation(p);
+        if r != Relation::Unrelated && per_relation[r.index()] < count / 4 {
+            per_relation[r.index()] += 1;
+            taken[i] = true;
+        }
+    }
+    let mut left = count.saturating_sub(taken.iter().filter(|&&t| t).count());
+    for t in taken.iter_mut().filter(|t| !**t) {
+        if left == 0 {
+            break;
+        }
+        *t = true;
+        left -= 1;
+    }
+    ranked.iter().zip(&taken).filter(|(_, &t)| t).map(|(r, _)| *r).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn spread_takes_a_quarter_per_relation_then_the_best_of_the_rest_in_rank_order() {
+        let t = RelationThresholds::default();
+        // Best first: three clone-likes, two unrelated, a zoom-in, a zoom-out.
+        let ranked = [
+            ("c1", (0.9, 0.9)),
+            ("c2", (0.8, 0.8)),
+            ("c3", (0.7, 0.7)),
+            ("u1", (0.01, 0.01)),
+            ("u2", (0.0, 0.0)),
+            ("zi", (0.2, 0.9)),
+            ("zo", (0.9, 0.2)),
+        ];
+        let names = |count| spread(&ranked, count, &t).into_iter().map(|r| r.0).collect::<Vec<_>>();
+        // count 4: one of each relation but unrelated (c1, zi, zo), then the best left (c2).
+        assert_eq!(names(4), ["c1", "c2", "zi", "zo"]);
+        // count 8: two per relation (c1, c2, zi, zo), then the rest in rank order.
+        assert_eq!(names(8), ["c1", "c2", "c3", "u1", "u2", "zi", "zo"]);
+        assert_eq!(names(1), ["c1"]);
+    }
     use image::Rgb;
 
     fn placed(name: &str, shade: u8, predicted: (f32, f32)) -> Placed {

@@ -6,7 +6,7 @@ mod scale;
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use boxes::{EmbeddingKind, Gallery};
+use boxes::{EmbeddingKind, Gallery, PendingImages};
 use scenes::readers::SceneFormat;
 
 use crate::data::{FolderArgs, SceneOptions};
@@ -87,7 +87,7 @@ pub fn embed(args: &EmbedArgs) -> Result<()> {
         .check()?;
     let _out = atomic::OutputFolder::lock(&args.out)?;
     let (net, config) = crate::data::load_model(&args.model)?;
-    let (mut items, scene_fingerprint) = sources(args)?;
+    let (items, scene_fingerprint) = sources(args)?;
     if items.is_empty() {
         bail!("no images to embed");
     }
@@ -97,60 +97,29 @@ pub fn embed(args: &EmbedArgs) -> Result<()> {
     } else {
         None
     };
-    let before = items.len();
-    let (mut changed, mut unstamped) = (0usize, 0usize);
-    // Stamps already taken to find the changed images, so that each file is hashed once.
-    let mut stamps = std::collections::HashMap::new();
-    if let Some(g) = &existing {
-        items.retain(|(name, path)| {
-            if !g.contains(name) {
-                return true;
-            }
-            let Some(stamp) = g.source(name) else {
-                unstamped += 1;
-                return false;
-            };
-            match boxes::file_stamp(path) {
-                Ok(now) if now == stamp => false,
-                Ok(now) => {
-                    stamps.insert(name.clone(), now);
-                    changed += 1;
-                    true
-                }
-                // An unreadable file is embedded again, which then names the problem.
-                Err(_) => {
-                    changed += 1;
-                    true
-                }
-            }
-        });
-    }
-    if unstamped > 0 {
+    let pending = PendingImages::of(existing.as_ref(), items);
+    if pending.unstamped > 0 {
         eprintln!(
-            "note: {unstamped} images of {} carry no source stamp (an earlier version wrote them); they are \
+            "note: {} images of {} carry no source stamp (an earlier version wrote them); they are \
              kept without checking whether their files changed",
+            pending.unstamped,
             args.out.display()
         );
     }
-    let mut new = crate::data::embed_gallery(&net, &config, &args.model, &items, args.batch)?;
+    let mut new = crate::data::embed_gallery(&net, &config, &args.model, &pending.items, args.batch)?;
     if let Some(fingerprint) = scene_fingerprint {
         new.set_scene_fingerprint(fingerprint);
     }
+    let (changed, unchanged, unstamped) = (pending.changed, pending.unchanged, pending.unstamped);
     // Only a gallery that is kept records what its images were made from.
-    for (name, path) in &items {
-        let stamp = match stamps.remove(name) {
-            Some(stamp) => stamp,
-            None => boxes::file_stamp(path)?,
-        };
-        new.set_source(name, stamp)?;
-    }
+    pending.stamp(&mut new)?;
     let all = Gallery::update(&args.out, &new)?;
     println!(
         "{}: {} images ({} new, {changed} changed and embedded again, {} unchanged), {} D = {}",
         args.out.display(),
         all.len(),
         new.len() - changed,
-        before - items.len(),
+        unchanged + unstamped,
         match all.kind() {
             EmbeddingKind::Box => "boxes",
             EmbeddingKind::Vector => "vectors",

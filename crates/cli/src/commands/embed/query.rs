@@ -129,32 +129,6 @@ pub fn query(args: &QueryArgs) -> Result<()> {
     Ok(())
 }
 
-/// The results shown in pictures, from all results best first: up to `count / 4` of each
-/// relation but `unrelated` (so that every quadrant of the map is populated when the gallery
-/// allows), then the best of the rest until `count`.
-fn spread<'a>(ranked: &[(&'a str, (f32, f32))], count: usize) -> Vec<(&'a str, (f32, f32))> {
-    let thresholds = RelationThresholds::default();
-    let relation = |p: (f32, f32)| thresholds.classify(p.0, p.1);
-    let mut taken = vec![false; ranked.len()];
-    let mut per_relation = [0usize; 5];
-    for (i, &(_, p)) in ranked.iter().enumerate() {
-        let r = relation(p);
-        if r != boxes::Relation::Unrelated && per_relation[r.index()] < count / 4 {
-            per_relation[r.index()] += 1;
-            taken[i] = true;
-        }
-    }
-    let mut left = count.saturating_sub(taken.iter().filter(|&&t| t).count());
-    for t in taken.iter_mut().filter(|t| !**t) {
-        if left == 0 {
-            break;
-        }
-        *t = true;
-        left -= 1;
-    }
-    ranked.iter().zip(&taken).filter(|(_, &t)| t).map(|(r, _)| *r).collect()
-}
-
 /// Gallery names → image paths: a scene's frame names, or file names in a folder (unless
 /// `folder` options were given for a scene that then does not open).
 fn image_paths(source: &Path, folder: &FolderArgs) -> Result<std::collections::HashMap<String, PathBuf>> {
@@ -180,18 +154,6 @@ fn draw_figures(
     ranked: &[(&str, (f32, f32))],
     count: usize,
 ) -> Result<()> {
-    use plot::figures::{self, Placed};
-    use rayon::prelude::*;
-    const THUMB: u32 = 72;
-    const GRID_THUMB: u32 = 150;
-    const GRID_PER_RELATION: usize = 5;
-    let thresholds = RelationThresholds::default();
-    let mut counts = [0usize; 5];
-    for (_, p) in ranked {
-        counts[thresholds.classify(p.0, p.1).index()] += 1;
-    }
-    let on_map = spread(ranked, count.max(1));
-    let in_grid = spread(ranked, 4 * GRID_PER_RELATION);
     let paths = image_paths(gallery_images, folder)?;
     // The query's own name, for the ground truth: the frame whose image it is, else its file name.
     let canonical = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_owned());
@@ -225,48 +187,16 @@ fn draw_figures(
             ),
         }
     }
-    let load = |name: &str, width: u32| -> Result<image::RgbImage> {
-        let path = paths
-            .get(name)
-            .with_context(|| format!("gallery image `{name}` is not in {}", gallery_images.display()))?;
-        Ok(figures::thumbnail(path, width)?)
-    };
     let bar = ui::spinner("pictures");
-    let build = |items: &[(&str, (f32, f32))], width: u32| -> Result<Vec<Placed>> {
-        items
-            .par_iter()
-            .map(|&(name, predicted)| {
-                Ok(Placed {
-                    name: name.to_owned(),
-                    thumbnail: load(name, width)?,
-                    predicted,
-                    truth: truth.get(name).copied(),
-                })
-            })
-            .collect()
-    };
-    let query = |width: u32| -> Result<Placed> {
-        Ok(Placed {
-            name: query_name.clone(),
-            thumbnail: figures::thumbnail(query_image, width)?,
-            predicted: (1.0, 1.0),
-            truth: None,
-        })
-    };
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    figures::enclosure_concentration_map(
-        &dir.join("enclosure_concentration"),
-        &query(160)?,
-        &build(&on_map, THUMB)?,
-        &thresholds,
-    )?;
-    figures::relation_grid(
-        &dir.join("relations"),
-        &query(GRID_THUMB)?,
-        &build(&in_grid, GRID_THUMB)?,
-        &counts,
-        GRID_PER_RELATION,
-        &thresholds,
+    plot::figures::query_figures(
+        dir,
+        (&query_name, query_image),
+        ranked,
+        &paths,
+        gallery_images,
+        &truth,
+        count,
+        &RelationThresholds::default(),
     )?;
     bar.finish_and_clear();
     println!(
