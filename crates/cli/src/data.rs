@@ -270,22 +270,6 @@ pub fn load_images(
     Ok(set)
 }
 
-/// The crop grids of `names`' frames from the ground-truth folder `gt` (its
-/// crops.safetensors), and the frames at twice `input` to cut the crops from.
-pub fn crop_source(
-    scene: &Scene,
-    gt: &Path,
-    names: &[String],
-    input: [i64; 2],
-    cache: &Path,
-) -> Result<(scenes::ground_truth::CropGrids, model::data::ImageSet)> {
-    let path = gt.join(scenes::ground_truth::CROPS_FILE);
-    let grids = scenes::ground_truth::CropGrids::read(&path)?
-        .select(names)
-        .with_context(|| path.display().to_string())?;
-    Ok((grids, load_images(scene, names, [2 * input[0], 2 * input[1]], cache)?))
-}
-
 /// The geometric scale ([`scenes::ground_truth::scene_pair_scales`]) of each pair whose NSO
 /// is at least `min_overlap` both ways (None otherwise): read from the scales.csv of the
 /// ground-truth folder `gt` where it has one that covers them (the same values), else

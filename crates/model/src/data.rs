@@ -34,6 +34,19 @@ pub fn load_image(path: &Path, [h, w]: [i64; 2]) -> Result<Vec<u8>> {
 }
 
 impl ImageSet {
+    /// The images of `sets` one after the other (the names and pixels of each in order; one
+    /// set is returned as it is).
+    pub fn concat(mut sets: Vec<ImageSet>) -> Result<ImageSet> {
+        match sets.len() {
+            0 => Err(ModelError::Data("no images to join".into())),
+            1 => Ok(sets.remove(0)),
+            _ => {
+                let pixels = Tensor::cat(&sets.iter().map(|s| &s.pixels).collect::<Vec<_>>(), 0);
+                Ok(ImageSet { names: sets.into_iter().flat_map(|s| s.names).collect(), pixels })
+            }
+        }
+    }
+
     /// The images of the frames `names` of `scene`, decoded at `input` ([`ImageSet::load`]).
     pub fn load_frames(
         scene: &scenes::Scene,

@@ -23,6 +23,7 @@ pub mod table;
 pub mod targets;
 pub mod tensors;
 pub mod train;
+pub mod train_set;
 
 pub use algebra::BoxVolume;
 pub use backbone::BackboneKind;

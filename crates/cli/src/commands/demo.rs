@@ -130,19 +130,12 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
     let input = [96, 128];
     let cache = args.out.join("models/cache");
     let images = |t: &model::OverlapTargets| crate::data::load_images(&scene, &t.names, input, &cache);
-    // The box model also trains on crops (zooms with exact targets, `train --crops`).
-    let (grids, big) = crate::data::crop_source(&scene, overlap_dir, &train_targets.names, input, &cache)?;
-    let crop_rows = grids.grid.rows / 2;
-    let crops = model::crops::CropSet { parts: vec![(0, grids)], images: big };
-    // The box model's scale term learns the geometric scale (`train --scale-target geometric`).
-    let scale_pairs = model::train::scale_supervised_pairs(&train_targets);
-    let scales = model::train::geometric_log_scales(&scene, &train_targets, &scale_pairs, &|| {})?;
-    let train_set = TrainSet {
-        images: images(&train_targets)?,
-        log_scales: Some(model::train::dense_log_scales(&[(0, scales)], train_targets.len())),
-        targets: train_targets,
-        crops: Some(crops),
-    };
+    // The box model also trains on crops (zooms with exact targets, `train --crops`) and its
+    // scale term learns the geometric scale (`train --scale-target geometric`).
+    let part = model::train_set::Part { gt: overlap_dir, scene: &scene, targets: train_targets };
+    let needs = model::train_set::Needs { input, cache: &cache, crops: true, geometric_scales: true };
+    let (train_set, _) = TrainSet::assemble(vec![part], &needs, &|| {})?;
+    let crop_rows = train_set.crops.as_ref().map_or(1, |c| c.parts[0].1.grid.rows / 2);
     let val = EvalSet::new(images(&val_targets)?, val_targets, 500, args.seed, &train_set.targets.names)?;
     let mut nets = Vec::new();
     let mut checkpoints = Vec::new();

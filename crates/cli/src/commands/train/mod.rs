@@ -5,11 +5,11 @@ mod args;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use model::crops::{CropAugment, CropSet};
-use model::data::{Augment, ImageSet};
+use model::crops::CropAugment;
+use model::data::Augment;
 use model::optim::AdamConfig;
 use model::train::{self, EvalSet, Progress, ScaleTarget, Selection, Start, TrainConfig, TrainSet};
-use model::OverlapTargets;
+use model::train_set::{Needs, Part, ScalesFrom};
 
 use crate::data::open_scene_or_default;
 use crate::ui;
@@ -17,8 +17,7 @@ use crate::ui;
 pub use args::{Args, SelectArg};
 
 /// The training frames and targets of every --train-gt: the first of `scene`, the others of
-/// their --train-scene or the scene their overlap.json names. Frames of the later sets are
-/// named `<set>:<frame>` (the first set's keep their names, which validation compares with).
+/// their --train-scene or the scene their overlap.json names ([`TrainSet::assemble`]).
 fn training_set(
     args: &Args,
     scene: &scenes::Scene,
@@ -46,126 +45,69 @@ fn training_set(
             missing.join(", ")
         );
     }
+    let mut scenes_of_sets = Vec::with_capacity(args.train_gt.len() - 1);
+    for (i, gt) in args.train_gt.iter().enumerate().skip(1) {
+        let path = match args.train_scene.get(i - 1) {
+            Some(p) => p.clone(),
+            None => recorded_scene(gt)?,
+        };
+        scenes_of_sets.push(crate::data::open_scene_with(&path, &args.scene_options)?);
+    }
     let mut parts = Vec::with_capacity(args.train_gt.len());
-    let mut grids = Vec::new();
-    let mut big_images = Vec::new();
-    let mut log_scales = Vec::new();
-    let mut first = 0;
     for (i, gt) in args.train_gt.iter().enumerate() {
         let targets = model::OverlapTargets::read(gt)
             .with_context(|| format!("training ground truth {}", gt.display()))?;
-        let own;
-        let set_scene = if i == 0 {
-            scene
-        } else {
-            let path = match args.train_scene.get(i - 1) {
-                Some(p) => p.clone(),
-                None => recorded_scene(gt)?,
-            };
-            own = crate::data::open_scene_with(&path, &args.scene_options)?;
-            &own
-        };
+        let set_scene = if i == 0 { scene } else { &scenes_of_sets[i - 1] };
         crate::data::check_ground_truth_scene(gt, set_scene)?;
-        let images = crate::data::load_images(set_scene, &targets.names, input, cache)?;
-        if args.scale_target() == ScaleTarget::Geometric {
-            let part = training_log_scales(set_scene, &targets, gt)
-                .with_context(|| format!("the geometric scales of {}", gt.display()))?;
-            log_scales.push((first, part));
-        }
-        if args.crops != Some(0.0) && missing.is_empty() {
-            let (set_grids, images) = crate::data::crop_source(set_scene, gt, &targets.names, input, cache)?;
-            grids.push((first, set_grids));
-            big_images.push(images);
-        }
-        first += targets.len();
-        // Scenes are told apart by their folder: two sets of one scene may overlap.
-        let place = std::fs::canonicalize(&set_scene.root).unwrap_or_else(|_| set_scene.root.clone());
-        parts.push((targets, images, if i == 0 { String::new() } else { format!("{i}:") }, place));
+        parts.push(Part { gt, scene: set_scene, targets });
     }
-    // Grids were read for every set, or for none (see `missing`).
-    let crops = match args.crops {
-        Some(0.0) => None,
-        _ if grids.is_empty() => None,
-        share => {
-            let rows = grids.iter().map(|(_, g)| g.grid.rows).min().unwrap_or(2);
-            if let Some(asked) = args.crop_rows.filter(|&r| r > rows) {
-                return Err(ui::usage(format!(
-                    "--crop-rows {asked} is above the {rows} rows of the ground truth's crop grid"
-                )));
-            }
-            let augment = CropAugment {
-                share: share.unwrap_or(args.recipe().crop_share),
-                min_rows: args.crop_rows.unwrap_or(rows / 2).max(1),
-            };
-            let pixels = tch::Tensor::cat(&big_images.iter().map(|i| &i.pixels).collect::<Vec<_>>(), 0);
-            let names = big_images.into_iter().flat_map(|i| i.names).collect();
-            Some((augment, CropSet { parts: grids, images: ImageSet { names, pixels } }))
-        }
+    if parts.len() > 1 {
+        let place = |s: &scenes::Scene| std::fs::canonicalize(&s.root).unwrap_or_else(|_| s.root.clone());
+        eprintln!(
+            "training sets: {}",
+            parts
+                .iter()
+                .map(|p| format!(
+                    "{} ({} frames of {})",
+                    p.gt.display(),
+                    p.targets.len(),
+                    place(p.scene).display()
+                ))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    // Grids are read for every set, or for none (see `missing`).
+    let needs = Needs {
+        input,
+        cache,
+        crops: args.crops != Some(0.0) && missing.is_empty(),
+        geometric_scales: args.scale_target() == ScaleTarget::Geometric,
     };
-    let (augment, crops) = crops.map_or((None, None), |(a, c)| (Some(a), Some(c)));
-    // Frames of different sets share no surface, so no scale: the blocks off the diagonal stay NaN.
-    let log_scales = (!log_scales.is_empty()).then(|| train::dense_log_scales(&log_scales, first));
-    if parts.len() == 1 {
-        let (targets, images, _, _) = parts.remove(0);
-        return Ok((TrainSet { images, targets, crops, log_scales }, augment));
-    }
-    let mut places: Vec<&PathBuf> = Vec::new();
-    let mut combine = Vec::with_capacity(parts.len());
-    for (targets, _, prefix, place) in &parts {
-        let id = places.iter().position(|p| *p == place).unwrap_or_else(|| {
-            places.push(place);
-            places.len() - 1
-        });
-        combine.push((targets, prefix.as_str(), id));
-    }
-    let targets = OverlapTargets::combine(&combine)?;
-    let pixels =
-        tch::Tensor::cat(&parts.iter().map(|(_, images, _, _)| &images.pixels).collect::<Vec<_>>(), 0);
-    let names = targets.names.clone();
-    eprintln!(
-        "training sets: {}",
-        parts
-            .iter()
-            .zip(&args.train_gt)
-            .map(|((t, _, _, place), gt)| format!(
-                "{} ({} frames of {})",
-                gt.display(),
-                t.len(),
-                place.display()
-            ))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
-    Ok((TrainSet { images: ImageSet { names, pixels }, targets, crops, log_scales }, augment))
-}
-
-/// The geometric scales of the supervised pairs: those `gt`'s scales.csv holds, else
-/// [`train::geometric_log_scales`] with a progress bar and a line on what it measured.
-fn training_log_scales(
-    scene: &scenes::Scene,
-    targets: &OverlapTargets,
-    gt: &Path,
-) -> Result<train::LogScales> {
-    let pairs = train::scale_supervised_pairs(targets);
-    let stored = gt.join(scenes::ground_truth::SCALES_FILE);
-    if stored.is_file() {
-        let scales = scenes::ground_truth::PairScales::read(&stored)?;
-        return train::stored_log_scales(targets, &pairs, &scales)
-            .with_context(|| stored.display().to_string());
-    }
-    let bar = ui::progress(scenes::ground_truth::frames_of(&pairs).len() as u64, "scales");
-    let started = std::time::Instant::now();
-    let scales = train::geometric_log_scales(scene, targets, &pairs, &|| bar.inc(1))?;
+    let bar = ui::spinner("training set");
+    let (set, scales_from) = TrainSet::assemble(parts, &needs, &|| bar.inc(1))?;
     bar.finish_and_clear();
-    eprintln!(
-        "geometric scales of {} of {} directed pairs (NSO ≥ {} both ways) in {:.0} s (`overlap --scales` \
-         keeps them with the ground truth)",
-        scales.len() - targets.len(),
-        pairs.len(),
-        train::SCALE_MIN_OVERLAP,
-        started.elapsed().as_secs_f64()
-    );
-    Ok(scales)
+    for from in &scales_from {
+        if let ScalesFrom::Computed { pairs, known, seconds } = from {
+            eprintln!(
+                "geometric scales of {known} of {pairs} directed pairs (NSO ≥ {} both ways) in {seconds:.0} s \
+                 (`overlap --scales` keeps them with the ground truth)",
+                train::SCALE_MIN_OVERLAP,
+            );
+        }
+    }
+    let Some(crops) = &set.crops else { return Ok((set, None)) };
+    let rows = crops.parts.iter().map(|(_, g)| g.grid.rows).min().unwrap_or(2);
+    if let Some(asked) = args.crop_rows.filter(|&r| r > rows) {
+        return Err(ui::usage(format!(
+            "--crop-rows {asked} is above the {rows} rows of the ground truth's crop grid"
+        )));
+    }
+    let augment = CropAugment {
+        share: args.crops.unwrap_or(args.recipe().crop_share),
+        min_rows: args.crop_rows.unwrap_or(rows / 2).max(1),
+    };
+    Ok((set, Some(augment)))
 }
 
 /// The scene an `overlap` output folder was computed on (its overlap.json's `scene`).
