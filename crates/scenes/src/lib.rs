@@ -5,6 +5,7 @@
 #![warn(clippy::unwrap_used, clippy::expect_used)]
 
 pub mod atomic;
+pub mod bench;
 mod depth_io;
 mod error;
 mod frame;

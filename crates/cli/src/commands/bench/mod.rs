@@ -4,7 +4,6 @@ mod overlap;
 mod train;
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use anyhow::Result;
 
@@ -119,11 +118,4 @@ fn query(args: &QueryArgs) -> Result<()> {
     config.distribution.places = args.places;
     print!("{}", boxes::bench::run_query_bench(&config)?);
     Ok(())
-}
-
-/// Milliseconds per call of `f` over `items`, and its last result.
-fn time_per<T, R>(items: &[T], mut f: impl FnMut(&T) -> R) -> (f64, Vec<R>) {
-    let start = Instant::now();
-    let out: Vec<R> = items.iter().map(&mut f).collect();
-    (1e3 * start.elapsed().as_secs_f64() / items.len().max(1) as f64, out)
 }
