@@ -267,12 +267,12 @@ def test_fine_tuning_lowers_the_loss(scene: Tuple[Path, Path], tmp_path: Path) -
     with torch.no_grad():
         after = net.loss(net(images), truth)
     assert float(after) < float(before.detach())
-    # A checkpoint trained with the scale term (`train --scale-weight`) carries its weight,
-    # and `net.loss` is then the loss `train` minimised.
+    # A checkpoint trained with the scale term (`train --scale-weight`, 0.05 by default for a
+    # box model) carries its weight, and `net.loss` is then the loss `train` minimised.
     weighted = tmp_path / "scale-weighted"
     shutil.copytree(checkpoint, weighted)
     config = json.loads((weighted / "config.json").read_text())
-    assert "scale_weight" not in config["training"]["config"] and net.scale_weight == 0.0
+    assert config["training"]["config"]["scale_weight"] == 0.05 and net.scale_weight == 0.05
     config["training"]["config"]["scale_weight"] = 0.5
     (weighted / "config.json").write_text(json.dumps(config))
     net = bot.load(weighted)
