@@ -285,22 +285,11 @@ pub fn geometric_scales(
     let stored = gt.map(|gt| gt.join(scenes::ground_truth::SCALES_FILE)).filter(|p| p.is_file());
     if let Some(path) = stored.filter(|_| min_overlap >= scenes::ground_truth::SCALE_MIN_OVERLAP) {
         let file = scenes::ground_truth::PairScales::read(&path)?;
-        let directed = file.directed();
-        return pairs
+        let directed = file.directed(&path);
+        return Ok(pairs
             .iter()
-            .map(|p| {
-                if !kept(p) {
-                    return Ok(None);
-                }
-                let (a, b) = (names[p.0].as_str(), names[p.1].as_str());
-                directed.get(&(a, b)).copied().with_context(|| {
-                    format!(
-                        "{}: lists no scale for {a} → {b}: it was not written with this ground truth",
-                        path.display()
-                    )
-                })
-            })
-            .collect();
+            .map(|p| if kept(p) { directed.scale(&names[p.0], &names[p.1]) } else { Ok(None) })
+            .collect::<scenes::Result<_>>()?);
     }
     let kept_pairs: Vec<(usize, usize)> = pairs.iter().filter(|p| kept(p)).map(|p| (p.0, p.1)).collect();
     let bar = crate::ui::progress(scenes::ground_truth::frames_of(&kept_pairs).len() as u64, "surfaces");

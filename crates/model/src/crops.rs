@@ -45,6 +45,13 @@ pub struct Crop {
 }
 
 impl CropSet {
+    /// The fewest grid rows of any part: the largest crop height every part can give, which
+    /// bounds [`CropAugment::min_rows`].
+    #[must_use]
+    pub fn grid_rows(&self) -> u16 {
+        self.parts.iter().map(|(_, g)| g.grid.rows).min().unwrap_or(2)
+    }
+
     /// Checks the grids against the training targets (`names` and the dense NSO matrix
     /// `full`, row-major): every stored pair's full-window overlap must be the target.
     pub fn check(&self, names: &[String], full: &[f32]) -> Result<()> {

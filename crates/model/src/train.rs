@@ -189,25 +189,16 @@ pub fn geometric_log_scales(
 
 /// [`geometric_log_scales`] as a ground truth's scales.csv stored them
 /// (`scenes::ground_truth::PairScales`, computed with the same function when `overlap` ran):
-/// the same pairs, the same values. A supervised pair the file does not list means the file
-/// is another ground truth's: an error, not a silent gap.
+/// the same pairs, the same values; a supervised pair the file does not list is an error
+/// ([`scenes::ground_truth::DirectedScales::scale`]).
 pub fn stored_log_scales(
     targets: &OverlapTargets,
     pairs: &[(usize, usize)],
-    stored: &scenes::ground_truth::PairScales,
+    stored: &scenes::ground_truth::DirectedScales<'_>,
 ) -> Result<LogScales> {
-    let directed = stored.directed();
     let mut scales = Vec::with_capacity(pairs.len() + targets.len());
     for &(x, y) in pairs {
-        let (a, b) = (targets.names[x].as_str(), targets.names[y].as_str());
-        let Some(scale) = directed.get(&(a, b)) else {
-            return Err(ModelError::Data(format!(
-                "{} lists no scale for {a} → {b} (NSO ≥ {SCALE_MIN_OVERLAP} both ways): it was not \
-                 written with this ground truth",
-                scenes::ground_truth::SCALES_FILE
-            )));
-        };
-        if let Some(s) = scale {
+        if let Some(s) = stored.scale(&targets.names[x], &targets.names[y])? {
             scales.push((x, y, s.ln() as f32));
         }
     }

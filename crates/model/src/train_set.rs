@@ -56,7 +56,7 @@ impl TrainSet {
     /// each frame whose surface a scale computation reads. Also says, per part, where its
     /// scales came from (empty without [`Needs::geometric_scales`]).
     pub fn assemble(
-        parts: Vec<Part<'_>>,
+        mut parts: Vec<Part<'_>>,
         needs: &Needs<'_>,
         tick: &(dyn Fn() + Sync),
     ) -> Result<(TrainSet, Vec<ScalesFrom>)> {
@@ -94,8 +94,6 @@ impl TrainSet {
         }
         let crops =
             if needs.crops { Some(CropSet { parts: grids, images: ImageSet::concat(big)? }) } else { None };
-        let mut parts = parts;
-        let mut images = images;
         // Frames of different parts share no surface, so no scale: the blocks off the diagonal stay NaN.
         let log_scales = needs.geometric_scales.then(|| dense_log_scales(&log_scales, first));
         if parts.len() == 1 {
@@ -132,8 +130,7 @@ fn part_log_scales(
     let stored = part.gt.join(scenes::ground_truth::SCALES_FILE);
     if stored.is_file() {
         let file = scenes::ground_truth::PairScales::read(&stored)?;
-        let scales = stored_log_scales(&part.targets, &pairs, &file)
-            .map_err(|e| ModelError::Data(format!("{}: {e}", stored.display())))?;
+        let scales = stored_log_scales(&part.targets, &pairs, &file.directed(&stored))?;
         return Ok((scales, ScalesFrom::Stored(stored)));
     }
     let started = Instant::now();

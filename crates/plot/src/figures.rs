@@ -526,6 +526,7 @@ pub fn spread<'a>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use image::Rgb;
 
     #[test]
     fn spread_takes_a_quarter_per_relation_then_the_best_of_the_rest_in_rank_order() {
@@ -547,7 +548,6 @@ mod tests {
         assert_eq!(names(8), ["c1", "c2", "c3", "u1", "u2", "zi", "zo"]);
         assert_eq!(names(1), ["c1"]);
     }
-    use image::Rgb;
 
     fn placed(name: &str, shade: u8, predicted: (f32, f32)) -> Placed {
         Placed {

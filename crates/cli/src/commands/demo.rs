@@ -135,7 +135,7 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
     let part = model::train_set::Part { gt: overlap_dir, scene: &scene, targets: train_targets };
     let needs = model::train_set::Needs { input, cache: &cache, crops: true, geometric_scales: true };
     let (train_set, _) = TrainSet::assemble(vec![part], &needs, &|| {})?;
-    let crop_rows = train_set.crops.as_ref().map_or(1, |c| c.parts[0].1.grid.rows / 2);
+    let crop_rows = train_set.crops.as_ref().map_or(1, |c| c.grid_rows() / 2);
     let val = EvalSet::new(images(&val_targets)?, val_targets, 500, args.seed, &train_set.targets.names)?;
     let mut nets = Vec::new();
     let mut checkpoints = Vec::new();

@@ -45,7 +45,7 @@ pub use log::{read_shards, MergedShards, ResultLog, ShardFiles, SHARD_FILE, SHAR
 pub use origin::{Origin, OriginCheck, SUMMARY_FILE};
 pub use outputs::{pruned_share, write_outputs, RunMeta, RunReport, SamplingError, Summary, OUTPUT_ENTRIES};
 pub use plan::{current_rss, human_bytes, machine_memory, peak_rss, MemoryBudget, Shard};
-pub use scales::{PairScales, SCALES_FILE, SCALE_MIN_OVERLAP};
+pub use scales::{DirectedScales, PairScales, SCALES_FILE, SCALE_MIN_OVERLAP};
 
 use crate::error::{Result, ScenesError};
 use crate::frame::{Frame, Units};

@@ -51,12 +51,15 @@ impl PairScales {
         })
     }
 
-    /// s(a→b) of every directed pair listed either way, by names.
-    pub fn directed(&self) -> HashMap<(&str, &str), Option<f64>> {
-        self.pairs
+    /// s(a→b) of every directed pair listed either way, by names; `path` is the file they were
+    /// read from, which a lookup's error names.
+    pub fn directed<'a>(&'a self, path: &'a Path) -> DirectedScales<'a> {
+        let scales = self
+            .pairs
             .iter()
             .flat_map(|(a, b, [ab, ba])| [((a.as_str(), b.as_str()), *ab), ((b.as_str(), a.as_str()), *ba)])
-            .collect()
+            .collect();
+        DirectedScales { scales, path }
     }
 
     /// Writes `path` atomically.
@@ -105,6 +108,30 @@ impl PairScales {
     }
 }
 
+/// The scales of a [`PairScales`] by directed pair ([`PairScales::directed`]).
+#[derive(Debug)]
+pub struct DirectedScales<'a> {
+    scales: HashMap<(&'a str, &'a str), Option<f64>>,
+    path: &'a Path,
+}
+
+impl DirectedScales<'_> {
+    /// s(a→b), `None` where the two share no point. A pair the file does not list means it was
+    /// written for another ground truth: every pair with NSO ≥ [`SCALE_MIN_OVERLAP`] both ways
+    /// is listed, so a gap is an error, not a missing scale.
+    pub fn scale(&self, a: &str, b: &str) -> Result<Option<f64>> {
+        self.scales.get(&(a, b)).copied().ok_or_else(|| {
+            ScenesError::invalid(
+                self.path,
+                format!(
+                    "lists no scale for {a} → {b} (NSO ≥ {SCALE_MIN_OVERLAP} both ways): it was not written \
+                     with this ground truth"
+                ),
+            )
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -121,9 +148,11 @@ mod tests {
         };
         scales.write(&path).unwrap();
         assert_eq!(PairScales::read(&path).unwrap(), scales);
-        let directed = scales.directed();
-        assert_eq!(directed[&("b", "a")], Some(2.999_999_999_1));
-        assert_eq!(directed[&("a", "c")], None);
+        let directed = scales.directed(&path);
+        assert_eq!(directed.scale("b", "a").unwrap(), Some(2.999_999_999_1));
+        assert_eq!(directed.scale("a", "c").unwrap(), None);
+        let err = directed.scale("b", "c").unwrap_err().to_string();
+        assert!(err.contains(SCALES_FILE) && err.contains("lists no scale for b → c"), "{err}");
         std::fs::write(&path, "name_a,name_b,scale_ab,scale_ba\na,b,1.5,2\na,c,-1,\n").unwrap();
         let err = PairScales::read(&path).unwrap_err().to_string();
         assert!(err.contains(SCALES_FILE) && err.contains('3') && err.contains("`-1`"), "{err}");

@@ -97,7 +97,7 @@ fn training_set(
         }
     }
     let Some(crops) = &set.crops else { return Ok((set, None)) };
-    let rows = crops.parts.iter().map(|(_, g)| g.grid.rows).min().unwrap_or(2);
+    let rows = crops.grid_rows();
     if let Some(asked) = args.crop_rows.filter(|&r| r > rows) {
         return Err(ui::usage(format!(
             "--crop-rows {asked} is above the {rows} rows of the ground truth's crop grid"
