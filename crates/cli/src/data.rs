@@ -180,56 +180,6 @@ pub fn read_measure_matrix(
         .with_context(|| format!("{} ground truth {}", measure.to_string().to_uppercase(), gt.display()))
 }
 
-/// The .jpg / .jpeg / .png files of a folder (but not `*.depth.png` depth maps), sorted.
-pub fn image_files(dir: &Path) -> Result<Vec<PathBuf>> {
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("{}: cannot list the folder", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.extension().is_some_and(|e| {
-                ["jpg", "jpeg", "png"].contains(&e.to_string_lossy().to_lowercase().as_str())
-            })
-        })
-        // A frame folder's depth maps are PNGs too, but not images to embed or localize.
-        .filter(|p| !p.to_string_lossy().ends_with(".depth.png"))
-        .collect();
-    paths.sort();
-    Ok(paths)
-}
-
-/// Image paths from a folder ([`image_files`]) or from a text file with one path per line.
-pub fn image_folder_or_list(source: &Path) -> Result<Vec<PathBuf>> {
-    if source.is_dir() {
-        return image_files(source);
-    }
-    Ok(atomic::read_text(source)
-        .with_context(|| format!("{}: cannot read the list of images", source.display()))?
-        .lines()
-        .map(str::trim)
-        .filter(|l| !l.is_empty())
-        .map(PathBuf::from)
-        .collect())
-}
-
-/// (frame name, image path) of a scene's frames, of one split when given.
-pub fn scene_images(scene: &Scene, split: Option<scenes::Split>, block: usize) -> Vec<(String, PathBuf)> {
-    scene
-        .frames
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| split.is_none_or(|s| scenes::Split::of_index_in(*i, block) == s))
-        .map(|(_, f)| (f.name.clone(), f.image.clone()))
-        .collect()
-}
-
-/// (file name, path) of image files: the names a gallery of loose images holds.
-pub fn named_files(paths: Vec<PathBuf>) -> Vec<(String, PathBuf)> {
-    paths
-        .into_iter()
-        .map(|p| (p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(), p))
-        .collect()
-}
-
 /// Loads a checkpoint for inference.
 pub fn load_model(path: &Path) -> Result<(model::OverlapNet, model::checkpoint::CheckpointConfig)> {
     model::checkpoint::load(path, tch::Device::cuda_if_available())
@@ -270,10 +220,7 @@ pub fn load_images(
     Ok(set)
 }
 
-/// The geometric scale ([`scenes::ground_truth::scene_pair_scales`]) of each pair whose NSO
-/// is at least `min_overlap` both ways (None otherwise): read from the scales.csv of the
-/// ground-truth folder `gt` where it has one that covers them (the same values), else
-/// computed from the frames' depth.
+/// [`scenes::ground_truth::geometric_scales`] with a progress bar.
 pub fn geometric_scales(
     scene: &scenes::Scene,
     gt: Option<&Path>,
@@ -281,23 +228,6 @@ pub fn geometric_scales(
     pairs: &[(usize, usize, [f32; 2])],
     min_overlap: f32,
 ) -> Result<Vec<Option<f64>>> {
-    let kept = |p: &(usize, usize, [f32; 2])| p.2[0] >= min_overlap && p.2[1] >= min_overlap;
-    let stored = gt.map(|gt| gt.join(scenes::ground_truth::SCALES_FILE)).filter(|p| p.is_file());
-    if let Some(path) = stored.filter(|_| min_overlap >= scenes::ground_truth::SCALE_MIN_OVERLAP) {
-        let file = scenes::ground_truth::PairScales::read(&path)?;
-        let directed = file.directed(&path);
-        return Ok(pairs
-            .iter()
-            .map(|p| if kept(p) { directed.scale(&names[p.0], &names[p.1]) } else { Ok(None) })
-            .collect::<scenes::Result<_>>()?);
-    }
-    let kept_pairs: Vec<(usize, usize)> = pairs.iter().filter(|p| kept(p)).map(|p| (p.0, p.1)).collect();
-    let bar = crate::ui::progress(scenes::ground_truth::frames_of(&kept_pairs).len() as u64, "surfaces");
-    let scales = scenes::ground_truth::scene_pair_scales(scene, names, &kept_pairs, &|| bar.inc(1))?;
-    bar.finish_and_clear();
-    let mut scales = scales.into_iter();
-    Ok(pairs
-        .iter()
-        .map(|p| if kept(p) { scales.next().expect("one scale per kept pair") } else { None })
-        .collect())
+    let bars = crate::ui::StageBars::default();
+    Ok(scenes::ground_truth::geometric_scales(scene, gt, names, pairs, min_overlap, &bars)?)
 }

@@ -5,6 +5,8 @@
 mod allocator;
 mod commands;
 mod data;
+mod figures;
+mod localization;
 mod tables;
 mod ui;
 

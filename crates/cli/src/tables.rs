@@ -1,5 +1,5 @@
-//! The tables that `eval` and `demo` print: Table 1, the relation confusion and the
-//! relative-scale rows ([`model::table`]).
+//! The tables that more than one command prints: Table 1, the relation confusion and the
+//! relative-scale rows ([`model::table`]), a query's hits, a ground truth's summary.
 
 use boxes::{Relation, RelationConfusion, RelationThresholds, CLEAR_MARGIN};
 use model::table::{Row, ScaleRow, SeedRow, Spread};
@@ -117,4 +117,103 @@ pub fn print_scale_rows(what: &str, rows: &[ScaleRow]) {
         ]);
     }
     println!("relative scale against {what}:\n{table}");
+}
+
+/// The table of a query's hits (rank, image, enclosure, concentration, relation, the scale
+/// factors), printed; returns its rows for `query --json`.
+pub fn print_hits(gallery: &boxes::Gallery, hits: &[boxes::Hit]) -> Vec<serde_json::Value> {
+    let thresholds = RelationThresholds::default();
+    let mut table =
+        ui::table(["rank", "image", "enclosure", "concentration", "relation", "scale q", "scale r"]);
+    let mut rows = Vec::new();
+    for (rank, h) in hits.iter().enumerate() {
+        let name = &gallery.names()[h.index];
+        let relation = thresholds.classify(h.enclosure, h.concentration);
+        // Pixel counts are not in the gallery: the scale assumes images of equal size.
+        let scale = boxes::relative_scale(
+            f64::from(h.enclosure),
+            f64::from(h.concentration),
+            1,
+            1,
+            boxes::ScalePolicy::DownsampleOnly,
+        )
+        .ok();
+        table.add_row(vec![
+            (rank + 1).to_string(),
+            name.clone(),
+            format!("{:.3}", h.enclosure),
+            format!("{:.3}", h.concentration),
+            relation.name().to_owned(),
+            scale.map_or("–".into(), |s| format!("{:.2}", s.factor_x)),
+            scale.map_or("–".into(), |s| format!("{:.2}", s.factor_y)),
+        ]);
+        rows.push(serde_json::json!({
+        "rank": rank + 1, "image": name, "enclosure": h.enclosure, "concentration": h.concentration,
+        "relation": relation.name(), "scale_query": scale.map(|s| s.factor_x), "scale_result": scale.map(|s| s.factor_y),
+    }));
+    }
+    println!("{table}");
+    println!("scale q / r: factors to resize the query / the result by so the shared surface has the same size in both (downsample only; images assumed the same size)");
+    rows
+}
+
+/// The histogram of a ground truth's directed NSO, its summary line and its run's.
+pub fn print_ground_truth(s: &scenes::ground_truth::Summary, out: &std::path::Path) {
+    let mut table = ui::table(["NSO range", "directed pairs", "share"]);
+    for (i, count) in s.histogram.iter().enumerate() {
+        let share = *count as f64 / s.directed.max(1) as f64;
+        table.add_row([
+            format!("{:.1}–{:.1}", i as f64 / 10.0, (i + 1) as f64 / 10.0),
+            count.to_string(),
+            format!("{:.1}%", 100.0 * share),
+        ]);
+    }
+    println!("{table}");
+    println!(
+        "{} frames, {} pairs ({} directed); mean NSO {:.3} (sampling error ≤ {:.4} mean, {:.4} max), {:.1}% zero, \
+         mean |NSO(a→b) − NSO(b→a)| {:.3}",
+        s.frames,
+        s.pairs,
+        s.directed,
+        s.mean_nso,
+        s.sampling_error.mean,
+        s.sampling_error.max,
+        100.0 * s.share_zero,
+        s.mean_asymmetry
+    );
+    print_ground_truth_run(&s.run, out);
+}
+
+/// How a ground-truth run went: times, pairs resumed, pruned and searched, memory.
+pub fn print_ground_truth_run(r: &scenes::ground_truth::RunReport, out: &std::path::Path) {
+    let sum = |f: fn(&scenes::ground_truth::JobStats) -> u64| r.shards.iter().map(f).sum::<u64>();
+    let searched = sum(|s| s.searched_pairs);
+    println!(
+        "surveys {:.1} s, pairs {:.1} s ({:.2} ms per searched directed pair on {} threads); {} resumed, {} pruned \
+         ({:.1}%), {} searched; {} target builds, {} at once; peak RSS {} of a {} budget; outputs in {}",
+        r.seconds_surveys,
+        r.seconds_pairs,
+        1e3 * r.seconds_pairs / searched.max(1) as f64,
+        r.threads,
+        sum(|s| s.resumed_pairs),
+        sum(|s| s.pruned_pairs),
+        100.0 * r.pruned_share,
+        searched,
+        sum(|s| s.target_builds),
+        r.shards.iter().map(|s| s.concurrent_targets).max().unwrap_or(0),
+        r.peak_rss_bytes.map_or("?".into(), scenes::ground_truth::human_bytes),
+        scenes::ground_truth::human_bytes(r.memory_budget_bytes),
+        out.display()
+    );
+}
+
+/// How many frames of each kind a synthetic sequence has.
+pub fn print_frame_kinds<'a>(cameras: impl IntoIterator<Item = &'a scenes::synth::SynthCamera>) {
+    let cameras: Vec<&scenes::synth::SynthCamera> = cameras.into_iter().collect();
+    let mut table = ui::table(["kind", "frames"]);
+    for label in scenes::synth::FrameKind::LABELS {
+        let n = cameras.iter().filter(|c| c.kind.label() == label).count();
+        table.add_row([label.to_owned(), n.to_string()]);
+    }
+    println!("{table}");
 }

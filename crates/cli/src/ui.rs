@@ -17,6 +17,47 @@ pub fn progress(len: u64, what: &str) -> ProgressBar {
     bar
 }
 
+/// A progress bar per stage of a library run ([`scenes::ground_truth::RunProgress`]), each
+/// cleared when the next begins or the run ends; notes are printed above the bar.
+#[derive(Default)]
+pub struct StageBars(std::sync::Mutex<Option<ProgressBar>>);
+
+impl StageBars {
+    fn current(&self) -> Option<ProgressBar> {
+        self.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone()
+    }
+}
+
+impl scenes::ground_truth::RunProgress for StageBars {
+    fn stage(&self, what: &str, total: u64) {
+        let mut current = self.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some(bar) = current.replace(progress(total, what)) {
+            bar.finish_and_clear();
+        }
+    }
+
+    fn advance(&self, steps: u64) {
+        if let Some(bar) = self.current() {
+            bar.inc(steps);
+        }
+    }
+
+    fn note(&self, message: &str) {
+        match self.current() {
+            Some(bar) => bar.suspend(|| eprintln!("{message}")),
+            None => eprintln!("{message}"),
+        }
+    }
+}
+
+impl Drop for StageBars {
+    fn drop(&mut self) {
+        if let Some(bar) = self.current() {
+            bar.finish_and_clear();
+        }
+    }
+}
+
 /// A table with a header row (an array of column names, or a list built at run time).
 pub fn table(header: impl Into<comfy_table::Row>) -> Table {
     let mut table = Table::new();

@@ -19,6 +19,9 @@ pub enum LocalizeError {
     /// RANSAC found no pose.
     #[error("PnP RANSAC found no pose ({matches} matches)")]
     PnpFailed { matches: usize },
+    /// The frames or scores given do not fit the run (the message says which and why).
+    #[error("{0}")]
+    Selection(String),
     /// A configuration value is out of range.
     #[error("invalid configuration: {0}")]
     Config(String),

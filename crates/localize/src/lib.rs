@@ -20,6 +20,7 @@ mod pipeline;
 mod pnp;
 mod pose_error;
 pub mod protocol;
+pub mod recall;
 mod refine;
 pub mod retrieval;
 

@@ -228,6 +228,9 @@ pub fn localize_detected(
     result
 }
 
+/// The state OpenCV's random generator starts each localization from.
+const RNG_SEED: i32 = 0x5eed;
+
 fn run(
     query: &Query<'_>,
     detected: &DetectedQuery,
@@ -246,6 +249,9 @@ fn run(
     let lifted: Vec<CachedGallery> = galleries.iter().map(|g| cache.get(g, cfg)).collect();
     out.timings.features = start.elapsed().as_secs_f64();
     let q = detected.features.as_ref().map_err(Clone::clone)?;
+    // OpenCV's random state (FLANN's trees, RANSAC's samples) is per thread: seeded here, a
+    // query's matches and pose do not depend on which queries its thread ran before.
+    opencv::core::set_rng_seed(RNG_SEED).map_err(|e| e.to_string())?;
 
     // A frame that fails (unreadable, no features) is left out of the pool; the query fails
     // with the first such error only when no frame gave matches.

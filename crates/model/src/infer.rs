@@ -70,6 +70,53 @@ pub fn embed_gallery(
     Ok(gallery)
 }
 
+/// What [`embed_into`] did to a gallery folder.
+#[derive(Debug)]
+pub struct GalleryUpdate {
+    /// The gallery now in the folder.
+    pub gallery: Gallery,
+    /// Images embedded now (new ones and `changed`).
+    pub embedded: usize,
+    /// Images already held whose file changed since, embedded again.
+    pub changed: usize,
+    /// Images already held and unchanged, kept.
+    pub unchanged: usize,
+    /// Images already held without a source stamp (an earlier version wrote them), kept
+    /// without checking whether their files changed.
+    pub unstamped: usize,
+}
+
+/// Embeds `items` (name, image path) into the gallery folder `out` with the checkpoint
+/// `net` (its `config`, read from `checkpoint`): a new folder gets every image; an existing
+/// one (refused when another checkpoint made it) only those it does not hold yet and those
+/// whose file changed since. A gallery of a scene's frames records the scene's
+/// `fingerprint`. `done` hears how many images each chunk added.
+pub fn embed_into(
+    out: &Path,
+    (net, config, checkpoint): (&OverlapNet, &crate::checkpoint::CheckpointConfig, &Path),
+    items: Vec<(String, PathBuf)>,
+    scene_fingerprint: Option<String>,
+    batch: usize,
+    done: &mut dyn FnMut(usize),
+) -> Result<GalleryUpdate> {
+    let existing = match out.join("gallery.json").exists() {
+        true => Some(Gallery::read_for(out, &config.model_id())?),
+        false => None,
+    };
+    let pending = boxes::PendingImages::of(existing.as_ref(), items);
+    let mut new =
+        embed_gallery(net, config.model_id(), checkpoint.display().to_string(), &pending.items, batch, done)?;
+    if let Some(fingerprint) = scene_fingerprint {
+        new.set_scene_fingerprint(fingerprint);
+    }
+    let (embedded, changed, unchanged, unstamped) =
+        (new.len(), pending.changed, pending.unchanged, pending.unstamped);
+    // Only a gallery that is kept records what its images were made from.
+    pending.stamp(&mut new)?;
+    let gallery = Gallery::update(out, &new)?;
+    Ok(GalleryUpdate { gallery, embedded, changed, unchanged, unstamped })
+}
+
 /// The box of one image (an error for a vector model: enclosure and concentration need boxes).
 pub fn embed_box(net: &OverlapNet, image: &Path) -> Result<BoxEmbedding> {
     let name = image.display().to_string();
@@ -105,6 +152,32 @@ fn concat(parts: Vec<Embedding>) -> Embedding {
             0,
         )),
     }
+}
+
+/// The predicted overlaps of every query with every gallery image, row-major
+/// `[query][gallery]`: (O(q→g), O(g→q)), as a retrieval ranks by them. `images` holds the
+/// `queries` first, then the gallery. The blocks are computed a few queries at a time, so
+/// that memory stays at 64 × gallery × D however many queries there are.
+pub fn query_gallery_overlaps(
+    net: &OverlapNet,
+    images: &ImageSet,
+    queries: usize,
+    batch: usize,
+) -> Result<(Vec<f32>, Vec<f32>)> {
+    const QUERY_CHUNK: i64 = 64;
+    let embedding = embed_images(net, images, batch);
+    let (nq, n) = (queries as i64, images.len() as i64);
+    let block = |t: Tensor| -> Result<Vec<f32>> {
+        Ok(Vec::<f32>::try_from(t.to_kind(Kind::Float).contiguous().flatten(0, -1))?)
+    };
+    let head = &net.config.head;
+    let (mut forward, mut backward) = (Vec::new(), Vec::new());
+    for start in (0..nq).step_by(QUERY_CHUNK as usize) {
+        let chunk = start..(start + QUERY_CHUNK).min(nq);
+        forward.extend(block(embedding.overlap_between(head, chunk.clone(), nq..n))?);
+        backward.extend(block(embedding.overlap_between(head, nq..n, chunk).transpose(0, 1))?);
+    }
+    Ok((forward, backward))
 }
 
 /// Predicted overlaps (a→b), (b→a) for index pairs into an embedded set.

@@ -268,6 +268,94 @@ pub fn seed_row(name: &str, runs: &[(&Row, Option<&ScaleRow>, Option<u64>)]) -> 
     }
 }
 
+/// A [`SeedRow`] per name of `names` (one per row of `rows`, None for rows of no group), in
+/// the order the names first appear: the runs of one recipe over seeds, aggregated. `steps`
+/// is each row's training step.
+#[must_use]
+pub fn seed_rows(
+    names: &[Option<&str>],
+    rows: &[Row],
+    scales: Option<&[ScaleRow]>,
+    steps: &[Option<u64>],
+) -> Vec<SeedRow> {
+    let mut groups: Vec<&str> = Vec::new();
+    for &name in names.iter().flatten() {
+        if !groups.contains(&name) {
+            groups.push(name);
+        }
+    }
+    // The trained rows come first, in --model's order; the scale rows of the box models too.
+    groups
+        .into_iter()
+        .map(|name| {
+            let runs: Vec<_> = names
+                .iter()
+                .zip(rows)
+                .zip(steps)
+                .filter(|((&n, _), _)| n == Some(name))
+                .map(|((_, row), &step)| {
+                    let scale = scales.and_then(|s| s.iter().find(|s| s.name == row.name));
+                    (row, scale, step)
+                })
+                .collect();
+            seed_row(name, &runs)
+        })
+        .collect()
+}
+
+/// The `eval --predictions` CSV: one line per trained model of `rows` and pair of `pairs`
+/// (frames named by `names`), with the truth, the prediction, both relations, the truth's
+/// margin to the relation thresholds and both scales; written atomically.
+pub fn write_predictions(
+    path: &std::path::Path,
+    names: &[String],
+    pairs: &[(usize, usize, [f32; 2])],
+    rows: &[Row],
+    scale_truth: Option<&[Option<f64>]>,
+) -> crate::Result<()> {
+    let thresholds = RelationThresholds::default();
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record([
+        "model",
+        "a",
+        "b",
+        "nso_ab",
+        "nso_ba",
+        "predicted_ab",
+        "predicted_ba",
+        "relation",
+        "predicted_relation",
+        "margin",
+        "scale",
+        "predicted_scale",
+    ])
+    .map_err(|e| ModelError::file(path, e))?;
+    for row in rows {
+        let Some(predictions) = &row.predictions else { continue };
+        for (i, (p, &(a, b, _))) in predictions.iter().zip(pairs).enumerate() {
+            let ([t_ab, t_ba], [p_ab, p_ba]) = (p.truth, p.predicted);
+            w.write_record([
+                row.name.clone(),
+                names[a].clone(),
+                names[b].clone(),
+                t_ab.to_string(),
+                t_ba.to_string(),
+                p_ab.to_string(),
+                p_ba.to_string(),
+                thresholds.classify(t_ab, t_ba).name().to_owned(),
+                thresholds.classify(p_ab, p_ba).name().to_owned(),
+                thresholds.margin(t_ab, t_ba).to_string(),
+                scenes::csv_number(scale_truth.and_then(|t| t[i])),
+                scenes::csv_number(scale_of(p.predicted)),
+            ])
+            .map_err(|e| ModelError::file(path, e))?;
+        }
+    }
+    let bytes = w.into_inner().map_err(|e| ModelError::file(path, e.into_error()))?;
+    scenes::atomic::write_bytes_atomic(path, &bytes)?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -346,6 +434,47 @@ mod tests {
         // Run a reads both relations right, run b the second one wrong: 100% and 50%.
         assert!((mean(seeds.relations) - 0.75).abs() < 1e-12);
         assert!(seeds.top1.is_none(), "no run ranked");
+
+        // Rows grouped by name in the order the names first appear; unnamed rows in none.
+        let c = row("c", [[0.2, 0.8], [0.3, 0.3]]);
+        let rows = [a, c, b];
+        let groups = seed_rows(&[Some("box"), None, Some("box")], &rows, None, &[Some(10), None, None]);
+        assert_eq!(groups.len(), 1);
+        assert_eq!(groups[0].models, ["a", "b"]);
+        assert_eq!(groups[0].steps, [Some(10), None]);
+        assert_eq!(groups[0].l1, seeds.l1);
+    }
+
+    #[test]
+    fn the_predictions_file_has_a_line_per_trained_model_and_pair() {
+        let pairs = [(0, 1, [0.2f32, 0.9])];
+        let predictions = vec![PairPrediction { truth: pairs[0].2, predicted: [0.25, 0.85] }];
+        let trained = Row {
+            name: "runs/box".into(),
+            kind: "box".into(),
+            metrics: Metrics::of(&predictions).unwrap(),
+            top1: None,
+            relations: None,
+            predictions: Some(predictions),
+        };
+        let floor = Row {
+            name: "constant".into(),
+            kind: "floor".into(),
+            metrics: trained.metrics,
+            top1: None,
+            relations: None,
+            predictions: None,
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("predictions.csv");
+        let names = ["a".to_owned(), "b".to_owned()];
+        write_predictions(&path, &names, &pairs, &[floor, trained], Some(&[Some(2.0)])).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 2, "{text}");
+        assert!(lines[0].starts_with("model,a,b,nso_ab,nso_ba,predicted_ab"));
+        assert!(lines[1].starts_with("runs/box,a,b,0.2,0.9,0.25,0.85,zoom-in,zoom-in,"), "{}", lines[1]);
+        assert!(lines[1].ends_with(",2.000000,1.843909"), "{}", lines[1]);
     }
 
     #[test]

@@ -97,6 +97,38 @@ pub struct Recipe {
     pub weight_decay: f64,
 }
 
+impl TrainConfig {
+    /// `recipe` for `net`, the rest at `train`'s defaults (batch 32 in groups of 4, partners
+    /// of overlap ≥ 0.1, learning rate 1e-4, [`Augment::default`], validation every 100
+    /// steps, selection by accuracy). Crops are the caller's: they need the ground truth's
+    /// crop grids.
+    #[must_use]
+    pub fn of_recipe(net: NetConfig, recipe: Recipe, seed: u64) -> Self {
+        TrainConfig {
+            net,
+            target: Target::Nso,
+            batch: 32,
+            group: 4,
+            partner_overlap: 0.1,
+            lr: 1e-4,
+            decay: recipe.decay,
+            decay_every: Some(recipe.decay_every),
+            adam: AdamConfig { weight_decay: recipe.weight_decay, ..AdamConfig::default() },
+            augment: Augment::default(),
+            steps: recipe.steps,
+            minutes: None,
+            val_every: 100,
+            seed,
+            select: Selection::Acc,
+            crops: None,
+            keep_every: None,
+            scale_weight: recipe.scale_weight,
+            scale_target: recipe.scale_target,
+            anneal: recipe.anneal,
+        }
+    }
+}
+
 impl Recipe {
     /// `--crops 0.42 --scale-weight 0.05 --scale-target geometric --anneal 0.25 --weight-decay
     /// 0.5`, 3,000 steps, ×0.95 every 360 steps (about one pass over redkitchen's 600 training

@@ -10,6 +10,7 @@ mod depth_io;
 mod error;
 mod frame;
 pub mod ground_truth;
+pub mod images;
 pub mod localization;
 mod measure;
 pub mod pairs;

@@ -11,8 +11,8 @@ use model::train::{EvalSet, Progress, Start, TrainConfig, TrainSet};
 use model::BackboneKind;
 use scenes::synth::FrameKind;
 
-use super::overlap::{self, Count};
-use super::{embed, localize, synth};
+use scenes::synth::{SynthConfig, SyntheticScene};
+
 use crate::ui;
 
 #[derive(Debug, Clone, clap::Args)]
@@ -40,57 +40,78 @@ pub struct Args {
 pub fn run(args: &Args) -> Result<()> {
     let scene_dir = args.out.join("scene");
     println!("1/5 rendering {} synthetic frames into {}", args.frames, scene_dir.display());
-    let synth_args = synth::Args {
-        out: scene_dir.clone(),
+    let config = SynthConfig {
         seed: args.seed,
         frames: args.frames,
-        width: args.width,
-        height: args.width * 3 / 4,
         supersampling: 2,
-        rooms: 1,
-        depth_noise: synth::NoiseArg::None,
+        depth_noise: scenes::synth::DepthNoise::None,
+        ..SynthConfig::default().with_size(args.width, args.width * 3 / 4)
     };
-    synth::run(&synth_args)?;
+    let synthetic = SyntheticScene::generate(&config);
+    {
+        let _out = atomic::OutputFolder::lock(&scene_dir)?;
+        let bar = ui::progress(synthetic.cameras().len() as u64, "rendering");
+        scenes::synth::write_rooms(std::slice::from_ref(&synthetic), 1.0, &scene_dir, &|_| bar.inc(1))?;
+        bar.finish_and_clear();
+    }
+    crate::tables::print_frame_kinds(synthetic.cameras());
 
     println!("\n2/5 ground-truth overlap of every pair");
-    let overlap_args = overlap::Args {
-        scene: Some(scene_dir.clone()),
-        scene_options: crate::data::SceneOptions::with_format(scenes::readers::SceneFormat::Folder),
-        split: None,
-        against: None,
-        split_block: DEMO_BLOCK,
-        limit: None,
-        pairs: Count::All,
-        points: scenes::ground_truth::DEFAULT_POINTS,
-        all_points: false,
-        target_points: Count::All,
-        radius: None,
-        metric_scale: None,
-        normal_support: None,
-        weighting: geometry::NormalWeighting::Cos01,
-        seed: args.seed,
-        frustum_far: scenes::ground_truth::DEFAULT_FRUSTUM_FAR,
-        out: args.out.join("overlap"),
-        memory: None,
-        outputs: overlap::Outputs::Dense,
-        shard: None,
-        crop_grid: Some(geometry::CellGrid::DEFAULT),
-        no_crop_grid: false,
-        scales: false,
-        no_scales: false,
-        no_prune: false,
-        measures: Vec::new(),
-    };
-    overlap::run(&overlap_args)?;
-    relation_table(&synth_args, &overlap_args.out)?;
+    let overlap_dir = args.out.join("overlap");
+    ground_truth(args, &scene_dir, &overlap_dir)?;
+    relation_table(&synthetic, &overlap_dir)?;
     println!(
         "\npictures: {} (NSO matrix, row = source frame), {} (histogram)",
-        overlap_args.out.join("nso.png").display(),
-        overlap_args.out.join("nso_hist.svg").display()
+        overlap_dir.join("nso.png").display(),
+        overlap_dir.join("nso_hist.svg").display()
     );
-    let learned = learn(args, &scene_dir, &overlap_args.out)?;
-    read_the_boxes(args, &scene_dir, &overlap_args.out, &learned)?;
-    localize_test_views(args, &scene_dir, &overlap_args.out, &learned)
+    let learned = learn(args, &scene_dir, &overlap_dir)?;
+    read_the_boxes(args, &scene_dir, &overlap_dir, &learned)?;
+    localize_test_views(args, &scene_dir, &overlap_dir, &learned)
+}
+
+/// Step 2: the exact NSO of every pair (`overlap`'s defaults), with the crop grids the box
+/// model trains on.
+fn ground_truth(args: &Args, scene_dir: &Path, out: &Path) -> Result<()> {
+    use scenes::ground_truth::{
+        FolderRun, JobOptions, Layout, MemoryBudget, OverlapChoices, OverlapConfig, RunMeta, RunOutcome,
+    };
+    let scene = crate::data::open_scene(scene_dir, scenes::readers::SceneFormat::Folder)?;
+    let (config, radius_note) = OverlapConfig::for_units(
+        scene.units,
+        &OverlapChoices { seed: args.seed, ..OverlapChoices::default() },
+    );
+    let _out = atomic::OutputFolder::lock(out)?;
+    let meta = RunMeta {
+        scene: scene_dir.to_owned(),
+        scene_fingerprint: Some(scene.fingerprint()),
+        units: scene.units,
+        metric_scale: None,
+        split: None,
+        against: None,
+        empty_frames: Vec::new(),
+    };
+    println!("{}: {} frames, {radius_note}", scene_dir.display(), scene.frames.len());
+    let bars = ui::StageBars::default();
+    let run = FolderRun {
+        scene: &scene,
+        frames: scene.frames.iter().collect(),
+        config,
+        options: JobOptions { memory: MemoryBudget::for_this_machine(), prune: true },
+        meta,
+        out,
+        shard: None,
+        layout: Layout::Dense,
+        crop_grid: Some(geometry::CellGrid::DEFAULT),
+        scales: false,
+    };
+    let RunOutcome::Whole(whole) = run.run(&bars)? else {
+        anyhow::bail!("the demo's ground truth is one whole job");
+    };
+    drop(bars);
+    crate::figures::draw_ground_truth(out, whole.matrix.as_ref(), &whole.summary)?;
+    crate::tables::print_ground_truth(&whole.summary, out);
+    Ok(())
 }
 
 /// What step 3 leaves for the later steps.
@@ -144,32 +165,16 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
         // `train`'s recipe for the box model (docs/experiments/demo-recipe.md); the vector
         // model trains without crops here.
         let recipe = model::train::Recipe::of(head);
+        let net = NetConfig::new(BackboneKind::Small, head, 32, input);
         let config = TrainConfig {
-            net: NetConfig::new(BackboneKind::Small, head, 32, input),
-            target: model::Target::Nso,
-            batch: 32,
-            group: 4,
-            partner_overlap: 0.1,
             lr: 1e-3,
             // An "epoch" of this small scene is 9 steps; 0.95 per epoch would stall.
             decay: 0.99,
             decay_every: None,
-            adam: model::optim::AdamConfig {
-                weight_decay: recipe.weight_decay,
-                ..model::optim::AdamConfig::default()
-            },
-            augment: model::data::Augment::default(),
             steps: if is_box { args.train_steps } else { args.vector_steps },
-            minutes: None,
-            val_every: 100,
-            seed: args.seed,
-            select: model::train::Selection::Acc,
             crops: is_box
                 .then_some(model::crops::CropAugment { share: recipe.crop_share, min_rows: crop_rows }),
-            keep_every: None,
-            scale_weight: recipe.scale_weight,
-            scale_target: recipe.scale_target,
-            anneal: recipe.anneal,
+            ..TrainConfig::of_recipe(net, recipe, args.seed)
         };
         let out = args.out.join("models").join(head.name());
         let _ = std::fs::remove_dir_all(&out);
@@ -236,20 +241,30 @@ fn read_the_boxes(args: &Args, scene_dir: &Path, overlap_dir: &Path, learned: &L
     )?)?;
     zoom_scales(&meta, overlap_dir, &scene, &learned.box_model, &args.out.join("models/cache"))?;
 
-    let gallery = args.out.join("gallery");
-    let _ = std::fs::remove_dir_all(&gallery);
-    embed::embed(&embed::EmbedArgs {
-        model: learned.box_model.clone(),
-        scene: Some(scene_dir.to_owned()),
-        format: scenes::readers::SceneFormat::Folder,
-        folder: crate::data::FolderArgs::default(),
-        split: Some(scenes::Split::Train),
-        split_block: DEMO_BLOCK,
-        images: None,
-        list: None,
-        out: gallery.clone(),
-        batch: 32,
-    })?;
+    let gallery_dir = args.out.join("gallery");
+    let _ = std::fs::remove_dir_all(&gallery_dir);
+    let (net, config) = crate::data::load_model(&learned.box_model)?;
+    let gallery = {
+        let _out = atomic::OutputFolder::lock(&gallery_dir)?;
+        let items = scene.images(Some(scenes::Split::Train), DEMO_BLOCK);
+        let bar = ui::progress(items.len() as u64, "embed");
+        let update = model::infer::embed_into(
+            &gallery_dir,
+            (&net, &config, &learned.box_model),
+            items,
+            Some(scene.fingerprint()),
+            32,
+            &mut |n| bar.inc(n as u64),
+        )?;
+        bar.finish_and_clear();
+        println!(
+            "{}: {} images, boxes D = {}",
+            gallery_dir.display(),
+            update.gallery.len(),
+            update.gallery.dim()
+        );
+        update.gallery
+    };
     // A test zoom view whose parent is in the gallery, else the first test view.
     let is_test = |i: usize| demo_split(i) == scenes::Split::Test;
     let query = meta
@@ -264,21 +279,22 @@ fn read_the_boxes(args: &Args, scene_dir: &Path, overlap_dir: &Path, learned: &L
         .map(|f| scene.frames[f.index].image.clone())
         .ok_or_else(|| anyhow::anyhow!("the demo scene has no test frame"))?;
     println!("query {} against the training frames:", query.display());
-    let pictures = args.out.join("query");
-    embed::query(&embed::QueryArgs {
-        image: query,
-        model: learned.box_model.clone(),
-        gallery,
-        k: 5,
-        rank: boxes::RankBy::Symmetric,
-        window: None,
-        json: None,
-        plot: Some(pictures),
-        gallery_images: Some(scene_dir.to_owned()),
-        plot_count: 60,
-        gt: Some(overlap_dir.to_owned()),
-        folder: crate::data::FolderArgs::default(),
-    })
+    let q = model::infer::embed_box(&net, &query)?;
+    let index = gallery.index()?;
+    let hits = index.top_k(&q, 5, boxes::Ranking::Symmetric, boxes::Strategy::Auto)?;
+    crate::tables::print_hits(&gallery, &hits);
+    let all = index.top_k(&q, gallery.len(), boxes::Ranking::Symmetric, boxes::Strategy::Auto)?;
+    let ranked: Vec<(&str, (f32, f32))> =
+        all.iter().map(|h| (gallery.names()[h.index].as_str(), (h.enclosure, h.concentration))).collect();
+    let folder = crate::data::FolderArgs::default();
+    crate::figures::draw_query_figures(
+        &args.out.join("query"),
+        &query,
+        (scene_dir, &folder),
+        Some(overlap_dir),
+        &ranked,
+        60,
+    )
 }
 
 /// The predicted scale of every zoom view with a test-split child against the zoom the
@@ -319,42 +335,44 @@ fn zoom_scales(
 
 /// Step 5: relocalize the test views against the training frames.
 fn localize_test_views(args: &Args, scene_dir: &Path, overlap_dir: &Path, learned: &Learned) -> Result<()> {
+    use crate::localization::{descriptor_ranker, model_ranker, truth_ranker};
+    use localize::protocol::{plan_rows, FrameSelection, Frames, Method, Ranker, RowKinds, RowSettings};
     println!("\n5/5 localizing the test views against the training frames (SIFT, PnP RANSAC)");
-    localize::run(&localize::Args {
-        scene: Some(scene_dir.to_owned()),
-        scene_options: crate::data::SceneOptions::with_format(scenes::readers::SceneFormat::Folder),
-        gallery_split: scenes::Split::Train,
-        query_split: scenes::Split::Test,
-        split_block: DEMO_BLOCK,
-        query_images: None,
-        query_intrinsics: None,
-        queries: None,
-        models: vec![
-            ("box".into(), learned.box_model.clone()),
-            ("vector".into(), learned.vector_model.clone()),
-        ],
-        nso_gt: Some(overlap_dir.to_owned()),
-        descriptor_weights: None,
-        oracle_measure: scenes::Measure::Nso,
-        baselines: vec![localize::Baseline::Pose, localize::Baseline::Random, localize::Baseline::Imagenet],
-        k: vec![1],
-        candidates: vec![1],
-        pool: false,
-        prescale: true,
-        refine: true,
-        colour_focal: None,
-        max_angle: 30.0,
-        seed: args.seed,
-        threads: None,
-        out: args.out.join("localize"),
-    })
+    let scene = crate::data::open_scene(scene_dir, scenes::readers::SceneFormat::Folder)?;
+    let selection = FrameSelection {
+        gallery: scenes::Split::Train,
+        queries: scenes::Split::Test,
+        block: DEMO_BLOCK,
+        max_queries: None,
+    };
+    let frames = Frames::select(&scene, selection, None)?;
+    let out = args.out.join("localize");
+    let _out = atomic::OutputFolder::lock(&out)?;
+    const MAX_ANGLE: f64 = 30.0;
+    let method = |name: &str, ranker| Method { name: name.to_owned(), ranker };
+    let methods = vec![
+        method("pose", Ranker::Pose { max_angle: MAX_ANGLE }),
+        method("random", Ranker::Random { seed: args.seed }),
+        method("imagenet", descriptor_ranker(None, &frames, &out)?),
+        method("nso", truth_ranker(overlap_dir, scenes::Measure::Nso, &frames)?),
+        method("box", model_ranker(&learned.box_model, &frames, &out)?),
+        method("vector", model_ranker(&learned.vector_model, &frames, &out)?),
+    ];
+    println!(
+        "{} queries (test split) against {} gallery frames (train split) of {}",
+        frames.queries.len(),
+        frames.gallery.len(),
+        scene.root.display()
+    );
+    let plan = plan_rows(&methods, &[1], &[1], RowKinds { prescale: true, pool: false, refine: true });
+    let settings = RowSettings { colour: localize::ColourIntrinsics::DepthK, max_angle: MAX_ANGLE };
+    crate::localization::run_and_report(&out, &methods, &frames, &plan, settings, None, None)
 }
 
 /// For each kind of derived view, the mean NSO from the parent to the view and back: the
 /// asymmetry the box embedding has to learn (a zoom-in covers little of its parent, its
 /// parent covers all of it).
-fn relation_table(synth: &synth::Args, overlap_dir: &std::path::Path) -> Result<()> {
-    let scene = scenes::synth::SyntheticScene::generate(&synth.config());
+fn relation_table(scene: &SyntheticScene, overlap_dir: &Path) -> Result<()> {
     let matrix = crate::data::read_overlap_matrix(overlap_dir)?.0;
     let mut table = ui::table(["derived view", "count", "NSO(parent→view)", "NSO(view→parent)"]);
     for label in &FrameKind::LABELS[1..] {

@@ -1,12 +1,11 @@
 //! `boxoverlap eval`: the paper's Table 1 (L1, RMSE, Acc<0.1) for trained models and the
 //! trivial predictors every number should beat.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use boxes::RelationThresholds;
 use model::table::{
-    box_predictions, mean_overlap, scale_of, scale_rows, seed_row, table_rows, Row, ScaleRow, SeedRow,
+    box_predictions, mean_overlap, scale_rows, seed_rows, table_rows, write_predictions, Row,
 };
 
 use crate::data::{geometric_scales, load_images, load_model, SceneOptions};
@@ -98,9 +97,10 @@ struct Evaluation {
 }
 
 pub fn run(args: &Args) -> Result<()> {
-    let Evaluation { names, pairs, rows, scale_truth, steps } = evaluate(args)?;
+    let Evaluation { names: frame_names, pairs, rows, scale_truth, steps } = evaluate(args)?;
     let scales = scale_truth.as_ref().map(|truth| scale_rows(&box_predictions(&rows), &pairs, truth));
-    let seeds = seed_rows(args, &rows, scales.as_deref(), &steps);
+    let names: Vec<Option<&str>> = args.models.iter().map(|(n, _)| n.as_deref()).collect();
+    let seeds = seed_rows(&names, &rows, scales.as_deref(), &steps);
     print_rows(&rows);
     for row in &rows {
         if let Some(confusion) = &row.relations {
@@ -127,85 +127,9 @@ pub fn run(args: &Args) -> Result<()> {
         scenes::atomic::write_bytes_atomic(path, &json)?;
     }
     if let Some(path) = &args.predictions {
-        write_predictions(path, &names, &pairs, &rows, scale_truth.as_deref())?;
+        write_predictions(path, &frame_names, &pairs, &rows, scale_truth.as_deref())?;
         println!("per-pair predictions: {}", path.display());
     }
-    Ok(())
-}
-
-/// A [`SeedRow`] per NAME of --model, in the order the names first appear.
-fn seed_rows(args: &Args, rows: &[Row], scales: Option<&[ScaleRow]>, steps: &[Option<u64>]) -> Vec<SeedRow> {
-    let mut names: Vec<&str> = Vec::new();
-    for name in args.models.iter().filter_map(|(n, _)| n.as_deref()) {
-        if !names.contains(&name) {
-            names.push(name);
-        }
-    }
-    // The trained rows come first, in --model's order; the scale rows of the box models too.
-    names
-        .into_iter()
-        .map(|name| {
-            let runs: Vec<_> = args
-                .models
-                .iter()
-                .zip(rows)
-                .zip(steps)
-                .filter(|(((n, _), _), _)| n.as_deref() == Some(name))
-                .map(|((_, row), &step)| {
-                    let scale = scales.and_then(|s| s.iter().find(|s| s.name == row.name));
-                    (row, scale, step)
-                })
-                .collect();
-            seed_row(name, &runs)
-        })
-        .collect()
-}
-
-/// The `--predictions` CSV: one line per trained model of `rows` and pair of `pairs`.
-fn write_predictions(
-    path: &Path,
-    names: &[String],
-    pairs: &[(usize, usize, [f32; 2])],
-    rows: &[Row],
-    scale_truth: Option<&[Option<f64>]>,
-) -> Result<()> {
-    let thresholds = RelationThresholds::default();
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record([
-        "model",
-        "a",
-        "b",
-        "nso_ab",
-        "nso_ba",
-        "predicted_ab",
-        "predicted_ba",
-        "relation",
-        "predicted_relation",
-        "margin",
-        "scale",
-        "predicted_scale",
-    ])?;
-    for row in rows {
-        let Some(predictions) = &row.predictions else { continue };
-        for (i, (p, &(a, b, _))) in predictions.iter().zip(pairs).enumerate() {
-            let ([t_ab, t_ba], [p_ab, p_ba]) = (p.truth, p.predicted);
-            w.write_record([
-                row.name.clone(),
-                names[a].clone(),
-                names[b].clone(),
-                t_ab.to_string(),
-                t_ba.to_string(),
-                p_ab.to_string(),
-                p_ba.to_string(),
-                thresholds.classify(t_ab, t_ba).name().to_owned(),
-                thresholds.classify(p_ab, p_ba).name().to_owned(),
-                thresholds.margin(t_ab, t_ba).to_string(),
-                scenes::csv_number(scale_truth.and_then(|t| t[i])),
-                scenes::csv_number(scale_of(p.predicted)),
-            ])?;
-        }
-    }
-    scenes::atomic::write_bytes_atomic(path, &w.into_inner()?)?;
     Ok(())
 }
 

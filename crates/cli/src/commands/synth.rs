@@ -111,12 +111,7 @@ pub fn run(args: &Args) -> Result<()> {
     let bar = ui::progress(cameras.len() as u64, "rendering");
     write_rooms(&rooms, 1.0, &args.out, &|_| bar.inc(1))?;
     bar.finish_and_clear();
-    let mut table = ui::table(["kind", "frames"]);
-    for label in scenes::synth::FrameKind::LABELS {
-        let n = cameras.iter().filter(|c| c.kind.label() == label).count();
-        table.add_row([label.to_owned(), n.to_string()]);
-    }
-    println!("{table}");
+    crate::tables::print_frame_kinds(cameras.iter().copied());
     println!(
         "{} frames of {}×{} in {} room(s), {:.1} s → {}",
         cameras.len(),

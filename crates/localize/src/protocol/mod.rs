@@ -6,6 +6,7 @@
 //! end that embeds images (the CLI, Python) brings those.
 
 mod outputs;
+mod select;
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -15,7 +16,8 @@ use rayon::prelude::*;
 use scenes::{Frame, Scene};
 use serde::Serialize;
 
-pub use outputs::{write_hloc_poses, write_queries_csv, write_summary};
+pub use outputs::{write_hloc_poses, write_outputs, write_queries_csv, write_summary};
+pub use select::{FrameSelection, UnposedQueries};
 
 use crate::{
     retrieval, ColourIntrinsics, DetectedQuery, GalleryCache, LocalizeConfig, LocalizeError, PosedGallery,
@@ -332,6 +334,26 @@ pub struct RowSettings {
     pub colour: ColourIntrinsics,
     /// Degrees between viewing directions that a refinement's nearest camera may have.
     pub max_angle: f64,
+}
+
+/// Runs every row of `plan` in order, each over every query (on the current rayon pool):
+/// `on_query` after each query, `on_row` with each finished row's index and summary.
+pub fn run_rows(
+    plan: &[RowSpec],
+    methods: &[Method],
+    frames: &Frames<'_>,
+    settings: RowSettings,
+    cache: &GalleryCache,
+    on_query: &(dyn Fn() + Sync),
+    on_row: &mut (dyn FnMut(usize, &RowSpec, &SummaryRow) + Send),
+) -> Result<Vec<RowRun>> {
+    let mut runs: Vec<RowRun> = Vec::with_capacity(plan.len());
+    for (row, &spec) in plan.iter().enumerate() {
+        let run = run_row(spec, &runs, methods, frames, settings, cache, on_query)?;
+        on_row(row, &spec, &summarise(&methods[spec.method].name, &run));
+        runs.push(run);
+    }
+    Ok(runs)
 }
 
 /// Runs one row over every query (in parallel, on the current rayon pool), calling

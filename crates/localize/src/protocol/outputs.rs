@@ -46,6 +46,24 @@ fn csv_bytes(w: csv::Writer<Vec<u8>>) -> Result<Vec<u8>> {
     w.into_inner().map_err(|e| LocalizeError::Csv(e.into_error().into()))
 }
 
+/// Every file of a run in `out`: `queries.csv`, `poses/` (hloc's results file of each row,
+/// names relative to `query_root` for images from outside the scene) and `summary.csv` /
+/// `summary.json`, whose rows it returns.
+pub fn write_outputs(
+    out: &Path,
+    methods: &[Method],
+    frames: &Frames<'_>,
+    runs: &[RowRun],
+    query_root: Option<&Path>,
+) -> Result<Vec<SummaryRow>> {
+    let summary: Vec<SummaryRow> =
+        runs.iter().map(|r| super::summarise(&methods[r.spec.method].name, r)).collect();
+    write_queries_csv(&out.join("queries.csv"), methods, frames, runs)?;
+    write_hloc_poses(&out.join("poses"), methods, frames, runs, query_root)?;
+    write_summary(out, &summary)?;
+    Ok(summary)
+}
+
 /// `queries.csv`: one line per row and query, with the gallery frame, scales, matches,
 /// inliers, errors, failure, the estimated camera centre and rotation (quaternion w x y z)
 /// and the seconds per stage.

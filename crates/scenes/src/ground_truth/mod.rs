@@ -24,6 +24,7 @@ mod log;
 mod origin;
 mod outputs;
 mod plan;
+mod run;
 mod scales;
 
 use std::path::Path;
@@ -45,7 +46,8 @@ pub use log::{read_shards, MergedShards, ResultLog, ShardFiles, SHARD_FILE, SHAR
 pub use origin::{Origin, OriginCheck, SUMMARY_FILE};
 pub use outputs::{pruned_share, write_outputs, RunMeta, RunReport, SamplingError, Summary, OUTPUT_ENTRIES};
 pub use plan::{current_rss, human_bytes, machine_memory, peak_rss, MemoryBudget, Shard};
-pub use scales::{DirectedScales, PairScales, SCALES_FILE, SCALE_MIN_OVERLAP};
+pub use run::{FolderRun, Layout, RunOutcome, RunProgress, Silent, WholeRun};
+pub use scales::{geometric_scales, DirectedScales, PairScales, SCALES_FILE, SCALE_MIN_OVERLAP};
 
 use crate::error::{Result, ScenesError};
 use crate::frame::{Frame, Units};

@@ -132,6 +132,39 @@ impl DirectedScales<'_> {
     }
 }
 
+/// The geometric scale ([`super::scene_pair_scales`]) of each pair whose NSO
+/// is at least `min_overlap` both ways (None otherwise): read from the scales.csv of the
+/// ground-truth folder `gt` where it has one that covers them (the same values), else
+/// computed from the frames' depth.
+pub fn geometric_scales(
+    scene: &crate::Scene,
+    gt: Option<&Path>,
+    names: &[String],
+    pairs: &[(usize, usize, [f32; 2])],
+    min_overlap: f32,
+    progress: &dyn super::RunProgress,
+) -> Result<Vec<Option<f64>>> {
+    let kept = |p: &(usize, usize, [f32; 2])| p.2[0] >= min_overlap && p.2[1] >= min_overlap;
+    let stored = gt.map(|gt| gt.join(super::SCALES_FILE)).filter(|p| p.is_file());
+    if let Some(path) = stored.filter(|_| min_overlap >= super::SCALE_MIN_OVERLAP) {
+        let file = super::PairScales::read(&path)?;
+        let directed = file.directed(&path);
+        return pairs
+            .iter()
+            .map(|p| if kept(p) { directed.scale(&names[p.0], &names[p.1]) } else { Ok(None) })
+            .collect();
+    }
+    let kept_pairs: Vec<(usize, usize)> = pairs.iter().filter(|p| kept(p)).map(|p| (p.0, p.1)).collect();
+    progress.stage("surfaces", super::frames_of(&kept_pairs).len() as u64);
+    let scales = super::scene_pair_scales(scene, names, &kept_pairs, &|| progress.advance(1))?;
+    let mut scales = scales.into_iter();
+    Ok(pairs
+        .iter()
+        // scene_pair_scales gives one scale per kept pair, in order.
+        .map(|p| if kept(p) { scales.next().flatten() } else { None })
+        .collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -6,7 +6,7 @@ mod scale;
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use boxes::{EmbeddingKind, Gallery, PendingImages};
+use boxes::EmbeddingKind;
 use scenes::readers::SceneFormat;
 
 use crate::data::{FolderArgs, SceneOptions};
@@ -64,17 +64,14 @@ fn sources(args: &EmbedArgs) -> Result<(NamedImages, Option<String>)> {
     if let Some(scene) = &args.scene {
         let scene =
             crate::data::open_scene_with(scene, &SceneOptions::with_folder(args.format, &args.folder))?;
-        return Ok((
-            crate::data::scene_images(&scene, args.split, args.split_block),
-            Some(scene.fingerprint()),
-        ));
+        return Ok((scene.images(args.split, args.split_block), Some(scene.fingerprint())));
     }
     let paths = match (&args.images, &args.list) {
-        (Some(dir), _) => crate::data::image_files(dir)?,
-        (None, Some(list)) => crate::data::image_folder_or_list(list)?,
+        (Some(dir), _) => scenes::images::image_files(dir)?,
+        (None, Some(list)) => scenes::images::image_folder_or_list(list)?,
         (None, None) => bail!("give the images to embed: --scene, --images or --list"),
     };
-    Ok((crate::data::named_files(paths), None))
+    Ok((scenes::images::named_by_file(paths), None))
 }
 
 pub fn embed(args: &EmbedArgs) -> Result<()> {
@@ -91,35 +88,31 @@ pub fn embed(args: &EmbedArgs) -> Result<()> {
     if items.is_empty() {
         bail!("no images to embed");
     }
-    // Refuse a foreign gallery before any work; skip what it already holds.
-    let existing = if args.out.join("gallery.json").exists() {
-        Some(Gallery::read_for(&args.out, &config.model_id())?)
-    } else {
-        None
-    };
-    let pending = PendingImages::of(existing.as_ref(), items);
-    if pending.unstamped > 0 {
+    let bar = crate::ui::progress(items.len() as u64, "embed");
+    let update = model::infer::embed_into(
+        &args.out,
+        (&net, &config, &args.model),
+        items,
+        scene_fingerprint,
+        args.batch,
+        &mut |n| bar.inc(n as u64),
+    )?;
+    bar.finish_and_clear();
+    if update.unstamped > 0 {
         eprintln!(
             "note: {} images of {} carry no source stamp (an earlier version wrote them); they are \
              kept without checking whether their files changed",
-            pending.unstamped,
+            update.unstamped,
             args.out.display()
         );
     }
-    let mut new = crate::data::embed_gallery(&net, &config, &args.model, &pending.items, args.batch)?;
-    if let Some(fingerprint) = scene_fingerprint {
-        new.set_scene_fingerprint(fingerprint);
-    }
-    let (changed, unchanged, unstamped) = (pending.changed, pending.unchanged, pending.unstamped);
-    // Only a gallery that is kept records what its images were made from.
-    pending.stamp(&mut new)?;
-    let all = Gallery::update(&args.out, &new)?;
+    let (all, changed) = (&update.gallery, update.changed);
     println!(
         "{}: {} images ({} new, {changed} changed and embedded again, {} unchanged), {} D = {}",
         args.out.display(),
         all.len(),
-        new.len() - changed,
-        unchanged + unstamped,
+        update.embedded - changed,
+        update.unchanged + update.unstamped,
         match all.kind() {
             EmbeddingKind::Box => "boxes",
             EmbeddingKind::Vector => "vectors",

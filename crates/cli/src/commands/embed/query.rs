@@ -1,12 +1,11 @@
 //! `boxoverlap query`: a query image against a gallery, with Fig. 4.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
-use boxes::{Gallery, GalleryIndex, RankBy, Ranking, RelationThresholds, ScalePolicy, Strategy};
-use scenes::readers::SceneFormat;
+use anyhow::{bail, Result};
+use boxes::{Gallery, GalleryIndex, RankBy, Ranking, Strategy};
 
-use crate::data::{FolderArgs, SceneOptions};
+use crate::data::FolderArgs;
 use crate::ui;
 
 #[derive(Debug, Clone, clap::Args)]
@@ -82,38 +81,7 @@ pub fn query(args: &QueryArgs) -> Result<()> {
         (None, rank) => rank.into(),
     };
     let hits = index.top_k(&q, args.k, ranking, Strategy::Auto)?;
-    let thresholds = RelationThresholds::default();
-    let mut table =
-        ui::table(["rank", "image", "enclosure", "concentration", "relation", "scale q", "scale r"]);
-    let mut rows = Vec::new();
-    for (rank, h) in hits.iter().enumerate() {
-        let name = &gallery.names()[h.index];
-        let relation = thresholds.classify(h.enclosure, h.concentration);
-        // Pixel counts are not in the gallery: the scale assumes images of equal size.
-        let scale = boxes::relative_scale(
-            f64::from(h.enclosure),
-            f64::from(h.concentration),
-            1,
-            1,
-            ScalePolicy::DownsampleOnly,
-        )
-        .ok();
-        table.add_row(vec![
-            (rank + 1).to_string(),
-            name.clone(),
-            format!("{:.3}", h.enclosure),
-            format!("{:.3}", h.concentration),
-            relation.name().to_owned(),
-            scale.map_or("–".into(), |s| format!("{:.2}", s.factor_x)),
-            scale.map_or("–".into(), |s| format!("{:.2}", s.factor_y)),
-        ]);
-        rows.push(serde_json::json!({
-            "rank": rank + 1, "image": name, "enclosure": h.enclosure, "concentration": h.concentration,
-            "relation": relation.name(), "scale_query": scale.map(|s| s.factor_x), "scale_result": scale.map(|s| s.factor_y),
-        }));
-    }
-    println!("{table}");
-    println!("scale q / r: factors to resize the query / the result by so the shared surface has the same size in both (downsample only; images assumed the same size)");
+    let rows = crate::tables::print_hits(&gallery, &hits);
     if let Some(path) = &args.json {
         scenes::atomic::write_bytes_atomic(
             path,
@@ -124,89 +92,20 @@ pub fn query(args: &QueryArgs) -> Result<()> {
         let all = index.top_k(&q, gallery.len(), Ranking::Symmetric, Strategy::Auto)?;
         let ranked: Vec<(&str, (f32, f32))> =
             all.iter().map(|h| (gallery.names()[h.index].as_str(), (h.enclosure, h.concentration))).collect();
-        draw_figures(dir, &args.image, (images, &args.folder), args.gt.as_deref(), &ranked, args.plot_count)?;
+        crate::figures::draw_query_figures(
+            dir,
+            &args.image,
+            (images, &args.folder),
+            args.gt.as_deref(),
+            &ranked,
+            args.plot_count,
+        )?;
     }
     Ok(())
 }
 
 /// Gallery names → image paths: a scene's frame names, or file names in a folder (unless
 /// `folder` options were given for a scene that then does not open).
-fn image_paths(source: &Path, folder: &FolderArgs) -> Result<std::collections::HashMap<String, PathBuf>> {
-    match crate::data::open_scene_with(source, &SceneOptions::with_folder(SceneFormat::Auto, folder)) {
-        Ok(scene) => return Ok(scene.frames.into_iter().map(|f| (f.name, f.image)).collect()),
-        Err(e) if folder.given().is_some() => return Err(e),
-        Err(_) => {}
-    }
-    let entries = std::fs::read_dir(source)
-        .with_context(|| format!("{}: not a scene or a folder", source.display()))?;
-    Ok(entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter_map(|p| Some((p.file_name()?.to_string_lossy().into_owned(), p)))
-        .collect())
-}
-
-/// Writes Fig. 4 (map and per-relation grid) of a query and all its results, best first.
-fn draw_figures(
-    dir: &Path,
-    query_image: &Path,
-    (gallery_images, folder): (&Path, &FolderArgs),
-    gt: Option<&Path>,
-    ranked: &[(&str, (f32, f32))],
-    count: usize,
-) -> Result<()> {
-    let paths = image_paths(gallery_images, folder)?;
-    // The query's own name, for the ground truth: the frame whose image it is, else its file name.
-    let canonical = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_owned());
-    let query_canonical = canonical(query_image);
-    let query_name =
-        paths.iter().find(|(_, p)| canonical(p) == query_canonical).map(|(n, _)| n.clone()).unwrap_or_else(
-            || query_image.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-        );
-    // True (enclosure, concentration) by result name, where the ground truth knows both.
-    let mut truth = std::collections::HashMap::new();
-    if let Some(gt) = gt {
-        if let Ok(scene) = crate::data::open_scene_with(
-            gallery_images,
-            &SceneOptions::with_folder(SceneFormat::Auto, folder),
-        ) {
-            crate::data::check_ground_truth_scene(gt, &scene)?;
-        }
-        let (matrix, npy) = crate::data::read_overlap_matrix(gt)?;
-        let names: Vec<&str> = ranked.iter().map(|r| r.0).collect();
-        match matrix.overlaps_with(&query_name, &names) {
-            Some(overlaps) => truth.extend(
-                names
-                    .iter()
-                    .zip(overlaps)
-                    .filter(|(_, o)| o.iter().all(|v| v.is_finite()))
-                    .map(|(n, o)| (*n, (o[0], o[1]))),
-            ),
-            None => eprintln!(
-                "note: {} has no frame `{query_name}`: pictures show predictions only",
-                npy.display()
-            ),
-        }
-    }
-    let bar = ui::spinner("pictures");
-    plot::figures::query_figures(
-        dir,
-        (&query_name, query_image),
-        ranked,
-        &paths,
-        gallery_images,
-        &truth,
-        count,
-        &RelationThresholds::default(),
-    )?;
-    bar.finish_and_clear();
-    println!(
-        "pictures: {} and {} (.png and .svg)",
-        dir.join("enclosure_concentration").display(),
-        dir.join("relations").display()
-    );
-    Ok(())
-}
-
 /// `--window emin,emax,cmin,cmax`: two ranges of overlaps.
 fn parse_window(text: &str) -> Result<[f32; 4], String> {
     let window = crate::ui::four_numbers::<String>(text)?;

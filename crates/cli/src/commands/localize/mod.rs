@@ -1,21 +1,16 @@
 //! `boxoverlap localize`: camera relocalization by retrieval, SIFT, FLANN and PnP RANSAC —
 //! the paper's Table 2 and Fig. 5 protocol, with every retrieval method side by side.
 
-mod rankers;
-mod report;
-
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use localize::protocol::{
-    plan_rows, run_row, summarise, Frames, Method, QueryItem, Ranker, RowKinds, RowRun, RowSettings,
-    SummaryRow,
+    plan_rows, FrameSelection, Frames, Method, QueryItem, Ranker, RowKinds, RowSettings, UnposedQueries,
 };
-use localize::{ColourIntrinsics, GalleryCache};
-use scenes::{Scene, Split};
+use localize::ColourIntrinsics;
+use scenes::Split;
 
 use crate::data::SceneOptions;
-use crate::ui;
 
 #[derive(Debug, Clone, clap::Args)]
 #[command(
@@ -193,13 +188,32 @@ pub fn run(args: &Args) -> Result<()> {
     if let Some(gt) = &args.nso_gt {
         crate::data::check_ground_truth_scene(gt, &scene)?;
     }
-    let frames = select_frames(&scene, args)?;
+    let selection = FrameSelection {
+        gallery: args.gallery_split,
+        queries: args.query_split,
+        block: args.split_block,
+        max_queries: args.queries,
+    };
+    let unposed = match &args.query_images {
+        Some(source) => {
+            let gallery_camera =
+                scenes::split::select_in(&scene.frames, args.gallery_split, args.split_block)
+                    .first()
+                    .map(|(_, f)| f.camera);
+            let queries = match gallery_camera {
+                Some(camera) => unposed_queries(source, args, &camera)?,
+                None => Vec::new(),
+            };
+            Some(UnposedQueries { source, queries })
+        }
+        None => None,
+    };
+    let frames = Frames::select(&scene, selection, unposed)?;
     let colour = match args.colour_focal {
         Some(f) => ColourIntrinsics::Focal(f),
         None => ColourIntrinsics::DepthK,
     };
     let _out = atomic::OutputFolder::lock(&args.out)?;
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(args.threads.unwrap_or(0)).build()?;
 
     if !frames.posed() {
         let needs_pose: Vec<&str> = args
@@ -239,101 +253,24 @@ pub fn run(args: &Args) -> Result<()> {
             ColourIntrinsics::Focal(f) => format!("f = {f} px about the image centre"),
         }
     );
-
     let kinds = RowKinds { prescale: args.prescale, pool: args.pool, refine: args.refine };
     let plan = plan_rows(&methods, &args.k, &args.candidates, kinds);
-    let cache = GalleryCache::new();
     let settings = RowSettings { colour, max_angle: args.max_angle };
-    let bar = ui::progress((plan.len() * frames.queries.len()) as u64, "localize");
-    let mut runs: Vec<RowRun> = Vec::with_capacity(plan.len());
-    for (row, &spec) in plan.iter().enumerate() {
-        let run =
-            pool.install(|| run_row(spec, &runs, &methods, &frames, settings, &cache, &|| bar.inc(1)))?;
-        // One line per finished row, so that a long run in a log shows its progress.
-        let done = summarise(&methods[spec.method].name, &run);
-        bar.suspend(|| {
-            let accuracy = if frames.posed() {
-                format!("{:.1}% < 5 cm & 5°, ", 100.0 * done.within_5cm_5deg)
-            } else {
-                String::new()
-            };
-            eprintln!(
-                "row {}/{}: {}: {accuracy}{} failures",
-                row + 1,
-                plan.len(),
-                spec.label(&done.method),
-                done.failures
-            );
-        });
-        runs.push(run);
-    }
-    bar.finish_and_clear();
-
-    let summary: Vec<SummaryRow> = runs.iter().map(|r| summarise(&methods[r.spec.method].name, r)).collect();
-    localize::protocol::write_queries_csv(&args.out.join("queries.csv"), &methods, &frames, &runs)?;
-    localize::protocol::write_hloc_poses(
-        &args.out.join("poses"),
+    crate::localization::run_and_report(
+        &args.out,
         &methods,
         &frames,
-        &runs,
+        &plan,
+        settings,
+        args.threads,
         args.query_images.as_deref(),
-    )?;
-    localize::protocol::write_summary(&args.out, &summary)?;
-    report::plot_rotation_errors(&args.out.join("rotation_errors"), &methods, &runs, args.k[0])?;
-    if frames.posed() {
-        report::print_summary(&summary);
-    } else {
-        report::print_estimates(&methods, &frames, &runs);
-    }
-    println!(
-        "outputs in {}: queries.csv, summary.csv, summary.json, poses/ (hloc), rotation_errors.svg/.png ({} gallery frames' features cached)",
-        args.out.display(),
-        cache.len()
-    );
-    Ok(())
-}
-
-fn select_frames<'a>(scene: &'a Scene, args: &Args) -> Result<Frames<'a>> {
-    let indices = |split: Split| -> Vec<usize> {
-        scenes::split::select_in(&scene.frames, split, args.split_block).into_iter().map(|(i, _)| i).collect()
-    };
-    let gallery = indices(args.gallery_split);
-    if gallery.is_empty() {
-        bail!("{}: the {} split has no frames", scene.root.display(), args.gallery_split);
-    }
-    let mut queries: Vec<QueryItem> = match &args.query_images {
-        Some(source) => unposed_queries(source, args, &scene.frames[gallery[0]].camera)?,
-        None => {
-            if args.gallery_split == args.query_split {
-                bail!("the query split must differ from the gallery split (a query would retrieve itself)");
-            }
-            indices(args.query_split).into_iter().map(|i| QueryItem::from_frame(scene, i)).collect()
-        }
-    };
-    if queries.is_empty() {
-        match &args.query_images {
-            Some(source) => bail!("{}: no query images (.jpg, .jpeg or .png) there", source.display()),
-            None => {
-                bail!("{}: no query images (the {} split is empty)", scene.root.display(), args.query_split)
-            }
-        }
-    }
-    if let Some(n) = args.queries {
-        if n < queries.len() {
-            // Evenly spread, so a short run still sees every part of the trajectory.
-            let len = queries.len();
-            let keep: std::collections::HashSet<usize> = (0..n).map(|i| i * len / n).collect();
-            queries =
-                queries.into_iter().enumerate().filter(|(i, _)| keep.contains(i)).map(|(_, q)| q).collect();
-        }
-    }
-    Ok(Frames::new(scene, gallery, queries))
+    )
 }
 
 /// Images without poses (a folder of .jpg/.png or a list file), all with the camera of
 /// --query-intrinsics, or else the gallery's intrinsics scaled to each image's size.
 fn unposed_queries(source: &Path, args: &Args, gallery_camera: &geometry::Camera) -> Result<Vec<QueryItem>> {
-    let paths = crate::data::image_folder_or_list(source)?;
+    let paths = scenes::images::image_folder_or_list(source)?;
     paths
         .into_iter()
         .map(|image| {
@@ -347,32 +284,29 @@ fn unposed_queries(source: &Path, args: &Args, gallery_camera: &geometry::Camera
 }
 
 fn build_methods(args: &Args, frames: &Frames<'_>) -> Result<Vec<Method>> {
+    use crate::localization::{descriptor_ranker, model_ranker, truth_ranker};
     let mut methods = Vec::new();
     for b in &args.baselines {
         let (name, ranker) = match b {
             Baseline::Time => ("time", Ranker::Time),
             Baseline::Pose => ("pose", Ranker::Pose { max_angle: args.max_angle }),
             Baseline::Random => ("random", Ranker::Random { seed: args.seed }),
-            Baseline::Imagenet => (
-                "imagenet",
-                rankers::descriptor_ranker(args.descriptor_weights.as_deref(), frames, &args.out)?,
-            ),
+            Baseline::Imagenet => {
+                ("imagenet", descriptor_ranker(args.descriptor_weights.as_deref(), frames, &args.out)?)
+            }
             Baseline::None => continue,
         };
         methods.push(Method { name: name.to_owned(), ranker });
     }
     if let Some(gt) = &args.nso_gt {
-        let ranker = rankers::nso_ranker(gt, args.oracle_measure, frames)?;
+        let ranker = truth_ranker(gt, args.oracle_measure, frames)?;
         methods.push(Method { name: args.oracle_measure.to_string(), ranker });
     }
     for (name, checkpoint) in &args.models {
         if methods.iter().any(|m| &m.name == name) {
             bail!("two methods are called `{name}`: give each --model its own name");
         }
-        methods.push(Method {
-            name: name.clone(),
-            ranker: rankers::model_ranker(checkpoint, frames, &args.out)?,
-        });
+        methods.push(Method { name: name.clone(), ranker: model_ranker(checkpoint, frames, &args.out)? });
     }
     Ok(methods)
 }

@@ -3,8 +3,9 @@
 use std::path::PathBuf;
 
 use geometry::{NormalSupport, NormalWeighting, Radius};
-use scenes::ground_truth::{MemoryBudget, OverlapChoices, OverlapConfig, PairSelection, PointCount, Shard};
-use scenes::pairs::Listed;
+use scenes::ground_truth::{
+    Layout, MemoryBudget, OverlapChoices, OverlapConfig, PairSelection, PointCount, Shard,
+};
 use scenes::{Measure, Split, Units};
 
 use crate::data::SceneOptions;
@@ -114,8 +115,8 @@ pub struct Args {
     /// nso.png), `sparse` (only pairs with a non-zero direction, no matrix: every other pair
     /// of the job is 0; train, eval and localize read both), or `auto` (dense up to 20,000
     /// frames).
-    #[arg(long, value_enum, default_value_t = Outputs::Auto)]
-    pub outputs: Outputs,
+    #[arg(long, default_value_t = Layout::Auto, value_parser = ui::choice::<Layout>())]
+    pub outputs: Layout,
     /// Compute only part I of N (0-based) into --out; join the parts with `overlap-merge`.
     #[arg(long, value_name = "I/N")]
     pub shard: Option<Shard>,
@@ -168,29 +169,6 @@ fn parse_radius(s: &str) -> Result<Radius, String> {
 
 fn parse_memory(s: &str) -> Result<MemoryBudget, String> {
     MemoryBudget::parse(s)
-}
-
-/// Dense or sparse outputs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Outputs {
-    Auto,
-    Dense,
-    Sparse,
-}
-
-/// Above this many frames `--outputs auto` writes sparse outputs (a dense float32 matrix of
-/// 20,000 frames is 1.6 GB).
-const DENSE_UP_TO: usize = 20_000;
-
-impl Outputs {
-    pub(super) fn listed(self, frames: usize) -> Listed {
-        match self {
-            Self::Dense => Listed::All,
-            Self::Sparse => Listed::Nonzero,
-            Self::Auto if frames > DENSE_UP_TO => Listed::Nonzero,
-            Self::Auto => Listed::All,
-        }
-    }
 }
 
 /// `all`, or a positive count.

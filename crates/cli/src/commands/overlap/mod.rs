@@ -2,20 +2,20 @@
 
 mod args;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use scenes::ground_truth::{
-    human_bytes, peak_rss, pruned_share, write_outputs, GroundTruth, JobOptions, JobStats, MemoryBudget,
-    OverlapJob, PairSelection, ResultLog, RunMeta, RunReport, Shard, ShardFiles, Summary, RESUME_LOG,
+    peak_rss, pruned_share, write_outputs, FolderRun, JobOptions, Layout, MemoryBudget, PairSelection,
+    RunMeta, RunOutcome, RunReport, Shard, Summary,
 };
 use scenes::{Frame, Measure};
 
 use crate::data::open_scene_with;
 use crate::ui;
 
-pub use args::{Args, Count, Outputs};
+pub use args::Args;
 
 /// `boxoverlap overlap`: the whole job into --out, or one shard of it.
 pub fn run(args: &Args) -> Result<Option<Summary>> {
@@ -54,7 +54,7 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
     if frames.len() < 2 {
         bail!("{}: need at least 2 frames, the selection has {}", scene_path.display(), frames.len());
     }
-    if args.outputs == Outputs::Sparse && matches!(config.selection, PairSelection::Sampled { .. }) {
+    if args.outputs == Layout::Sparse && matches!(config.selection, PairSelection::Sampled { .. }) {
         return Err(ui::usage(
             "--outputs sparse needs --pairs all or --against: the unlisted pairs of a sample are not known to be 0",
         ));
@@ -76,17 +76,6 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
         memory: args.memory.unwrap_or_else(MemoryBudget::for_this_machine),
         prune: !args.no_prune,
     };
-
-    let started = Instant::now();
-    let bar = ui::progress(frames.len() as u64, "frames");
-    let job =
-        OverlapJob::prepare_with_tracks(frames, scene.tracks.as_ref(), config, options, &|| bar.inc(1))?;
-    bar.finish_and_clear();
-    let seconds_surveys = started.elapsed().as_secs_f64();
-    let empty_frames: Vec<String> = job.empty_frames().into_iter().map(str::to_owned).collect();
-    for name in &empty_frames {
-        eprintln!("warning: frame {name} has no valid depth pixel; its overlaps are 0");
-    }
     let meta = RunMeta {
         scene: scene_path.clone(),
         scene_fingerprint: Some(scene.fingerprint()),
@@ -94,101 +83,60 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
         metric_scale: args.metric_scale,
         split: args.split,
         against: args.against,
-        empty_frames,
+        empty_frames: Vec::new(),
     };
-    println!("{}: {} frames, {radius_note}", scene_path.display(), job.names().len());
-
+    println!("{}: {} frames, {radius_note}", scene_path.display(), frames.len());
+    let bars = ui::StageBars::default();
+    let outcome = FolderRun {
+        scene: &scene,
+        frames,
+        config,
+        options,
+        meta,
+        out: &args.out,
+        shard: args.shard,
+        layout: args.outputs,
+        crop_grid,
+        scales: args.scales(),
+    }
+    .run(&bars)?;
+    drop(bars);
     let shard = args.shard.unwrap_or(Shard::WHOLE);
-    if args.shard.is_some() && args.out.join(scenes::ground_truth::SHARD_FILE).exists() {
-        let done = ShardFiles::read(&args.out)?;
-        if done.key != *job.key() || done.shard != shard {
-            bail!(
-                "{}: holds shard {} of another job ({}); use another --out or delete it",
+    let whole = match outcome {
+        RunOutcome::ShardDone => {
+            println!("shard {shard} is already complete in {}", args.out.display());
+            return Ok(None);
+        }
+        RunOutcome::Shard { stats, report } => {
+            crate::tables::print_ground_truth_run(&report, &args.out);
+            println!(
+                "shard {shard}: {} directed pairs in {}; merge all {} with `boxoverlap overlap-merge`",
+                stats.directed_pairs,
                 args.out.display(),
-                done.shard,
-                done.key.difference(job.key())
+                shard.count
             );
+            return Ok(None);
         }
-        println!("shard {shard} is already complete in {}", args.out.display());
-        return Ok(None);
-    }
-    let (mut log, done) = ResultLog::open(&args.out.join(RESUME_LOG), job.key(), shard)?;
-    let started_pairs = Instant::now();
-    let bar = ui::progress(job.shard_pairs(shard), "directed pairs");
-    let (results, stats) = job.run(shard, &mut log, done, &|n| bar.inc(n))?;
-    bar.finish_and_clear();
-    let seconds_pairs = started_pairs.elapsed().as_secs_f64();
-    let report = |stats: Vec<JobStats>| RunReport {
-        seconds_surveys,
-        seconds_pairs,
-        threads: rayon::current_num_threads(),
-        memory_budget_bytes: options.memory.0,
-        peak_rss_bytes: peak_rss(),
-        pruned_share: pruned_share(&stats),
-        shards: stats,
+        RunOutcome::Whole(whole) => whole,
     };
-    if args.shard.is_some() {
-        let meta_json = serde_json::to_value(&meta)?;
-        let report = report(vec![stats.clone()]);
-        log.finish_shard(&args.out, job.key(), shard, job.pairs(), meta_json, &stats)?;
-        print_run(&report, &args.out);
+    crate::figures::draw_ground_truth(&args.out, whole.matrix.as_ref(), &whole.summary)?;
+    crate::tables::print_ground_truth(&whole.summary, &args.out);
+    if let (Some(grid), Some((path, pairs, seconds))) = (crop_grid, &whole.crops) {
         println!(
-            "shard {shard}: {} directed pairs in {}; merge all {} with `boxoverlap overlap-merge`",
-            stats.directed_pairs,
-            args.out.display(),
-            shard.count
-        );
-        return Ok(None);
-    }
-    let truth = GroundTruth { names: job.names(), pairs: job.pairs().to_vec(), results };
-    let listed = args.outputs.listed(truth.names.len());
-    let mut summary = Summary::new(meta, job.config().clone(), &truth, listed, report(vec![stats]))?;
-    // What an earlier run into this folder wrote beside its pairs must not be read as this
-    // one's: it goes before the new pairs come (and is written again where asked).
-    for name in [scenes::ground_truth::CROPS_FILE, scenes::ground_truth::SCALES_FILE] {
-        let path = args.out.join(name);
-        if path.is_file() {
-            std::fs::remove_file(&path)
-                .with_context(|| format!("removing the earlier run's {}", path.display()))?;
-        }
-    }
-    write_all(&args.out, &truth, &mut summary)?;
-    print_summary(&summary, &args.out);
-    if let Some(grid) = crop_grid {
-        // Before the resume log goes: a failed pass reruns without the first one.
-        let started = Instant::now();
-        let with_hits = truth.results.values().filter(|d| d.hits > 0).count() as u64;
-        let bar = ui::progress(with_hits, "directed pairs, per cell");
-        let grids = job.crop_grids(grid, &truth.results, &|n| bar.inc(n))?;
-        bar.finish_and_clear();
-        let path = args.out.join(scenes::ground_truth::CROPS_FILE);
-        grids.write(&path)?;
-        println!(
-            "crop grids ({}×{} cells) of {} directed pairs in {:.0} s: {}",
+            "crop grids ({}×{} cells) of {pairs} directed pairs in {seconds:.0} s: {}",
             grid.rows,
             grid.cols,
-            grids.pairs.len(),
-            started.elapsed().as_secs_f64(),
             path.display()
         );
     }
-    let scales_path = args.out.join(scenes::ground_truth::SCALES_FILE);
-    if args.scales() {
-        let started = Instant::now();
-        let bar = ui::progress(truth.names.len() as u64, "scales");
-        let scales = scenes::ground_truth::PairScales::compute(&scene, &truth, &|| bar.inc(1))?;
-        bar.finish_and_clear();
-        scales.write(&scales_path)?;
+    if let Some((path, pairs, seconds)) = &whole.scales {
         println!(
-            "geometric scales of {} pairs (NSO ≥ {} both ways) in {:.0} s: {}",
-            scales.pairs.len(),
+            "geometric scales of {pairs} pairs (NSO ≥ {} both ways) in {seconds:.0} s: {}",
             scenes::ground_truth::SCALE_MIN_OVERLAP,
-            started.elapsed().as_secs_f64(),
-            scales_path.display()
+            path.display()
         );
     }
-    log.finish()?;
-    Ok(Some(summary))
+    Ok(Some(whole.summary))
 }
 
 /// The smallest crop-grid cell, in pixels per side: below it a cell holds a handful of
@@ -230,8 +178,8 @@ pub struct MergeArgs {
     #[arg(required = true)]
     pub shards: Vec<PathBuf>,
     /// Dense or sparse outputs, as `overlap --outputs`.
-    #[arg(long, value_enum, default_value_t = Outputs::Auto)]
-    pub outputs: Outputs,
+    #[arg(long, default_value_t = Layout::Auto, value_parser = ui::choice::<Layout>())]
+    pub outputs: Layout,
     /// Output folder.
     #[arg(long, short)]
     pub out: PathBuf,
@@ -257,64 +205,8 @@ pub fn merge(args: &MergeArgs) -> Result<Summary> {
         .output_entries("--out", &args.out, scenes::ground_truth::OUTPUT_ENTRIES)
         .check()?;
     let _out = atomic::OutputFolder::lock(&args.out)?;
-    write_all(&args.out, &merged.truth, &mut summary)?;
-    print_summary(&summary, &args.out);
+    let matrix = write_outputs(&args.out, &merged.truth, &mut summary)?;
+    crate::figures::draw_ground_truth(&args.out, matrix.as_ref(), &summary)?;
+    crate::tables::print_ground_truth(&summary, &args.out);
     Ok(summary)
-}
-
-/// [`write_outputs`] and the pictures of the matrix and the histogram.
-fn write_all(out: &Path, truth: &GroundTruth, summary: &mut Summary) -> Result<()> {
-    if let Some(matrix) = write_outputs(out, truth, summary)? {
-        plot::matrix(&out.join("nso"), &matrix)?;
-    }
-    plot::histogram(&out.join("nso_hist"), "directed NSO", "directed pairs", &summary.histogram)?;
-    Ok(())
-}
-
-fn print_summary(s: &Summary, out: &Path) {
-    let mut table = ui::table(["NSO range", "directed pairs", "share"]);
-    for (i, count) in s.histogram.iter().enumerate() {
-        let share = *count as f64 / s.directed.max(1) as f64;
-        table.add_row([
-            format!("{:.1}–{:.1}", i as f64 / 10.0, (i + 1) as f64 / 10.0),
-            count.to_string(),
-            format!("{:.1}%", 100.0 * share),
-        ]);
-    }
-    println!("{table}");
-    println!(
-        "{} frames, {} pairs ({} directed); mean NSO {:.3} (sampling error ≤ {:.4} mean, {:.4} max), {:.1}% zero, \
-         mean |NSO(a→b) − NSO(b→a)| {:.3}",
-        s.frames,
-        s.pairs,
-        s.directed,
-        s.mean_nso,
-        s.sampling_error.mean,
-        s.sampling_error.max,
-        100.0 * s.share_zero,
-        s.mean_asymmetry
-    );
-    print_run(&s.run, out);
-}
-
-fn print_run(r: &RunReport, out: &Path) {
-    let sum = |f: fn(&JobStats) -> u64| r.shards.iter().map(f).sum::<u64>();
-    let searched = sum(|s| s.searched_pairs);
-    println!(
-        "surveys {:.1} s, pairs {:.1} s ({:.2} ms per searched directed pair on {} threads); {} resumed, {} pruned \
-         ({:.1}%), {} searched; {} target builds, {} at once; peak RSS {} of a {} budget; outputs in {}",
-        r.seconds_surveys,
-        r.seconds_pairs,
-        1e3 * r.seconds_pairs / searched.max(1) as f64,
-        r.threads,
-        sum(|s| s.resumed_pairs),
-        sum(|s| s.pruned_pairs),
-        100.0 * r.pruned_share,
-        searched,
-        sum(|s| s.target_builds),
-        r.shards.iter().map(|s| s.concurrent_targets).max().unwrap_or(0),
-        r.peak_rss_bytes.map_or("?".into(), human_bytes),
-        human_bytes(r.memory_budget_bytes),
-        out.display()
-    );
 }

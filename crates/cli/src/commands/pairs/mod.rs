@@ -13,7 +13,7 @@ use scenes::retrieval::{write_retrieval_pairs, PairsFormat, RetrievalPair};
 use scenes::{Scene, Split};
 
 use crate::data::{FolderArgs, SceneOptions};
-use recall::{RecallSets, RecallTable};
+use recall::RecallSets;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum FormatArg {
@@ -24,9 +24,6 @@ pub enum FormatArg {
     /// CSV: query, gallery, rank, score, enclosure, concentration.
     Csv,
 }
-
-/// Seed of the `random` row of the recall table.
-const RANDOM_SEED: u64 = 0;
 
 #[derive(Debug, Clone, clap::Args)]
 #[command(
@@ -151,8 +148,8 @@ fn embeddings(args: &PairsArgs) -> Result<Embedded> {
     };
     let (net, config) = crate::data::load_model(model)?;
     let gallery_items = match (&scene, &args.images) {
-        (Some(scene), _) => crate::data::scene_images(scene, args.split, args.split_block),
-        (None, Some(images)) => crate::data::named_files(crate::data::image_folder_or_list(images)?),
+        (Some(scene), _) => scene.images(args.split, args.split_block),
+        (None, Some(images)) => scenes::images::named_by_file(scenes::images::image_folder_or_list(images)?),
         (None, None) => {
             return Err(crate::ui::usage(
                 "--model embeds the frames of --scene or the images of --images: give one",
@@ -163,10 +160,10 @@ fn embeddings(args: &PairsArgs) -> Result<Embedded> {
         bail!("no gallery images to embed");
     }
     let query_items = match (&scene, args.query_split, &args.query_images) {
-        (Some(scene), Some(split), _) => {
-            Some(crate::data::scene_images(scene, Some(split), args.split_block))
+        (Some(scene), Some(split), _) => Some(scene.images(Some(split), args.split_block)),
+        (_, _, Some(images)) => {
+            Some(scenes::images::named_by_file(scenes::images::image_folder_or_list(images)?))
         }
-        (_, _, Some(images)) => Some(crate::data::named_files(crate::data::image_folder_or_list(images)?)),
         _ => None,
     };
     if query_items.as_ref().is_some_and(Vec::is_empty) {
@@ -255,7 +252,7 @@ pub fn run(args: &PairsArgs) -> Result<()> {
             let retrieved: Vec<Vec<usize>> =
                 hits.iter().map(|h| h.iter().map(|h: &Hit| h.index).collect()).collect();
             let sets = RecallSets { gallery: &gallery, queries, exclude_same, scene: scene.as_ref() };
-            Some(RecallTable::measure(args, gt, &sets, &label, retrieved)?)
+            Some(recall::measure(args, gt, &sets, &label, retrieved)?)
         }
         None => None,
     };
@@ -276,7 +273,7 @@ pub fn run(args: &PairsArgs) -> Result<()> {
         args.by
     );
     if let Some(table) = recall {
-        table.print(args)?;
+        recall::print(args, &table)?;
     }
     Ok(())
 }

@@ -7,10 +7,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use boxes::Gallery;
-use scenes::retrieval::{recall_at, relevant_images, symmetric_overlaps, Recall};
+use localize::recall::{RecallQuestion, RecallTable, References};
 use scenes::Scene;
 
-use super::{PairsArgs, RANDOM_SEED};
+use super::PairsArgs;
 use crate::ui;
 
 /// The images a recall is measured on.
@@ -21,164 +21,94 @@ pub(super) struct RecallSets<'a> {
     pub scene: Option<&'a Scene>,
 }
 
-/// One row of the recall table.
-#[derive(Debug, serde::Serialize)]
-struct RecallRow {
-    method: String,
-    /// (N, recall at N) for each --recall-at.
-    recall: Vec<(usize, Option<f64>)>,
-}
-
-/// The recall of a retrieval and of the reference rankings on the same queries.
-pub(super) struct RecallTable {
-    truth: PathBuf,
-    queries: usize,
-    gallery: usize,
-    /// True best images per query.
-    relevant: Vec<usize>,
-    rows: Vec<RecallRow>,
-}
-
-impl RecallTable {
-    pub(super) fn measure(
-        args: &PairsArgs,
-        gt: &Path,
-        sets: &RecallSets<'_>,
-        label: &str,
-        retrieved: Vec<Vec<usize>>,
-    ) -> Result<Self> {
-        match sets.scene {
-            Some(scene) => crate::data::check_ground_truth_scene(gt, scene)?,
-            // Galleries embedded from a scene record whose frames they hold.
-            None => {
-                for gallery in [sets.gallery, sets.queries] {
-                    if let Some(fingerprint) = gallery.scene_fingerprint() {
-                        scenes::ground_truth::Origin::check_fingerprint(
-                            gt,
-                            fingerprint,
-                            "the gallery's scene",
-                        )?;
-                    }
+/// `pairs --recall-gt`: the recall of `retrieved` (named `label`) and of the references
+/// that the inputs allow.
+pub(super) fn measure(
+    args: &PairsArgs,
+    gt: &Path,
+    sets: &RecallSets<'_>,
+    label: &str,
+    retrieved: Vec<Vec<usize>>,
+) -> Result<RecallTable> {
+    match sets.scene {
+        Some(scene) => crate::data::check_ground_truth_scene(gt, scene)?,
+        // Galleries embedded from a scene record whose frames they hold.
+        None => {
+            for gallery in [sets.gallery, sets.queries] {
+                if let Some(fingerprint) = gallery.scene_fingerprint() {
+                    scenes::ground_truth::Origin::check_fingerprint(gt, fingerprint, "the gallery's scene")?;
                 }
             }
         }
-        let (truth, npy) = crate::data::read_overlap_matrix(gt)?;
-        let query_names: Vec<&str> = sets.queries.names().iter().map(String::as_str).collect();
-        let gallery_names: Vec<&str> = sets.gallery.names().iter().map(String::as_str).collect();
-        let relevant = relevant_images(&truth, &npy, &query_names, &gallery_names, args.recall_threshold)?;
-        // Every reference ranks the whole gallery; a gallery against itself leaves the query out.
-        let without_self = |q: usize, order: Vec<usize>| -> Vec<usize> {
-            order.into_iter().filter(|&g| !(sets.exclude_same && g == q)).collect()
-        };
-        let by_scores = |rows: Vec<Vec<f32>>| -> Vec<Vec<usize>> {
-            rows.iter()
-                .enumerate()
-                .map(|(q, row)| without_self(q, localize::retrieval::ranked_by_score(row)))
-                .collect()
-        };
-        let mut rankings: Vec<(String, Vec<Vec<usize>>)> = vec![(label.to_owned(), retrieved)];
-        let listed = gt.join("pairs.csv");
-        if gt.is_dir() && listed.exists() {
-            let frustum = scenes::pairs::ListedPairs::read(gt)
-                .and_then(|l| l.frustum_matrix())
-                .with_context(|| format!("frustum overlaps of {}", listed.display()))?;
-            let overlaps = symmetric_overlaps(&frustum, &listed, &query_names, &gallery_names)?;
-            rankings.push(("frustum overlap of the true poses (oracle)".into(), by_scores(overlaps)));
-        } else {
-            eprintln!("note: {} has no pairs.csv: no frustum-overlap row", gt.display());
-        }
-        match sets.scene.map(|s| capture_order(s, &query_names, &gallery_names)) {
-            Some(Some((query_at, gallery_at))) => rankings.push((
-                "nearest in capture order (time oracle)".into(),
-                query_at
-                    .iter()
-                    .enumerate()
-                    .map(|(q, &at)| without_self(q, localize::retrieval::ranked_by_time(at, &gallery_at)))
-                    .collect(),
-            )),
-            Some(None) => eprintln!("note: not every image is a frame of --scene: no capture-order row"),
-            None => eprintln!("note: no --scene: no capture-order row"),
-        }
-        if args.recall_imagenet {
-            let scores = imagenet_scores(args, sets.scene, &query_names, &gallery_names)?;
-            let rows = scores.chunks(gallery_names.len()).map(<[f32]>::to_vec).collect();
-            rankings.push(("ImageNet EfficientNet-Lite0, GeM, cosine (no training)".into(), by_scores(rows)));
-        }
-        rankings.push((
-            format!("random (seed {RANDOM_SEED})"),
-            (0..query_names.len())
-                .map(|q| {
-                    without_self(
-                        q,
-                        localize::retrieval::random_order(gallery_names.len(), RANDOM_SEED, q as u64),
-                    )
-                })
-                .collect(),
-        ));
-        let truth_rows = symmetric_overlaps(&truth, &npy, &query_names, &gallery_names)?;
-        rankings.push(("NSO_sym itself (the ceiling)".into(), by_scores(truth_rows)));
-        let rows = rankings
-            .into_iter()
-            .map(|(method, ranked)| RecallRow {
-                method,
-                recall: args
-                    .recall_at
-                    .iter()
-                    .map(|&n| {
-                        let r: Recall = recall_at(&ranked, &relevant, n);
-                        (r.n, r.recall)
-                    })
-                    .collect(),
-            })
-            .collect();
-        Ok(Self {
-            truth: npy,
-            queries: query_names.len(),
-            gallery: gallery_names.len(),
-            relevant: relevant.iter().map(Vec::len).collect(),
-            rows,
-        })
     }
+    let (truth, npy) = crate::data::read_overlap_matrix(gt)?;
+    let query_names: Vec<&str> = sets.queries.names().iter().map(String::as_str).collect();
+    let gallery_names: Vec<&str> = sets.gallery.names().iter().map(String::as_str).collect();
+    let listed = gt.join("pairs.csv");
+    let frustum = if gt.is_dir() && listed.exists() {
+        let frustum = scenes::pairs::ListedPairs::read(gt)
+            .and_then(|l| l.frustum_matrix())
+            .with_context(|| format!("frustum overlaps of {}", listed.display()))?;
+        Some(frustum)
+    } else {
+        eprintln!("note: {} has no pairs.csv: no frustum-overlap row", gt.display());
+        None
+    };
+    let capture_order = match sets.scene.map(|s| capture_order(s, &query_names, &gallery_names)) {
+        Some(Some(order)) => Some(order),
+        Some(None) => {
+            eprintln!("note: not every image is a frame of --scene: no capture-order row");
+            None
+        }
+        None => {
+            eprintln!("note: no --scene: no capture-order row");
+            None
+        }
+    };
+    let descriptor = match args.recall_imagenet {
+        true => Some((
+            "ImageNet EfficientNet-Lite0, GeM, cosine (no training)",
+            imagenet_scores(args, sets.scene, &query_names, &gallery_names)?,
+        )),
+        false => None,
+    };
+    let question = RecallQuestion {
+        queries: &query_names,
+        gallery: &gallery_names,
+        exclude_same: sets.exclude_same,
+        threshold: args.recall_threshold,
+        at: &args.recall_at,
+    };
+    let references =
+        References { frustum: frustum.as_ref().map(|f| (f, listed.as_path())), capture_order, descriptor };
+    Ok(RecallTable::measure(question, (&truth, &npy), label, retrieved, references)?)
+}
 
-    /// Prints the table (and with --recall-json writes it).
-    pub(super) fn print(&self, args: &PairsArgs) -> Result<()> {
-        let mut counts: Vec<usize> = self.relevant.iter().copied().filter(|&n| n > 0).collect();
-        counts.sort_unstable();
-        println!(
-            "recall of each query's true best images (NSO_sym ≥ {} in {}): {} of {} queries have any, median \
-             {} of {} gallery images",
-            args.recall_threshold,
-            self.truth.display(),
-            counts.len(),
-            self.queries,
-            counts.get(counts.len() / 2).copied().unwrap_or(0),
-            self.gallery
-        );
-        let mut header = vec!["retrieval".to_owned()];
-        header.extend(args.recall_at.iter().map(|n| format!("recall@{n}")));
-        let mut table = ui::table(header);
-        for row in &self.rows {
-            let mut cells = vec![row.method.clone()];
-            cells.extend(
-                row.recall.iter().map(|(_, r)| r.map_or("–".into(), |v| format!("{:.1}%", 100.0 * v))),
-            );
-            table.add_row(cells);
-        }
-        println!("{table}");
-        if let Some(path) = &args.recall_json {
-            let json = serde_json::json!({
-                "ground_truth": self.truth,
-                "threshold": args.recall_threshold,
-                "queries": self.queries,
-                "queries_with_true_best": counts.len(),
-                "gallery": self.gallery,
-                "true_best_per_query": self.relevant,
-                "rows": self.rows,
-            });
-            scenes::atomic::write_bytes_atomic(path, &serde_json::to_vec_pretty(&json)?)?;
-        }
-        Ok(())
+/// Prints the table (and with --recall-json writes it).
+pub(super) fn print(args: &PairsArgs, table: &RecallTable) -> Result<()> {
+    println!(
+        "recall of each query's true best images (NSO_sym ≥ {} in {}): {} of {} queries have any, median \
+         {} of {} gallery images",
+        table.threshold,
+        table.truth.display(),
+        table.queries_with_true_best(),
+        table.queries,
+        table.median_true_best(),
+        table.gallery
+    );
+    let mut header = vec!["retrieval".to_owned()];
+    header.extend(args.recall_at.iter().map(|n| format!("recall@{n}")));
+    let mut printed = ui::table(header);
+    for row in &table.rows {
+        let mut cells = vec![row.method.clone()];
+        cells.extend(row.recall.iter().map(|(_, r)| r.map_or("–".into(), |v| format!("{:.1}%", 100.0 * v))));
+        printed.add_row(cells);
     }
+    println!("{printed}");
+    if let Some(path) = &args.recall_json {
+        scenes::atomic::write_bytes_atomic(path, &serde_json::to_vec_pretty(&table.to_json())?)?;
+    }
+    Ok(())
 }
 
 /// The capture-order positions (index in the scene) of the queries and the gallery images,

@@ -1,0 +1,101 @@
+//! The pictures of a query against a gallery (the paper's Fig. 4), with the truth where a
+//! ground truth knows it: `query --plot` and the demo.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use boxes::RelationThresholds;
+use scenes::readers::SceneFormat;
+
+use crate::data::{FolderArgs, SceneOptions};
+use crate::ui;
+
+/// Image paths by name: the frames of a scene, or else the files of a folder.
+fn image_paths(source: &Path, folder: &FolderArgs) -> Result<std::collections::HashMap<String, PathBuf>> {
+    match crate::data::open_scene_with(source, &SceneOptions::with_folder(SceneFormat::Auto, folder)) {
+        Ok(scene) => return Ok(scene.frames.into_iter().map(|f| (f.name, f.image)).collect()),
+        Err(e) if folder.given().is_some() => return Err(e),
+        Err(_) => {}
+    }
+    let entries = std::fs::read_dir(source)
+        .with_context(|| format!("{}: not a scene or a folder", source.display()))?;
+    Ok(entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter_map(|p| Some((p.file_name()?.to_string_lossy().into_owned(), p)))
+        .collect())
+}
+
+/// Writes Fig. 4 (map and per-relation grid) of a query and all its results, best first.
+pub fn draw_query_figures(
+    dir: &Path,
+    query_image: &Path,
+    (gallery_images, folder): (&Path, &FolderArgs),
+    gt: Option<&Path>,
+    ranked: &[(&str, (f32, f32))],
+    count: usize,
+) -> Result<()> {
+    let paths = image_paths(gallery_images, folder)?;
+    // The query's own name, for the ground truth: the frame whose image it is, else its file name.
+    let canonical = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_owned());
+    let query_canonical = canonical(query_image);
+    let query_name =
+        paths.iter().find(|(_, p)| canonical(p) == query_canonical).map(|(n, _)| n.clone()).unwrap_or_else(
+            || query_image.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+        );
+    // True (enclosure, concentration) by result name, where the ground truth knows both.
+    let mut truth = std::collections::HashMap::new();
+    if let Some(gt) = gt {
+        if let Ok(scene) = crate::data::open_scene_with(
+            gallery_images,
+            &SceneOptions::with_folder(SceneFormat::Auto, folder),
+        ) {
+            crate::data::check_ground_truth_scene(gt, &scene)?;
+        }
+        let (matrix, npy) = crate::data::read_overlap_matrix(gt)?;
+        let names: Vec<&str> = ranked.iter().map(|r| r.0).collect();
+        match matrix.overlaps_with(&query_name, &names) {
+            Some(overlaps) => truth.extend(
+                names
+                    .iter()
+                    .zip(overlaps)
+                    .filter(|(_, o)| o.iter().all(|v| v.is_finite()))
+                    .map(|(n, o)| (*n, (o[0], o[1]))),
+            ),
+            None => eprintln!(
+                "note: {} has no frame `{query_name}`: pictures show predictions only",
+                npy.display()
+            ),
+        }
+    }
+    let bar = ui::spinner("pictures");
+    plot::figures::query_figures(
+        dir,
+        (&query_name, query_image),
+        ranked,
+        &paths,
+        gallery_images,
+        &truth,
+        count,
+        &RelationThresholds::default(),
+    )?;
+    bar.finish_and_clear();
+    println!(
+        "pictures: {} and {} (.png and .svg)",
+        dir.join("enclosure_concentration").display(),
+        dir.join("relations").display()
+    );
+    Ok(())
+}
+
+/// The pictures of the matrix (where the outputs are dense) and of the histogram.
+pub fn draw_ground_truth(
+    out: &Path,
+    matrix: Option<&scenes::pairs::OverlapMatrix>,
+    summary: &scenes::ground_truth::Summary,
+) -> Result<()> {
+    if let Some(matrix) = matrix {
+        plot::matrix(&out.join("nso"), matrix)?;
+    }
+    plot::histogram(&out.join("nso_hist"), "directed NSO", "directed pairs", &summary.histogram)?;
+    Ok(())
+}
