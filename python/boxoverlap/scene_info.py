@@ -19,7 +19,6 @@ from __future__ import annotations
 import codecs
 import os
 import pickle
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,8 +30,8 @@ from . import _boxoverlap
 from ._boxoverlap import Scene
 
 #: Depth agreement, as a share of the depth, for a central match (the default relative
-#: NSO radius).
-CENTRAL_MATCH_TOLERANCE = 0.025
+#: NSO radius; ``geometry::CENTRAL_MATCH_TOLERANCE``).
+CENTRAL_MATCH_TOLERANCE = _boxoverlap.CENTRAL_MATCH_TOLERANCE
 
 PairInfo = Tuple[Tuple[int, int], float, np.ndarray]
 Overlap = Union[str, os.PathLike, Tuple[Sequence[str], np.ndarray], Tuple[Sequence[str], np.ndarray, np.ndarray]]
@@ -64,18 +63,11 @@ class SceneInfo:
 
 
 def _read_overlap(overlap: Overlap) -> Tuple[List[str], np.ndarray]:
-    """(names, NSO matrix) from an ``overlap`` output folder or ``overlap_matrix``'s result."""
+    """(names, NSO matrix) from an ``overlap`` output folder (dense or sparse, read as the CLI
+    reads it) or ``overlap_matrix``'s result."""
     if isinstance(overlap, (str, os.PathLike)):
-        folder = Path(overlap)
-        matrix, names_file = folder / "nso.npy", folder / "nso.names.txt"
-        if not matrix.is_file() or not names_file.is_file():
-            raise FileNotFoundError(
-                f"{folder}: an `overlap` output folder with nso.npy and nso.names.txt is needed "
-                "(sparse outputs have no matrix: run overlap with --outputs dense)"
-            )
-        names = [line for line in names_file.read_text().splitlines() if line]
-        nso = np.load(matrix)
-        where = str(matrix)
+        names, nso = _boxoverlap._read_overlap_matrix(str(overlap))
+        where = str(overlap)
     else:
         names, nso = list(overlap[0]), np.asarray(overlap[1])
         where = "overlap"
@@ -90,46 +82,6 @@ def _object_array(values: Sequence[Any]) -> np.ndarray:
     for i, v in enumerate(values):
         out[i] = v
     return out
-
-
-def _pixels_by_centre(depth: np.ndarray) -> np.ndarray:
-    """Row-major indices of the valid pixels, nearest to the image centre first."""
-    h, w = depth.shape
-    v, u = np.mgrid[0:h, 0:w]
-    valid = np.flatnonzero((np.isfinite(depth) & (depth > 0)).ravel())
-    distance = (u.ravel()[valid] + 0.5 - w / 2) ** 2 + (v.ravel()[valid] + 0.5 - h / 2) ** 2
-    return valid[np.argsort(distance, kind="stable")]
-
-
-def central_match(depth_i, K_i, pose_i, depth_j, K_j, pose_j, order_i: Optional[np.ndarray] = None,
-                  chunk: int = 4096) -> np.ndarray:
-    """``[x_i, y_i, x_j, y_j]``: the valid pixel of i nearest its image centre whose point lands
-    inside j on j's surface (j's depth there within ``CENTRAL_MATCH_TOLERANCE`` of the point's
-    depth in j), and where it lands; pixel coordinates with pixel centres at +0.5. NaN when
-    no pixel of i does. ``order_i``: :func:`_pixels_by_centre` of ``depth_i``, when known."""
-    h, w = depth_i.shape
-    hj, wj = depth_j.shape
-    order = _pixels_by_centre(depth_i) if order_i is None else order_i
-    j_from_i = np.linalg.inv(pose_j) @ pose_i
-    for start in range(0, len(order), chunk):
-        idx = order[start:start + chunk]
-        u, v = idx % w + 0.5, idx // w + 0.5
-        z = depth_i.ravel()[idx].astype(np.float64)
-        cam_i = np.stack([(u - K_i[0, 2]) / K_i[0, 0] * z, (v - K_i[1, 2]) / K_i[1, 1] * z, z], axis=1)
-        cam_j = cam_i @ j_from_i[:3, :3].T + j_from_i[:3, 3]
-        zj = cam_j[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xj = K_j[0, 0] * cam_j[:, 0] / zj + K_j[0, 2]
-            yj = K_j[1, 1] * cam_j[:, 1] / zj + K_j[1, 2]
-        inside = (zj > 0) & (xj >= 0) & (xj < wj) & (yj >= 0) & (yj < hj)
-        found = np.zeros(len(idx), dtype=bool)
-        cols, rows = np.floor(xj[inside]).astype(np.int64), np.floor(yj[inside]).astype(np.int64)
-        seen = depth_j[rows, cols].astype(np.float64)
-        found[inside] = np.isfinite(seen) & (np.abs(seen - zj[inside]) <= CENTRAL_MATCH_TOLERANCE * zj[inside])
-        if found.any():
-            k = int(np.argmax(found))
-            return np.array([u[k], v[k], xj[k], yj[k]])
-    return np.full(4, np.nan)
 
 
 def write_scene_info(
@@ -159,7 +111,10 @@ def write_scene_info(
       NSO > 0 both ways, −1 elsewhere;
     - ``pair_infos``: each pair i < j once, scored min(NSO(i→j), NSO(j→i)) (both images see
       at least that share of each other), kept when ``min_overlap ≤ score ≤ max_overlap``,
-      with its :func:`central_match` (NaN if skipped with ``central_matches=False``).
+      with its central match: ``[x_i, y_i, x_j, y_j]``, the valid pixel of i nearest its centre
+      whose point lands on j's surface (j's depth within :data:`CENTRAL_MATCH_TOLERANCE`) and
+      where it lands, pixel centres at +0.5 (NaN where none, or skipped with
+      ``central_matches=False``).
 
     Written atomically (a temporary file renamed over ``path``). Returns what it wrote."""
     names, nso = _read_overlap(overlap)
@@ -189,31 +144,12 @@ def write_scene_info(
         scale_ratio_matrix[shared[:, 1], shared[:, 0]] = ratio
 
     listed = np.argwhere(upper & (both >= min_overlap) & (both <= max_overlap))
-    # Depth maps and their pixels by distance to the centre, kept for the next pairs (listed
-    # row by row, so i repeats), within a bound.
-    depths: Dict[int, np.ndarray] = {}
-    orders: Dict[int, np.ndarray] = {}
-
-    def depth(i: int) -> np.ndarray:
-        if i not in depths:
-            if len(depths) > 64:
-                depths.clear()
-            depths[i] = frames[i].depth()
-        return depths[i]
-
-    def order(i: int) -> np.ndarray:
-        if i not in orders:
-            orders.clear()
-            orders[i] = _pixels_by_centre(depth(i))
-        return orders[i]
-
-    pair_infos: List[PairInfo] = []
-    for i, j in listed:
-        i, j = int(i), int(j)
-        centre = (central_match(depth(i), frames[i].K, frames[i].pose, depth(j), frames[j].K, frames[j].pose,
-                                order(i))
-                  if central_matches else np.full(4, np.nan))
-        pair_infos.append((np.array([i, j]), float(both[i, j]), centre))
+    # The central match of each listed pair (geometry::central_match), in parallel; listed row
+    # by row, so each first frame's depth is read once.
+    centres = (_boxoverlap._central_matches(scene, [(names[i], names[j]) for i, j in listed])
+               if central_matches and len(listed) else np.full((len(listed), 4), np.nan))
+    pair_infos: List[PairInfo] = [(np.array([int(i), int(j)]), float(both[i, j]), centres[k].copy())
+                                  for k, (i, j) in enumerate(listed)]
 
     info = {
         "image_paths": _object_array([os.path.relpath(f.image, root) for f in frames]),
@@ -224,15 +160,8 @@ def write_scene_info(
         "scale_ratio_matrix": scale_ratio_matrix,
         "pair_infos": pair_infos,
     }
-    path = Path(path)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as f:
-            pickle.dump(info, f, protocol=4)
-        os.replace(temporary, path)
-    except BaseException:
-        os.unlink(temporary)
-        raise
+    # Atomically (a temporary file renamed over the path), as every boxoverlap output.
+    _boxoverlap._write_bytes_atomic(str(path), pickle.dumps(info, protocol=4))
     return _scene_info(info, str(path))
 
 

@@ -74,7 +74,7 @@ impl Frame {
 /// A posed RGB-D scene ([`scenes::readers::open_scene`]).
 #[pyclass(frozen, module = "boxoverlap")]
 pub(crate) struct Scene {
-    inner: scenes::Scene,
+    pub(crate) inner: scenes::Scene,
 }
 
 #[pymethods]

@@ -189,6 +189,30 @@ def loftr_pairs(path: Path, min_overlap_score: float):
     return scene_info, out
 
 
+def central_match_brute_force(fi, fj, tolerance: float = 0.025) -> np.ndarray:
+    """The central match by brute force in NumPy: every valid pixel of i moved into j, the
+    agreeing one nearest i's image centre (ties in row-major order)."""
+    depth_i, depth_j = fi.depth().astype(np.float64), fj.depth().astype(np.float64)
+    (h, w), (hj, wj) = depth_i.shape, depth_j.shape
+    v, u = np.mgrid[0:h, 0:w]
+    u, v, z = u.ravel() + 0.5, v.ravel() + 0.5, depth_i.ravel()
+    cam_i = np.stack([(u - fi.K[0, 2]) / fi.K[0, 0] * z, (v - fi.K[1, 2]) / fi.K[1, 1] * z, z], axis=1)
+    j_from_i = np.linalg.inv(fj.pose) @ fi.pose
+    cam_j = cam_i @ j_from_i[:3, :3].T + j_from_i[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xj = fj.K[0, 0] * cam_j[:, 0] / cam_j[:, 2] + fj.K[0, 2]
+        yj = fj.K[1, 1] * cam_j[:, 1] / cam_j[:, 2] + fj.K[1, 2]
+        inside = (z > 0) & np.isfinite(z) & (cam_j[:, 2] > 0) & (xj >= 0) & (xj < wj) & (yj >= 0) & (yj < hj)
+    agrees = np.zeros(len(z), dtype=bool)
+    seen = depth_j[np.floor(yj[inside]).astype(int), np.floor(xj[inside]).astype(int)]
+    agrees[inside] = np.isfinite(seen) & (np.abs(seen - cam_j[inside, 2]) <= tolerance * cam_j[inside, 2])
+    if not agrees.any():
+        return np.full(4, np.nan)
+    distance = (u - w / 2) ** 2 + (v - h / 2) ** 2
+    k = np.flatnonzero(agrees)[np.argmin(distance[agrees])]
+    return np.array([u[k], v[k], xj[k], yj[k]])
+
+
 def test_scene_info_is_loftr_loadable_and_holds_the_ground_truth(tmp_path: Path, synth_overlap) -> None:
     scene_dir, gt = synth_overlap
     scene = bo.open_scene(scene_dir)
@@ -263,6 +287,10 @@ def test_scene_info_is_loftr_loadable_and_holds_the_ground_truth(tmp_path: Path,
         # Within the depth tolerance plus one pixel's footprint of j at that depth.
         z = frames[j].depth()[int(y_j), int(x_j)]
         assert np.linalg.norm(points[0] - points[1]) <= 0.03 * z + 2 * z / frames[j].K[0, 0]
+    # And it is the agreeing pixel nearest i's centre, as a brute-force search finds it.
+    for p in pairs[:: max(1, len(pairs) // 25)]:
+        i, j = p["idx"]
+        np.testing.assert_allclose(p["central"], central_match_brute_force(frames[i], frames[j]), atol=1e-6)
 
     # read_scene_info gives back what was written.
     read = bo.read_scene_info(path)

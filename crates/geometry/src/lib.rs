@@ -14,6 +14,7 @@
 
 mod camera;
 mod cells;
+mod central_match;
 mod cloud;
 mod depth;
 mod error;
@@ -31,6 +32,7 @@ mod surface;
 
 pub use camera::{Camera, Intrinsics};
 pub use cells::{CellGrid, CellOverlap};
+pub use central_match::{central_match, pixels_by_centre, CENTRAL_MATCH_TOLERANCE};
 pub use cloud::{CloudOptions, PointSampling, SurfaceCloud};
 pub use depth::DepthMap;
 pub use error::{GeometryError, Result};

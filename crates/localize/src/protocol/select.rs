@@ -163,13 +163,10 @@ mod tests {
     #[test]
     fn a_selection_takes_the_splits_and_spreads_a_limited_number_of_queries() {
         let scene = scene(10);
-        let all = FrameSelection { gallery: Split::Train, queries: Split::Test, block: 5, max_queries: None };
+        let all = FrameSelection { gallery: Split::Train, queries: Split::Test, block: 1, max_queries: None };
         let frames = Frames::select(&scene, all, None).unwrap();
-        // Blocks of 5: positions 0, 1, 3 train, 2 validation, 4 test.
-        assert_eq!(
-            frames.gallery,
-            scenes::split::select_in(&scene.frames, Split::Train, 5).iter().map(|p| p.0).collect::<Vec<_>>()
-        );
+        // Blocks of one frame: frame i is a test frame where i % 5 = 4, a validation one at 2.
+        assert_eq!(frames.gallery, [0, 1, 3, 5, 6, 8]);
         let test: Vec<&str> = frames.queries.iter().map(|q| q.name.as_str()).collect();
         assert_eq!(test, ["frame-000004", "frame-000009"]);
         let one = Frames::select(&scene, FrameSelection { max_queries: Some(1), ..all }, None).unwrap();
@@ -183,7 +180,7 @@ mod tests {
     fn true_overlaps_rank_queries_by_the_matrix_and_refuse_a_missing_query() {
         let scene = scene(5);
         let selection =
-            FrameSelection { gallery: Split::Train, queries: Split::Test, block: 5, max_queries: None };
+            FrameSelection { gallery: Split::Train, queries: Split::Test, block: 1, max_queries: None };
         let frames = Frames::select(&scene, selection, None).unwrap();
         let names: Vec<String> = scene.frames.iter().map(|f| f.name.clone()).collect();
         let n = names.len();
