@@ -5,7 +5,8 @@
 use std::fmt;
 
 /// A value named from a fixed list. Implementors get [`std::str::FromStr`] and
-/// [`std::fmt::Display`] from [`parse_choice`] and [`Choice::name`].
+/// [`std::fmt::Display`] from [`parse_choice`] and [`Choice::name`], in one line:
+/// [`choice_text!`](crate::choice_text).
 pub trait Choice: Copy + PartialEq + Sized + 'static {
     /// What a value is, for messages ("scene format").
     const WHAT: &'static str;
@@ -42,6 +43,27 @@ pub fn parse_choice<T: Choice>(text: &str) -> Result<T, UnknownChoice> {
 /// Writes a choice's name: the body of its [`fmt::Display`].
 pub fn write_choice<T: Choice>(value: T, f: &mut fmt::Formatter<'_>) -> fmt::Result {
     f.write_str(value.name())
+}
+
+/// Implements [`std::str::FromStr`] (by [`parse_choice`]) and [`std::fmt::Display`] (by
+/// [`write_choice`]) for a [`Choice`]: the two impls every choice type has.
+#[macro_export]
+macro_rules! choice_text {
+    ($type:ty) => {
+        impl ::std::str::FromStr for $type {
+            type Err = $crate::UnknownChoice;
+
+            fn from_str(text: &str) -> ::std::result::Result<Self, Self::Err> {
+                $crate::parse_choice(text)
+            }
+        }
+
+        impl ::std::fmt::Display for $type {
+            fn fmt(&self, f: &mut ::std::fmt::Formatter<'_>) -> ::std::fmt::Result {
+                $crate::write_choice(*self, f)
+            }
+        }
+    };
 }
 
 #[cfg(test)]

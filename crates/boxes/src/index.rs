@@ -86,19 +86,7 @@ impl bounds::Choice for RankBy {
     ];
 }
 
-impl std::str::FromStr for RankBy {
-    type Err = bounds::UnknownChoice;
-
-    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
-        bounds::parse_choice(s)
-    }
-}
-
-impl std::fmt::Display for RankBy {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        bounds::write_choice(*self, f)
-    }
-}
+bounds::choice_text!(RankBy);
 
 impl From<RankBy> for Ranking {
     fn from(by: RankBy) -> Self {

@@ -33,19 +33,7 @@ impl bounds::Choice for NormalWeighting {
     ];
 }
 
-impl std::str::FromStr for NormalWeighting {
-    type Err = bounds::UnknownChoice;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        bounds::parse_choice(s)
-    }
-}
-
-impl std::fmt::Display for NormalWeighting {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        bounds::write_choice(*self, f)
-    }
-}
+bounds::choice_text!(NormalWeighting);
 
 impl NormalWeighting {
     pub fn needs_normals(self) -> bool {

@@ -70,19 +70,7 @@ impl bounds::Choice for Measure {
     ];
 }
 
-impl std::str::FromStr for Measure {
-    type Err = bounds::UnknownChoice;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        bounds::parse_choice(s)
-    }
-}
-
-impl std::fmt::Display for Measure {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        bounds::write_choice(*self, f)
-    }
-}
+bounds::choice_text!(Measure);
 
 impl Measure {
     /// Every measure, in the order outputs list them.

@@ -34,18 +34,7 @@ impl bounds::Choice for Layout {
     ];
 }
 
-impl std::str::FromStr for Layout {
-    type Err = bounds::UnknownChoice;
-    fn from_str(text: &str) -> std::result::Result<Self, Self::Err> {
-        bounds::parse_choice(text)
-    }
-}
-
-impl std::fmt::Display for Layout {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        bounds::write_choice(*self, f)
-    }
-}
+bounds::choice_text!(Layout);
 
 impl Layout {
     /// Above this many frames `auto` writes sparse outputs (a dense float32 matrix of 20,000

@@ -106,19 +106,7 @@ impl bounds::Choice for SceneFormat {
     ];
 }
 
-impl std::str::FromStr for SceneFormat {
-    type Err = bounds::UnknownChoice;
-
-    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
-        bounds::parse_choice(s)
-    }
-}
-
-impl std::fmt::Display for SceneFormat {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        bounds::write_choice(*self, f)
-    }
-}
+bounds::choice_text!(SceneFormat);
 
 /// The choices some layouts offer when opened by [`open_scene_with`].
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -416,19 +416,7 @@ impl bounds::Choice for ColmapDepthKind {
     ];
 }
 
-impl std::str::FromStr for ColmapDepthKind {
-    type Err = bounds::UnknownChoice;
-
-    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
-        bounds::parse_choice(s)
-    }
-}
-
-impl std::fmt::Display for ColmapDepthKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        bounds::write_choice(*self, f)
-    }
-}
+bounds::choice_text!(ColmapDepthKind);
 
 /// Reads a COLMAP dense workspace (the output of `image_undistorter` + `patch_match_stereo`):
 /// the sparse model in `sparse/` (or `sparse/0/`), images in `images/`, depth maps
