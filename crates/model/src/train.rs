@@ -175,6 +175,16 @@ pub enum ScaleTarget {
     Geometric,
 }
 
+impl bounds::Choice for ScaleTarget {
+    const WHAT: &'static str = "scale target";
+    const CHOICES: &'static [(&'static str, &'static str, Self)] = &[
+        ("nso", "The ratio of the overlaps, ln NSO(a→b)/NSO(b→a)", Self::Nso),
+        ("geometric", "The relative scale from depth and poses that `eval --scale` scores", Self::Geometric),
+    ];
+}
+
+bounds::choice_text!(ScaleTarget);
+
 impl ScaleTarget {
     fn is_nso(&self) -> bool {
         *self == Self::Nso
@@ -263,6 +273,16 @@ pub enum Selection {
     /// [`crate::metrics::top1_retrieval`]): what retrieval for localization needs.
     Retrieval,
 }
+
+impl bounds::Choice for Selection {
+    const WHAT: &'static str = "checkpoint selection";
+    const CHOICES: &'static [(&'static str, &'static str, Self)] = &[
+        ("acc", "Acc<0.1 on the validation pairs (the paper's metric)", Self::Acc),
+        ("retrieval", "Top-1 retrieval quality among all validation frames", Self::Retrieval),
+    ];
+}
+
+bounds::choice_text!(Selection);
 
 /// Which pairs of which set a model is validated on.
 #[derive(Debug)]

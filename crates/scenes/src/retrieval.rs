@@ -39,6 +39,25 @@ pub enum PairsFormat {
     Csv,
 }
 
+impl bounds::Choice for PairsFormat {
+    const WHAT: &'static str = "pairs format";
+    const CHOICES: &'static [(&'static str, &'static str, Self)] = &[
+        (
+            "hloc",
+            "hloc's pairs file: `name0 name1` per line (localization and SfM pair selection)",
+            Self::Hloc,
+        ),
+        (
+            "kapture",
+            "kapture's pairsfile: `# kapture format: 1.1` header, `query, map, score` rows",
+            Self::Kapture,
+        ),
+        ("csv", "CSV: query, gallery, rank, score, enclosure, concentration", Self::Csv),
+    ];
+}
+
+bounds::choice_text!(PairsFormat);
+
 /// The first line of a kapture pairsfile (the kapture version this writes).
 pub const KAPTURE_HEADER: &str = "# kapture format: 1.1";
 

@@ -41,8 +41,8 @@ pub struct Args {
     pub rooms: usize,
     /// Sensor noise on the written depth: none (exact), kinect (Kinect v1: axial noise growing
     /// with depth², disparity quantisation, dropouts at edges) or realsense (active stereo).
-    #[arg(long, value_enum, default_value_t = NoiseArg::None)]
-    pub depth_noise: NoiseArg,
+    #[arg(long, default_value_t = DepthNoise::None, value_parser = ui::choice::<DepthNoise>())]
+    pub depth_noise: DepthNoise,
 }
 
 /// A rendered sequence is held in memory while it is written: a million frames at most.
@@ -54,30 +54,13 @@ const SUPERSAMPLING: bounds::Whole = bounds::Whole::new("a number of rays per pi
 /// 1 GB of render buffers per thread.
 const MAX_SAMPLES: u64 = 1 << 24;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum NoiseArg {
-    None,
-    Kinect,
-    Realsense,
-}
-
-impl From<NoiseArg> for DepthNoise {
-    fn from(n: NoiseArg) -> Self {
-        match n {
-            NoiseArg::None => Self::None,
-            NoiseArg::Kinect => Self::Kinect,
-            NoiseArg::Realsense => Self::Realsense,
-        }
-    }
-}
-
 impl Args {
     pub fn config(&self) -> SynthConfig {
         SynthConfig {
             seed: self.seed,
             frames: self.frames,
             supersampling: self.supersampling,
-            depth_noise: self.depth_noise.into(),
+            depth_noise: self.depth_noise,
             ..SynthConfig::default().with_size(self.width, self.height)
         }
     }

@@ -25,6 +25,21 @@ pub enum DepthNoise {
     Realsense,
 }
 
+impl bounds::Choice for DepthNoise {
+    const WHAT: &'static str = "depth noise";
+    const CHOICES: &'static [(&'static str, &'static str, Self)] = &[
+        ("none", "Exact depth", Self::None),
+        (
+            "kinect",
+            "Kinect v1: axial noise growing with depth², disparity quantisation, dropouts at edges",
+            Self::Kinect,
+        ),
+        ("realsense", "Active stereo (a RealSense-type sensor)", Self::Realsense),
+    ];
+}
+
+bounds::choice_text!(DepthNoise);
+
 impl DepthNoise {
     /// `(σ(z), quantisation step(z), edge band in pixels, edge dropout share, speckle share)`.
     fn model(self, z: f32) -> (f32, f32, usize, f64, f64) {

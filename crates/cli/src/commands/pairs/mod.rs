@@ -15,16 +15,6 @@ use scenes::{Scene, Split};
 use crate::data::{FolderArgs, SceneOptions};
 use recall::RecallSets;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum FormatArg {
-    /// hloc's pairs file: `name0 name1` per line (localization and SfM pair selection).
-    Hloc,
-    /// kapture's pairsfile: `# kapture format: 1.1` header, `query, map, score` rows.
-    Kapture,
-    /// CSV: query, gallery, rank, score, enclosure, concentration.
-    Csv,
-}
-
 #[derive(Debug, Clone, clap::Args)]
 #[command(
     after_long_help = "For each query image, the K gallery images with the highest predicted overlap, best \
@@ -89,8 +79,8 @@ pub struct PairsArgs {
     /// What to rank by (vector models: symmetric only).
     #[arg(long, default_value_t = RankBy::Symmetric, value_parser = crate::ui::choice::<RankBy>())]
     pub by: RankBy,
-    #[arg(long, value_enum, default_value_t = FormatArg::Hloc)]
-    pub format: FormatArg,
+    #[arg(long, default_value_t = PairsFormat::Hloc, value_parser = crate::ui::choice::<PairsFormat>())]
+    pub format: PairsFormat,
     /// The scene of the frames: their names are written as image paths relative to its
     /// folder; with --model its frames are the images embedded.
     #[arg(long)]
@@ -256,12 +246,7 @@ pub fn run(args: &PairsArgs) -> Result<()> {
         }
         None => None,
     };
-    let format = match args.format {
-        FormatArg::Hloc => PairsFormat::Hloc,
-        FormatArg::Kapture => PairsFormat::Kapture,
-        FormatArg::Csv => PairsFormat::Csv,
-    };
-    write_retrieval_pairs(&args.out, &pairs, format)?;
+    write_retrieval_pairs(&args.out, &pairs, args.format)?;
     println!(
         "{}: {} pairs ({} queries × up to {} of {} gallery images, {} model, by {})",
         args.out.display(),

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use model::net::{HeadKind, NetConfig};
-use model::train::{Recipe, ScaleTarget};
+use model::train::{Recipe, ScaleTarget, Selection};
 use model::{BackboneKind, BoxVolume, Target};
 
 use crate::data::SceneOptions;
@@ -53,8 +53,8 @@ pub struct Args {
     /// metric) or retrieval (top-1 retrieval quality among all validation frames: the mean of
     /// NSO_sym(frame, the frame ranked first) / the highest NSO_sym it has; what retrieval for
     /// localization needs). Both are in curves.csv either way.
-    #[arg(long, value_enum, default_value_t = SelectArg::Acc)]
-    pub select: SelectArg,
+    #[arg(long, default_value_t = Selection::Acc, value_parser = ui::choice::<Selection>())]
+    pub select: Selection,
     /// Output folder.
     #[arg(long, short)]
     pub out: PathBuf,
@@ -156,8 +156,8 @@ pub struct Args {
     /// read from the ground truth's scales.csv, which `overlap --split train` writes, or
     /// computed before the first step; crops take their parent's scale times their zoom)
     /// [default: geometric where the scale term is on].
-    #[arg(long, value_enum)]
-    pub scale_target: Option<ScaleTargetArg>,
+    #[arg(long, value_parser = ui::choice::<ScaleTarget>())]
+    pub scale_target: Option<ScaleTarget>,
     /// libtorch threads [default: all cores].
     #[arg(long, allow_negative_numbers = true, value_parser = ui::whole::<i32>(bounds::THREADS))]
     pub threads: Option<i32>,
@@ -211,18 +211,6 @@ pub enum BoxKindArg {
     Gumbel,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum SelectArg {
-    Acc,
-    Retrieval,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ScaleTargetArg {
-    Nso,
-    Geometric,
-}
-
 /// Box smoothing and Gumbel temperatures.
 const TEMPERATURE: bounds::Real = bounds::Real::above("a temperature", 0.0, 1e3);
 
@@ -255,8 +243,7 @@ impl Args {
     /// nothing reads, where it is off).
     pub fn scale_target(&self) -> ScaleTarget {
         match self.scale_target {
-            Some(ScaleTargetArg::Nso) => ScaleTarget::Nso,
-            Some(ScaleTargetArg::Geometric) => ScaleTarget::Geometric,
+            Some(target) => target,
             None if self.scale_weight() > 0.0 => self.recipe().scale_target,
             None => ScaleTarget::Nso,
         }

@@ -14,7 +14,7 @@ use model::train_set::{Needs, Part, ScalesFrom};
 use crate::data::open_scene_or_default;
 use crate::ui;
 
-pub use args::{Args, SelectArg};
+pub use args::Args;
 
 /// The training frames and targets of every --train-gt: the first of `scene`, the others of
 /// their --train-scene or the scene their overlap.json names ([`TrainSet::assemble`]).
@@ -144,10 +144,7 @@ pub fn run(args: &Args) -> Result<()> {
         minutes: args.minutes,
         val_every: args.val_every,
         seed: args.seed,
-        select: match args.select {
-            SelectArg::Acc => Selection::Acc,
-            SelectArg::Retrieval => Selection::Retrieval,
-        },
+        select: args.select,
         crops: None,
         keep_every: args.keep_every,
         scale_weight: args.scale_weight(),
