@@ -39,8 +39,7 @@ pub struct Args {
     /// data set.
     #[arg(long, default_value_t = 1, value_parser = ui::count::<usize>("a number of rooms"))]
     pub rooms: usize,
-    /// Sensor noise on the written depth: none (exact), kinect (Kinect v1: axial noise growing
-    /// with depth², disparity quantisation, dropouts at edges) or realsense (active stereo).
+    /// Sensor noise on the written depth.
     #[arg(long, default_value_t = DepthNoise::None, value_parser = ui::choice::<DepthNoise>())]
     pub depth_noise: DepthNoise,
 }
