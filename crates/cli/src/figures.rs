@@ -1,40 +1,50 @@
 //! The pictures of a query against a gallery (the paper's Fig. 4), with the truth where a
 //! ground truth knows it: `query --plot` and the demo.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use boxes::RelationThresholds;
 use scenes::readers::SceneFormat;
+use scenes::Scene;
 
 use crate::data::{FolderArgs, SceneOptions};
 use crate::ui;
 
-/// Image paths by name: the frames of a scene, or else the files of a folder.
-fn image_paths(source: &Path, folder: &FolderArgs) -> Result<std::collections::HashMap<String, PathBuf>> {
+/// Image paths by name: the frames of a scene (and the scene), or else the files of a folder.
+fn image_paths(source: &Path, folder: &FolderArgs) -> Result<(HashMap<String, PathBuf>, Option<Scene>)> {
     match crate::data::open_scene_with(source, &SceneOptions::with_folder(SceneFormat::Auto, folder)) {
-        Ok(scene) => return Ok(scene.frames.into_iter().map(|f| (f.name, f.image)).collect()),
+        Ok(scene) => {
+            let paths = scene.frames.iter().map(|f| (f.name.clone(), f.image.clone())).collect();
+            return Ok((paths, Some(scene)));
+        }
         Err(e) if folder.given().is_some() => return Err(e),
         Err(_) => {}
     }
     let entries = std::fs::read_dir(source)
         .with_context(|| format!("{}: not a scene or a folder", source.display()))?;
-    Ok(entries
+    let paths = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter_map(|p| Some((p.file_name()?.to_string_lossy().into_owned(), p)))
-        .collect())
+        .collect();
+    Ok((paths, None))
 }
 
-/// Writes Fig. 4 (map and per-relation grid) of a query and all its results, best first.
+/// Writes Fig. 4 (map and per-relation grid) of the query `(image, box)` and every image of
+/// `gallery` (with its `index`), best first by the symmetric score.
 pub fn draw_query_figures(
     dir: &Path,
-    query_image: &Path,
+    (query_image, query): (&Path, &boxes::BoxEmbedding),
+    (gallery, index): (&boxes::Gallery, &boxes::GalleryIndex),
     (gallery_images, folder): (&Path, &FolderArgs),
     gt: Option<&Path>,
-    ranked: &[(&str, (f32, f32))],
     count: usize,
 ) -> Result<()> {
-    let paths = image_paths(gallery_images, folder)?;
+    let all = index.top_k(query, gallery.len(), boxes::Ranking::Symmetric, boxes::Strategy::Auto)?;
+    let ranked: Vec<(&str, (f32, f32))> =
+        all.iter().map(|h| (gallery.names()[h.index].as_str(), (h.enclosure, h.concentration))).collect();
+    let (paths, scene) = image_paths(gallery_images, folder)?;
     // The query's own name, for the ground truth: the frame whose image it is, else its file name.
     let canonical = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_owned());
     let query_canonical = canonical(query_image);
@@ -43,13 +53,10 @@ pub fn draw_query_figures(
             || query_image.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
         );
     // True (enclosure, concentration) by result name, where the ground truth knows both.
-    let mut truth = std::collections::HashMap::new();
+    let mut truth = HashMap::new();
     if let Some(gt) = gt {
-        if let Ok(scene) = crate::data::open_scene_with(
-            gallery_images,
-            &SceneOptions::with_folder(SceneFormat::Auto, folder),
-        ) {
-            crate::data::check_ground_truth_scene(gt, &scene)?;
+        if let Some(scene) = &scene {
+            crate::data::check_ground_truth_scene(gt, scene)?;
         }
         let (matrix, npy) = crate::data::read_overlap_matrix(gt)?;
         let names: Vec<&str> = ranked.iter().map(|r| r.0).collect();
@@ -71,7 +78,7 @@ pub fn draw_query_figures(
     plot::figures::query_figures(
         dir,
         (&query_name, query_image),
-        ranked,
+        &ranked,
         &paths,
         gallery_images,
         &truth,

@@ -90,7 +90,8 @@ pub struct GalleryUpdate {
 /// `net` (its `config`, read from `checkpoint`): a new folder gets every image; an existing
 /// one (refused when another checkpoint made it) only those it does not hold yet and those
 /// whose file changed since. A gallery of a scene's frames records the scene's
-/// `fingerprint`. `done` hears how many images each chunk added.
+/// `fingerprint`. `done` hears how many of `items` are done: first those kept as they are,
+/// then each chunk embedded.
 pub fn embed_into(
     out: &Path,
     (net, config, checkpoint): (&OverlapNet, &crate::checkpoint::CheckpointConfig, &Path),
@@ -104,6 +105,7 @@ pub fn embed_into(
         false => None,
     };
     let pending = boxes::PendingImages::of(existing.as_ref(), items);
+    done(pending.unchanged + pending.unstamped);
     let mut new =
         embed_gallery(net, config.model_id(), checkpoint.display().to_string(), &pending.items, batch, done)?;
     if let Some(fingerprint) = scene_fingerprint {

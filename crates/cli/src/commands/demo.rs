@@ -57,26 +57,27 @@ pub fn run(args: &Args) -> Result<()> {
     crate::tables::print_frame_kinds(synthetic.cameras());
 
     println!("\n2/5 ground-truth overlap of every pair");
+    // Opened once: every later step reads its frames.
+    let scene = crate::data::open_scene(&scene_dir, scenes::readers::SceneFormat::Folder)?;
     let overlap_dir = args.out.join("overlap");
-    ground_truth(args, &scene_dir, &overlap_dir)?;
+    ground_truth(args, (&scene_dir, &scene), &overlap_dir)?;
     relation_table(&synthetic, &overlap_dir)?;
     println!(
         "\npictures: {} (NSO matrix, row = source frame), {} (histogram)",
         overlap_dir.join("nso.png").display(),
         overlap_dir.join("nso_hist.svg").display()
     );
-    let learned = learn(args, &scene_dir, &overlap_dir)?;
-    read_the_boxes(args, &scene_dir, &overlap_dir, &learned)?;
-    localize_test_views(args, &scene_dir, &overlap_dir, &learned)
+    let learned = learn(args, &scene, &overlap_dir)?;
+    read_the_boxes(args, (&scene_dir, &scene), &overlap_dir, &learned)?;
+    localize_test_views(args, &scene, &overlap_dir, &learned)
 }
 
 /// Step 2: the exact NSO of every pair (`overlap`'s defaults), with the crop grids the box
 /// model trains on.
-fn ground_truth(args: &Args, scene_dir: &Path, out: &Path) -> Result<()> {
+fn ground_truth(args: &Args, (scene_dir, scene): (&Path, &scenes::Scene), out: &Path) -> Result<()> {
     use scenes::ground_truth::{
         FolderRun, JobOptions, Layout, MemoryBudget, OverlapChoices, OverlapConfig, RunMeta, RunOutcome,
     };
-    let scene = crate::data::open_scene(scene_dir, scenes::readers::SceneFormat::Folder)?;
     let (config, radius_note) = OverlapConfig::for_units(
         scene.units,
         &OverlapChoices { seed: args.seed, ..OverlapChoices::default() },
@@ -94,7 +95,7 @@ fn ground_truth(args: &Args, scene_dir: &Path, out: &Path) -> Result<()> {
     println!("{}: {} frames, {radius_note}", scene_dir.display(), scene.frames.len());
     let bars = ui::StageBars::default();
     let run = FolderRun {
-        scene: &scene,
+        scene,
         frames: scene.frames.iter().collect(),
         config,
         options: JobOptions { memory: MemoryBudget::for_this_machine(), prune: true },
@@ -133,7 +134,7 @@ fn demo_split(index: usize) -> scenes::Split {
 
 /// Trains a small box model and a small vector model on the training frames and prints
 /// their Table-1 rows on the test frames.
-fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
+fn learn(args: &Args, scene: &scenes::Scene, overlap_dir: &Path) -> Result<Learned> {
     let all = model::OverlapTargets::read(overlap_dir)?;
     let part = |split| all.select(|i, _| demo_split(i) == split);
     let (train_targets, val_targets, test_targets) =
@@ -147,13 +148,12 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
         val_targets.len(),
         test_targets.len()
     );
-    let scene = crate::data::open_scene(scene_dir, scenes::readers::SceneFormat::Folder)?;
     let input = [96, 128];
     let cache = args.out.join("models/cache");
-    let images = |t: &model::OverlapTargets| crate::data::load_images(&scene, &t.names, input, &cache);
+    let images = |t: &model::OverlapTargets| crate::data::load_images(scene, &t.names, input, &cache);
     // The box model also trains on crops (zooms with exact targets, `train --crops`) and its
     // scale term learns the geometric scale (`train --scale-target geometric`).
-    let part = model::train_set::Part { gt: overlap_dir, scene: &scene, targets: train_targets };
+    let part = model::train_set::Part { gt: overlap_dir, scene, targets: train_targets };
     let needs = model::train_set::Needs { input, cache: &cache, crops: true, geometric_scales: true };
     let (train_set, _) = TrainSet::assemble(vec![part], &needs, &|| {})?;
     let crop_rows = train_set.crops.as_ref().map_or(1, |c| c.grid_rows() / 2);
@@ -206,7 +206,7 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
     let mean = (model::table::mean_overlap(&train_set.targets), "train mean");
     let queries: Vec<usize> = (0..test_targets.len()).collect();
     let rows = model::table::table_rows(&nets, &test_targets, &queries, &pairs, mean, |input| {
-        crate::data::load_images(&scene, &test_targets.names, input, &cache)
+        crate::data::load_images(scene, &test_targets.names, input, &cache)
     })?;
     println!("Table 1 on the {} test frames ({} pairs, both directions):", test_targets.len(), pairs.len());
     crate::tables::print_rows(&rows);
@@ -220,15 +220,19 @@ fn learn(args: &Args, scene_dir: &Path, overlap_dir: &Path) -> Result<Learned> {
 }
 
 /// Step 4: relations and scales read from the test boxes, then a gallery query with Fig. 4.
-fn read_the_boxes(args: &Args, scene_dir: &Path, overlap_dir: &Path, learned: &Learned) -> Result<()> {
+fn read_the_boxes(
+    args: &Args,
+    (scene_dir, scene): (&Path, &scenes::Scene),
+    overlap_dir: &Path,
+    learned: &Learned,
+) -> Result<()> {
     println!("\n4/5 reading the boxes: relations, relative scale, a query");
     for row in &learned.rows {
         if let Some(confusion) = &row.relations {
             crate::tables::print_confusion(&row.name, confusion);
         }
     }
-    let scene = crate::data::open_scene(scene_dir, scenes::readers::SceneFormat::Folder)?;
-    let truth = crate::data::geometric_scales(&scene, None, &learned.test_names, &learned.pairs, 0.1)?;
+    let truth = crate::data::geometric_scales(scene, None, &learned.test_names, &learned.pairs, 0.1)?;
     let scales =
         model::table::scale_rows(&model::table::box_predictions(&learned.rows), &learned.pairs, &truth);
     crate::tables::print_scale_rows(
@@ -239,7 +243,7 @@ fn read_the_boxes(args: &Args, scene_dir: &Path, overlap_dir: &Path, learned: &L
         &scene_dir.join(scenes::synth::METADATA_FILE),
         atomic::TEXT_LIMIT,
     )?)?;
-    zoom_scales(&meta, overlap_dir, &scene, &learned.box_model, &args.out.join("models/cache"))?;
+    zoom_scales(&meta, overlap_dir, scene, &learned.box_model, &args.out.join("models/cache"))?;
 
     let gallery_dir = args.out.join("gallery");
     let _ = std::fs::remove_dir_all(&gallery_dir);
@@ -283,16 +287,13 @@ fn read_the_boxes(args: &Args, scene_dir: &Path, overlap_dir: &Path, learned: &L
     let index = gallery.index()?;
     let hits = index.top_k(&q, 5, boxes::Ranking::Symmetric, boxes::Strategy::Auto)?;
     crate::tables::print_hits(&gallery, &hits);
-    let all = index.top_k(&q, gallery.len(), boxes::Ranking::Symmetric, boxes::Strategy::Auto)?;
-    let ranked: Vec<(&str, (f32, f32))> =
-        all.iter().map(|h| (gallery.names()[h.index].as_str(), (h.enclosure, h.concentration))).collect();
     let folder = crate::data::FolderArgs::default();
     crate::figures::draw_query_figures(
         &args.out.join("query"),
-        &query,
+        (&query, &q),
+        (&gallery, &index),
         (scene_dir, &folder),
         Some(overlap_dir),
-        &ranked,
         60,
     )
 }
@@ -334,18 +335,22 @@ fn zoom_scales(
 }
 
 /// Step 5: relocalize the test views against the training frames.
-fn localize_test_views(args: &Args, scene_dir: &Path, overlap_dir: &Path, learned: &Learned) -> Result<()> {
+fn localize_test_views(
+    args: &Args,
+    scene: &scenes::Scene,
+    overlap_dir: &Path,
+    learned: &Learned,
+) -> Result<()> {
     use crate::localization::{descriptor_ranker, model_ranker, truth_ranker};
     use localize::protocol::{plan_rows, FrameSelection, Frames, Method, Ranker, RowKinds, RowSettings};
     println!("\n5/5 localizing the test views against the training frames (SIFT, PnP RANSAC)");
-    let scene = crate::data::open_scene(scene_dir, scenes::readers::SceneFormat::Folder)?;
     let selection = FrameSelection {
         gallery: scenes::Split::Train,
         queries: scenes::Split::Test,
         block: DEMO_BLOCK,
         max_queries: None,
     };
-    let frames = Frames::select(&scene, selection, None)?;
+    let frames = Frames::select(scene, selection, None)?;
     let out = args.out.join("localize");
     let _out = atomic::OutputFolder::lock(&out)?;
     const MAX_ANGLE: f64 = 30.0;

@@ -89,15 +89,12 @@ pub fn query(args: &QueryArgs) -> Result<()> {
         )?;
     }
     if let (Some(dir), Some(images)) = (&args.plot, &args.gallery_images) {
-        let all = index.top_k(&q, gallery.len(), Ranking::Symmetric, Strategy::Auto)?;
-        let ranked: Vec<(&str, (f32, f32))> =
-            all.iter().map(|h| (gallery.names()[h.index].as_str(), (h.enclosure, h.concentration))).collect();
         crate::figures::draw_query_figures(
             dir,
-            &args.image,
+            (&args.image, &q),
+            (&gallery, &index),
             (images, &args.folder),
             args.gt.as_deref(),
-            &ranked,
             args.plot_count,
         )?;
     }
