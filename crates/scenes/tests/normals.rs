@@ -54,7 +54,9 @@ fn supported_normals_follow_the_surface_under_kinect_and_realsense_noise() {
             "{noise:?}: 3×3 median {m3:.1}°, 95th {p3:.1}°; 0.15 m support median {m:.1}°, 95th {p:.1}°"
         );
         // Measured (median / 95th): Kinect 0.7° / 56.5° against 24.3° / 80.4° for the 3×3 fit,
-        // RealSense 2.5° / 66.8° against 36.6° / 93.7°.
+        // RealSense 0.6° / 71.6° against 20.6° / 180° (its holes leave many 3×3 fits
+        // undefined, counted as the worst error; 2.5° / 66.8° under the noise model before
+        // the stereo hole mesh).
         assert!(m < 4.0 && p < 75.0, "{noise:?}: supported normals median {m:.1}°, 95th percentile {p:.1}°");
         assert!(
             m3 > 10.0 * m && p3 > p + 10.0,
@@ -93,4 +95,108 @@ fn noise_is_deterministic_grows_with_depth_and_keeps_invalid_pixels_invalid() {
         (0..48).filter(|v| a.values()[v * 64 + 31] == 0.0 || a.values()[v * 64 + 32] == 0.0).count();
     assert!(dropped > 10, "the edge at u = 32 should lose pixels: {dropped}");
     assert_eq!(DepthNoise::None.apply(&exact, 7), exact);
+}
+
+/// What tells stereo depth from other depth, measured alike on real and synthetic maps.
+#[derive(Debug)]
+struct DepthStatistics {
+    /// Valid share of the pixels whose 7×7 neighbourhood is at least a quarter valid (the
+    /// surfaces, not the regions out of range).
+    valid_in_surfaces: f64,
+    /// Of the holes along rows and columns between two valid pixels (at most 20 long), the
+    /// share one pixel wide.
+    one_pixel_holes: f64,
+    /// Mean length of the runs of valid pixels along rows and columns.
+    valid_run: f64,
+    /// Mean |z(u−1) − 2z(u) + z(u+1)| in millimetres over valid triples 0.3–0.5 m deep that
+    /// are no depth jump (the noise, free of the surfaces' slope).
+    second_difference_mm: f64,
+}
+
+fn depth_statistics(depth: &geometry::DepthMap) -> DepthStatistics {
+    let (w, h) = (depth.width() as i64, depth.height() as i64);
+    let z = |u: i64, v: i64| {
+        (u >= 0 && v >= 0 && u < w && v < h).then(|| depth.get(u as u32, v as u32)).flatten()
+    };
+    let (mut surface, mut valid) = (0usize, 0usize);
+    for v in 0..h {
+        for u in 0..w {
+            let around = (-3..=3).flat_map(|dv| (-3..=3).map(move |du| (du, dv)));
+            let valid_around = around.filter(|&(du, dv)| z(u + du, v + dv).is_some()).count();
+            if valid_around * 4 >= 49 {
+                surface += 1;
+                valid += z(u, v).is_some() as usize;
+            }
+        }
+    }
+    let lines = (0..h)
+        .map(|v| (0..w).map(|u| z(u, v)).collect::<Vec<_>>())
+        .chain((0..w).map(|u| (0..h).map(|v| z(u, v)).collect::<Vec<_>>()));
+    let (mut holes, mut one_wide, mut runs, mut run_pixels) = (0usize, 0usize, 0usize, 0usize);
+    let (mut second, mut triples) = (0.0f64, 0usize);
+    for line in lines {
+        let mut last_valid: Option<usize> = None;
+        for (k, value) in line.iter().enumerate() {
+            let Some(here) = value else { continue };
+            if k == 0 || line[k - 1].is_none() {
+                runs += 1;
+            }
+            run_pixels += 1;
+            if let Some(j) = last_valid.filter(|&j| k - j > 1 && k - j <= 21) {
+                holes += 1;
+                one_wide += (k - j == 2) as usize;
+            }
+            last_valid = Some(k);
+            if let (Some(Some(a)), Some(Some(c))) = (k.checked_sub(1).map(|j| line[j]), line.get(k + 1)) {
+                let d = (a - 2.0 * here + c) as f64;
+                if (0.3..0.5).contains(here) && d.abs() < 0.03 * *here as f64 {
+                    second += 1e3 * d.abs();
+                    triples += 1;
+                }
+            }
+        }
+    }
+    DepthStatistics {
+        valid_in_surfaces: valid as f64 / surface as f64,
+        one_pixel_holes: one_wide as f64 / holes as f64,
+        valid_run: run_pixels as f64 / runs as f64,
+        second_difference_mm: second / triples as f64,
+    }
+}
+
+#[test]
+fn synthetic_realsense_depth_has_the_statistics_of_the_real_frames() {
+    let Some(dir) = boxoverlap_testdata::real_data(
+        "realsense-tabletop",
+        "frame-000015.depth.png",
+        "synthetic_realsense_depth_has_the_statistics_of_the_real_frames",
+    ) else {
+        return;
+    };
+    let k = scenes::readers::read_intrinsics(&dir.join("intrinsics.K.txt")).expect("a 3×3 K");
+    let options = scenes::readers::FolderOptions { intrinsics: Some(k), ..Default::default() };
+    let scene = scenes::readers::read_frame_folder_with(&dir, None, &options).expect("the data set reads");
+    let real: Vec<DepthStatistics> = ["frame-000015", "frame-000017", "frame-000019"]
+        .iter()
+        .map(|f| depth_statistics(&scene.frame(f).expect("the frame").load_depth().expect("its depth reads")))
+        .collect();
+    let mean = |f: fn(&DepthStatistics) -> f64, of: &[DepthStatistics]| {
+        of.iter().map(f).sum::<f64>() / of.len() as f64
+    };
+    // A desk-like plane 0.3–0.5 m away, tilted, as the real frames' surfaces are.
+    let (w, h) = (640u32, 480u32);
+    let plane: Vec<f32> =
+        (0..w * h).map(|i| 0.3 + 0.2 * (i % w) as f32 / w as f32 + 0.0001 * (i / w) as f32).collect();
+    let exact = geometry::DepthMap::new(w, h, plane).unwrap();
+    let synthetic: Vec<DepthStatistics> =
+        (0..3).map(|seed| depth_statistics(&DepthNoise::Realsense.apply(&exact, seed))).collect();
+    eprintln!("real frames: {real:#?}\nsynthetic realsense: {synthetic:#?}");
+    let close = |what: &str, f: fn(&DepthStatistics) -> f64, tolerance: f64| {
+        let (r, s) = (mean(f, &real), mean(f, &synthetic));
+        assert!((s - r).abs() <= tolerance * r, "{what}: synthetic {s:.3} against real {r:.3}");
+    };
+    close("valid share of the surfaces", |s| s.valid_in_surfaces, 0.15);
+    close("share of one-pixel holes", |s| s.one_pixel_holes, 0.1);
+    close("mean valid run", |s| s.valid_run, 0.15);
+    close("mean |second difference| (mm)", |s| s.second_difference_mm, 0.2);
 }

@@ -6,9 +6,14 @@
 //!   tracking", 3DIMPVT 2012), depth quantised to the 1/8-pixel disparity steps of a 7.5 cm
 //!   baseline at 580 px (step z²/348 m), and half the pixels within 2 px of a depth
 //!   discontinuity dropped (the projector's shadow).
-//! - `realsense` (active stereo, D400-class): σ(z) = 0.08 px subpixel disparity error over a
-//!   5 cm baseline at 640 px (σ = z²·0.0025 m⁻¹), 1 mm depth units, 70% of the pixels within 3 px
-//!   of a discontinuity dropped and 0.5% speckle dropouts elsewhere.
+//! - `realsense` (active stereo), fitted to the real frames of `realsense-tabletop` (0.25–1.1 m;
+//!   `tests/normals.rs` compares the statistics): σ(z) = 0.75 mm·z + 0.45 mm·z² (z in metres; the
+//!   z² term is the stereo law, the linear one what the frames show at short range), 1 mm depth
+//!   units, 70% of the pixels within 3 px of a discontinuity dropped, and holes inside surfaces:
+//!   a mesh of one-pixel-wide vertical and horizontal invalid lines 1–3 pixels apart, broken
+//!   into segments, so that a surface keeps about half its pixels in islands of a few and most
+//!   holes along a row are one pixel wide, as on the real sensor; 0.5% isolated dropouts and
+//!   0.1% outliers (5–30% off) elsewhere.
 
 use geometry::{DepthMap, DEPTH_JUMP};
 use rand::{Rng, SeedableRng};
@@ -34,7 +39,11 @@ impl bounds::Choice for DepthNoise {
             "Kinect v1: axial noise growing with depth², disparity quantisation, dropouts at edges",
             Self::Kinect,
         ),
-        ("realsense", "Active stereo (a RealSense-type sensor)", Self::Realsense),
+        (
+            "realsense",
+            "Active stereo (a RealSense-type sensor): 1 mm steps, one-pixel holes all over its surfaces, outliers",
+            Self::Realsense,
+        ),
     ];
 }
 
@@ -46,7 +55,7 @@ impl DepthNoise {
         match self {
             Self::None => (0.0, 0.0, 0, 0.0, 0.0),
             Self::Kinect => (0.0012 + 0.0019 * (z - 0.4) * (z - 0.4), z * z / 348.0, 2, 0.5, 0.0),
-            Self::Realsense => (0.0025 * z * z, 0.001, 3, 0.7, 0.005),
+            Self::Realsense => (0.00075 * z + 0.00045 * z * z, 0.001, 3, 0.7, 0.005),
         }
     }
 
@@ -76,8 +85,9 @@ impl DepthNoise {
             }
         }
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mesh = if self == Self::Realsense { stereo_holes(w, h, &mut rng) } else { vec![false; w * h] };
         let mut gaussian = move || {
-            // Box–Muller: a standard normal from two uniforms.
+            // Box–Muller: a standard normal from two uniforms, and the second uniform.
             let (a, b): (f64, f64) = (rng.random::<f64>().max(1e-300), rng.random());
             ((-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos(), b)
         };
@@ -87,10 +97,20 @@ impl DepthNoise {
                 let (sigma, step, _, edge_drop, speckle) = self.model(true_z);
                 let (n, u) = gaussian();
                 let dropped = if near_edge[i] { u < edge_drop } else { u < speckle };
-                if dropped {
+                if dropped || mesh[i] {
                     return 0.0;
                 }
-                let noisy = true_z + sigma * n as f32;
+                // An outlier: a wrong match, 5–30% nearer or farther (u is uniform in
+                // [speckle, 1) here, so this takes 0.1% of the pixels).
+                let outlier = self == Self::Realsense && u > 1.0 - OUTLIERS;
+                let noisy = if outlier {
+                    // (1 − u) / OUTLIERS is uniform in (0, 1]: its halves pick the side.
+                    let t = 2.0 * (1.0 - u) / OUTLIERS;
+                    let (side, t) = if t <= 1.0 { (-1.0, t) } else { (1.0, t - 1.0) };
+                    true_z * (1.0 + side * (0.05 + 0.25 * t)) as f32
+                } else {
+                    true_z + sigma * n as f32
+                };
                 let quantised = if step > 0.0 { (noisy / step).round() * step } else { noisy };
                 quantised.max(0.0)
             })
@@ -99,4 +119,35 @@ impl DepthNoise {
         let noisy = DepthMap::new(w as u32, h as u32, values).expect("the same size as the exact map");
         noisy
     }
+}
+
+/// Share of a RealSense frame's pixels that are outliers (wrong matches).
+const OUTLIERS: f64 = 0.001;
+
+/// The invalid pixels that active stereo leaves inside surfaces: a mesh of one-pixel-wide
+/// lines, vertical and horizontal, 1–3 valid pixels apart (never two side by side), each
+/// broken into segments of 4–16 pixels with gaps of 1–4.
+fn stereo_holes(w: usize, h: usize, rng: &mut impl Rng) -> Vec<bool> {
+    let mut holes = vec![false; w * h];
+    let mut lines =
+        |across: usize, along: usize, at: &dyn Fn(usize, usize) -> usize, rng: &mut dyn rand::RngCore| {
+            let mut line = rng.random_range(0..3usize);
+            while line < across {
+                let mut k = 0;
+                let mut on = rng.random_bool(0.8);
+                while k < along {
+                    let length =
+                        if on { rng.random_range(4..=16usize) } else { rng.random_range(1..=4usize) };
+                    if on {
+                        (k..(k + length).min(along)).for_each(|k| holes[at(line, k)] = true);
+                    }
+                    k += length;
+                    on = !on;
+                }
+                line += 1 + rng.random_range(1..=3usize);
+            }
+        };
+    lines(w, h, &|u, v| v * w + u, rng);
+    lines(h, w, &|v, u| v * w + u, rng);
+    holes
 }
