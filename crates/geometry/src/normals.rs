@@ -7,10 +7,22 @@
 //! the square window of ⌈f·R/z⌉ pixels around it, which covers a disc of radius R on a
 //! surface facing the camera (Holzer et al., "Adaptive neighborhood selection for real-time
 //! surface normal estimation from organized point cloud data using integral images", IROS
-//! 2012). The window never crosses a depth discontinuity: it shrinks to stay within the
-//! distance to the nearest pixel where the depth jumps (by more than [`DEPTH_JUMP`] of the
-//! depth between neighbours) or is invalid. Sums over windows come from summed-area tables,
-//! so a normal costs the same for any support.
+//! 2012). Sums over windows come from summed-area tables, so a normal costs the same for any
+//! support.
+//!
+//! The window never crosses a depth discontinuity: it shrinks to stay within the distance to
+//! the nearest pixel at a jump, but keeps at least `MIN_WINDOW_POINTS` (25) valid pixels (a
+//! plane through fewer is mostly noise). What counts as a jump is made for stereo depth,
+//! whose surfaces are riddled with invalid pixels and speckle (`realsense-tabletop`: a third
+//! of each frame valid, most holes one pixel wide):
+//! - invalid pixels are no edge: a jump is tested between consecutive valid pixels of a row
+//!   or column, across holes of any width, and the fit skips them;
+//! - speckle (a valid pixel agreeing with fewer than 2 of its 8 neighbours) is left out of
+//!   the fits and of the jump test;
+//! - consecutive pixels jump when their depths differ by more than [`DEPTH_JUMP`] of the
+//!   nearer, or, across a hole, by more than a plane 75° from facing the camera changes
+//!   over it.
+//! `docs/experiments/normals-on-stereo-depth.md` has the measurements behind each choice.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -73,8 +85,12 @@ impl std::str::FromStr for NormalSupport {
 /// Neighbouring pixels whose depths differ by more than this share of the depth are on
 /// different surfaces (a plane would need to be within 3° of grazing to jump so far).
 pub const DEPTH_JUMP: f32 = 0.03;
-/// Largest window half-width, in pixels (a bound on the cost of the distance limit).
-const MAX_HALF: i32 = 64;
+/// Fewest valid pixels a window shrunk at a jump keeps (it grows back across the jump until
+/// it holds them, or reaches its full size).
+const MIN_WINDOW_POINTS: f64 = 25.0;
+/// tan 75°: across a hole, the depth change of a plane this far from facing the camera is
+/// no jump.
+const STEEPEST_PLANE: f32 = 3.73;
 /// Fewest points a plane is fitted to.
 const MIN_POINTS: f64 = 5.0;
 
@@ -99,8 +115,9 @@ pub(crate) fn camera_normals(
             })
             .collect(),
         NormalSupport::Radius(radius) => {
-            let tables = Tables::new(depth, camera);
-            let reach = edge_distance(depth);
+            let surface = surface_pixels(depth);
+            let tables = Tables::new(depth, camera, &surface);
+            let reach = edge_distance(depth, &surface, camera);
             let focal = camera.intrinsics.fx.max(camera.intrinsics.fy);
             pixels
                 .par_iter()
@@ -108,8 +125,11 @@ pub(crate) fn camera_normals(
                 .map(|&i| {
                     let (u, v) = ((i as usize % width) as i32, (i as usize / width) as i32);
                     let z = depth.values()[i as usize];
-                    let wanted = (focal * radius.at_depth(z) as f64 / z as f64).ceil() as i32;
-                    let half = wanted.clamp(1, MAX_HALF).min(reach[i as usize] as i32).max(1);
+                    let wanted = ((focal * radius.at_depth(z) as f64 / z as f64).ceil() as i32).max(1);
+                    let mut half = wanted.min(reach[i as usize] as i32).max(1);
+                    while half < wanted && tables.count(u, v, half) < MIN_WINDOW_POINTS {
+                        half += 1;
+                    }
                     tables
                         .normal(u, v, half, camera.back_project_pixel(u as u32, v as u32, z as f64))
                         .unwrap_or(nan)
@@ -119,7 +139,26 @@ pub(crate) fn camera_normals(
     }
 }
 
-/// Summed-area tables of the valid pixels' camera-space points, centred on their mean (so
+/// Valid pixels that agree (within [`DEPTH_JUMP`]) with at least 2 of their 8 neighbours;
+/// the rest is speckle.
+fn surface_pixels(depth: &DepthMap) -> Vec<bool> {
+    let (w, h) = (depth.width() as i64, depth.height() as i64);
+    (0..w * h)
+        .map(|i| {
+            let (u, v) = (i % w, i / w);
+            let Some(here) = depth.get(u as u32, v as u32) else { return false };
+            let agreeing = (-1..=1)
+                .flat_map(|dv| (-1..=1).map(move |du| (u + du, v + dv)))
+                .filter(|&(x, y)| (x, y) != (u, v) && x >= 0 && y >= 0 && x < w && y < h)
+                .filter_map(|(x, y)| depth.get(x as u32, y as u32))
+                .filter(|&there| (there - here).abs() <= DEPTH_JUMP * here.min(there))
+                .count();
+            agreeing >= 2
+        })
+        .collect()
+}
+
+/// Summed-area tables of the surface pixels' camera-space points, centred on their mean (so
 /// the covariance's subtraction loses no precision): count, Σp, and the six Σ pᵢpⱼ.
 struct Tables {
     width: usize,
@@ -129,10 +168,11 @@ struct Tables {
 }
 
 impl Tables {
-    fn new(depth: &DepthMap, camera: &Camera) -> Self {
+    fn new(depth: &DepthMap, camera: &Camera, surface: &[bool]) -> Self {
         let (w, h) = (depth.width() as usize, depth.height() as usize);
         let point = |u: usize, v: usize| {
-            depth.get(u as u32, v as u32).map(|z| camera.back_project_pixel(u as u32, v as u32, z as f64))
+            let z = depth.values()[v * w + u];
+            surface[v * w + u].then(|| camera.back_project_pixel(u as u32, v as u32, z as f64))
         };
         let (mut mean, mut n) = (Vector3::zeros(), 0.0);
         for v in 0..h {
@@ -172,6 +212,23 @@ impl Tables {
         Self { width: w, height: h, sums }
     }
 
+    /// The square of half-width `half` around (u, v), clipped to the image: [u0, u1) × [v0, v1).
+    fn square(&self, u: i32, v: i32, half: i32) -> (usize, usize, usize, usize) {
+        let clamp = |x: i32, hi: usize| x.clamp(0, hi as i32) as usize;
+        (
+            clamp(u - half, self.width),
+            clamp(v - half, self.height),
+            clamp(u + half + 1, self.width),
+            clamp(v + half + 1, self.height),
+        )
+    }
+
+    /// How many points the square of half-width `half` around (u, v) holds.
+    fn count(&self, u: i32, v: i32, half: i32) -> f64 {
+        let (u0, v0, u1, v1) = self.square(u, v, half);
+        self.window(u0, v0, u1, v1)[0]
+    }
+
     /// The sums over pixels [u0, u1) × [v0, v1).
     #[inline]
     fn window(&self, u0: usize, v0: usize, u1: usize, v1: usize) -> [f64; 10] {
@@ -188,9 +245,7 @@ impl Tables {
     /// The normal of the plane fitted to the valid pixels of the square of half-width `half`
     /// around (u, v), oriented towards the camera (`centre` is the pixel's point).
     fn normal(&self, u: i32, v: i32, half: i32, centre: Vector3<f64>) -> Option<Vector3<f64>> {
-        let clamp = |x: i32, hi: usize| x.clamp(0, hi as i32) as usize;
-        let (u0, u1) = (clamp(u - half, self.width), clamp(u + half + 1, self.width));
-        let (v0, v1) = (clamp(v - half, self.height), clamp(v + half + 1, self.height));
+        let (u0, v0, u1, v1) = self.square(u, v, half);
         let s = self.window(u0, v0, u1, v1);
         let n = s[0];
         if n < MIN_POINTS {
@@ -212,39 +267,38 @@ impl Tables {
     }
 }
 
-/// Per pixel, how far (in pixels, Chebyshev) the nearest pixel at a depth jump is: a window
-/// of that half-width stays on the pixel's own side.
-fn edge_distance(depth: &DepthMap) -> Vec<u16> {
+/// Per pixel, how far (in pixels, Chebyshev) the nearest surface pixel at a depth jump is: a
+/// window of that half-width stays on the pixel's own side.
+fn edge_distance(depth: &DepthMap, surface: &[bool], camera: &Camera) -> Vec<u16> {
     let (w, h) = (depth.width() as usize, depth.height() as usize);
-    let z = |u: usize, v: usize| depth.get(u as u32, v as u32);
-    let jump = |a: f32, b: f32| (a - b).abs() > DEPTH_JUMP * a.min(b);
+    let z = depth.values();
+    let steepest = STEEPEST_PLANE / camera.intrinsics.fx.min(camera.intrinsics.fy) as f32;
     let far = u16::MAX / 2;
-    // 0 on both sides of a jump between valid pixels that are neighbours, or two apart with
-    // an invalid pixel between (the shadow at an object's edge); invalid pixels themselves
-    // are no edge (the sums skip them). The rest from two chamfer passes.
-    let mut d: Vec<u16> = (0..w * h)
-        .map(|i| {
-            let (u, v) = (i % w, i / w);
-            let Some(here) = z(u, v) else { return far };
-            let edge = [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)].iter().any(|&(du, dv)| {
-                let at = |k: i64| {
-                    let (x, y) = (u as i64 + k * du, v as i64 + k * dv);
-                    (x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h)
-                        .then(|| z(x as usize, y as usize))
-                        .flatten()
-                };
-                match at(1) {
-                    Some(there) => jump(here, there),
-                    None => at(2).is_some_and(|there| jump(here, there)),
-                }
-            });
-            if edge {
-                0
-            } else {
-                far
+    let mut d = vec![far; w * h];
+    // 0 on both sides of a jump between consecutive surface pixels of a row or column (`gap`
+    // apart); the rest from two chamfer passes.
+    let mut mark_jumps = |line: &mut dyn Iterator<Item = usize>| {
+        let mut last: Option<(usize, usize)> = None;
+        for (k, i) in line.enumerate() {
+            if !surface[i] {
+                continue;
             }
-        })
-        .collect();
+            if let Some((j, at)) = last {
+                let (near, gap) = (z[i].min(z[j]), (k - at) as f32);
+                if (z[i] - z[j]).abs() > near * DEPTH_JUMP.max(gap * steepest) {
+                    d[i] = 0;
+                    d[j] = 0;
+                }
+            }
+            last = Some((i, k));
+        }
+    };
+    for v in 0..h {
+        mark_jumps(&mut (0..w).map(|u| v * w + u));
+    }
+    for u in 0..w {
+        mark_jumps(&mut (0..h).map(|v| v * w + u));
+    }
     for v in 0..h {
         for u in 0..w {
             let mut best = d[v * w + u];

@@ -53,10 +53,10 @@ fn supported_normals_follow_the_surface_under_kinect_and_realsense_noise() {
         eprintln!(
             "{noise:?}: 3×3 median {m3:.1}°, 95th {p3:.1}°; 0.15 m support median {m:.1}°, 95th {p:.1}°"
         );
-        // Measured (median / 95th): Kinect 0.7° / 56.5° against 24.3° / 80.4° for the 3×3 fit,
-        // RealSense 0.6° / 71.6° against 20.6° / 180° (its holes leave many 3×3 fits
-        // undefined, counted as the worst error; 2.5° / 66.8° under the noise model before
-        // the stereo hole mesh).
+        // Measured (median / 95th): Kinect 0.8° / 55.5° against 24.3° / 80.4° for the 3×3 fit,
+        // RealSense 0.5° / 47.9° against 20.6° / 180° (its holes leave many 3×3 fits undefined,
+        // counted as the worst error). Before holes stopped cutting the windows: Kinect 0.7° /
+        // 56.5°, RealSense 0.6° / 71.6°.
         assert!(m < 4.0 && p < 75.0, "{noise:?}: supported normals median {m:.1}°, 95th percentile {p:.1}°");
         assert!(
             m3 > 10.0 * m && p3 > p + 10.0,
@@ -69,6 +69,8 @@ fn supported_normals_follow_the_surface_under_kinect_and_realsense_noise() {
     let exact = angle_errors(DepthNoise::None, NormalSupport::default());
     let (m, p) = (quantile(&exact, 0.5), quantile(&exact, 0.95));
     eprintln!("exact depth: 0.15 m support median {m:.1}°, 95th {p:.1}°");
+    // 65.9° (60.9° when windows shrank to a single pixel at a jump: exact depth needs no
+    // 25 points for a plane, noisy depth does).
     assert!(m < 0.5 && p > 40.0, "exact depth: median {m:.2}°, 95th {p:.1}°");
 }
 
@@ -199,4 +201,104 @@ fn synthetic_realsense_depth_has_the_statistics_of_the_real_frames() {
     close("share of one-pixel holes", |s| s.one_pixel_holes, 0.1);
     close("mean valid run", |s| s.valid_run, 0.15);
     close("mean |second difference| (mm)", |s| s.second_difference_mm, 0.2);
+}
+
+/// cos01 NSO over unweighted NSO, both ways, of two frames with the default normals.
+fn weighted_share(
+    a: (&geometry::Camera, &geometry::DepthMap),
+    b: (&geometry::Camera, &geometry::DepthMap),
+) -> [f64; 2] {
+    use geometry::{pair_overlap, KdTree, NormalWeighting, NsoParams};
+    let options = CloudOptions { sampling: PointSampling::All, normals: Some(NormalSupport::default()) };
+    let x = SurfaceCloud::from_depth(a.1, a.0, &options).unwrap();
+    let y = SurfaceCloud::from_depth(b.1, b.0, &options).unwrap();
+    let (tx, ty) = (KdTree::build(&x.points), KdTree::build(&y.points));
+    let weighted = pair_overlap(&x, &tx, &y, &ty, &NsoParams::default()).unwrap();
+    let unweighted = NsoParams { weighting: NormalWeighting::None, ..NsoParams::default() };
+    let plain = pair_overlap(&x, &tx, &y, &ty, &unweighted).unwrap();
+    [weighted.forward.nso() / plain.forward.nso(), weighted.backward.nso() / plain.backward.nso()]
+}
+
+#[test]
+fn consecutive_real_views_of_every_sensor_weigh_nearly_their_unweighted_overlap() {
+    // (data set, its frames, the least cos01 / unweighted share both ways). Measured with the
+    // normals of docs/experiments/normals-on-stereo-depth.md: RealSense 0.924–0.931 (0.854–0.865
+    // before holes stopped cutting the windows), TUM 0.927–0.947 (0.906–0.914), redkitchen
+    // 0.971–0.975 (0.956–0.966). The 0.95 that issue 35 asks for is not reached on the first two.
+    let sensors = [
+        ("realsense-tabletop", ["frame-000015", "frame-000017", "frame-000019"], 0.91),
+        ("tum-fr1-xyz", ["frame-000100", "frame-000101", "frame-000102"], 0.92),
+        ("7scenes-redkitchen", ["frame-000100", "frame-000101", "frame-000102"], 0.965),
+    ];
+    let test = "consecutive_real_views_of_every_sensor_weigh_nearly_their_unweighted_overlap";
+    for (name, frames, least) in sensors {
+        let Some(dir) = boxoverlap_testdata::real_data(name, "", test) else { continue };
+        let k_file = dir.join("intrinsics.K.txt");
+        let options = scenes::readers::FolderOptions {
+            intrinsics: k_file.exists().then(|| scenes::readers::read_intrinsics(&k_file).expect("a 3×3 K")),
+            ..Default::default()
+        };
+        let scene =
+            scenes::readers::read_frame_folder_with(&dir, None, &options).expect("the data set reads");
+        let views: Vec<_> = frames
+            .iter()
+            .map(|f| {
+                let frame = scene.frame(f).expect("the frame");
+                (frame.camera.clone(), frame.load_depth().expect("its depth reads"))
+            })
+            .collect();
+        for (a, b) in [(0, 1), (1, 2)] {
+            let shares = weighted_share((&views[a].0, &views[a].1), (&views[b].0, &views[b].1));
+            eprintln!(
+                "{name} {}↔{}: cos01 / unweighted {:.3} / {:.3}",
+                frames[a], frames[b], shares[0], shares[1]
+            );
+            assert!(
+                shares.iter().all(|&s| s >= least),
+                "{name} {}↔{}: {shares:?} below {least}",
+                frames[a],
+                frames[b]
+            );
+        }
+    }
+}
+
+#[test]
+fn a_noisy_wall_head_on_and_at_60_degrees_keeps_its_overlap_when_weighted() {
+    use geometry::{Camera, DepthMap, Intrinsics, Pose};
+    use nalgebra::Matrix3;
+    let (w, h) = (640u32, 480u32);
+    // A camera 1 cm apart per view, looking along +z at a wall through (0, 0, 1.5 m) whose
+    // normal is tilted `degrees` about the vertical axis.
+    let view = |degrees: f64, x: f64, noise: DepthNoise, seed: u64| {
+        let camera = Camera {
+            intrinsics: Intrinsics::new(600.0, 600.0, 320.0, 240.0).unwrap(),
+            width: w,
+            height: h,
+            world_from_camera: Pose::new(Matrix3::identity(), Vector3::new(x, 0.0, 0.0)).unwrap(),
+        };
+        let normal = Vector3::new(degrees.to_radians().sin(), 0.0, -degrees.to_radians().cos());
+        let offset = normal.dot(&Vector3::new(-x, 0.0, 1.5));
+        let exact: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let ray = camera.intrinsics.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+                let t = offset / normal.dot(&ray);
+                if t > 0.0 {
+                    (t * ray.z) as f32
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let depth = noise.apply(&DepthMap::new(w, h, exact).unwrap(), seed);
+        (camera, depth)
+    };
+    for noise in [DepthNoise::None, DepthNoise::Kinect, DepthNoise::Realsense] {
+        for degrees in [0.0, 60.0] {
+            let (a, b) = (view(degrees, 0.0, noise, 1), view(degrees, 0.01, noise, 2));
+            let shares = weighted_share((&a.0, &a.1), (&b.0, &b.1));
+            eprintln!("{noise} wall at {degrees}°: cos01 / unweighted {:.4} / {:.4}", shares[0], shares[1]);
+            assert!(shares.iter().all(|&s| s >= 0.995), "{noise} wall at {degrees}°: {shares:?}");
+        }
+    }
 }
