@@ -7,7 +7,6 @@ mod commands;
 mod data;
 mod figures;
 mod localization;
-mod tables;
 mod ui;
 
 use clap::{CommandFactory, Parser, Subcommand};

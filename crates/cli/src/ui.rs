@@ -1,6 +1,5 @@
 //! Progress bars, tables, option parsers and the training curves' picture.
 
-use comfy_table::{presets::UTF8_FULL_CONDENSED, ContentArrangement, Table};
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// A progress bar on stderr (hidden when stderr is not a terminal).
@@ -58,13 +57,7 @@ impl Drop for StageBars {
     }
 }
 
-/// A table with a header row (an array of column names, or a list built at run time).
-pub fn table(header: impl Into<comfy_table::Row>) -> Table {
-    let mut table = Table::new();
-    table.load_preset(UTF8_FULL_CONDENSED).set_content_arrangement(ContentArrangement::Dynamic);
-    table.set_header(header);
-    table
-}
+pub use report::table;
 
 /// A spinner for work of unknown length (hidden when stderr is not a terminal).
 pub fn spinner(what: &str) -> ProgressBar {

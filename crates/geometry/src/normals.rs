@@ -22,6 +22,7 @@
 //! - consecutive pixels jump when their depths differ by more than [`DEPTH_JUMP`] of the
 //!   nearer, or, across a hole, by more than a plane 75° from facing the camera changes
 //!   over it.
+//!
 //! `docs/experiments/normals-on-stereo-depth.md` has the measurements behind each choice.
 
 use nalgebra::{Matrix3, Vector3};

@@ -1,7 +1,7 @@
 //! What `bench overlap` measures: NSO per pair by each neighbour search on the same pairs of
 //! a scene's frames (sampled and full-resolution clouds), the cost of the clouds and indexes,
-//! and the other overlap measures, each checked against the others' results. Front ends time
-//! their baselines (SciPy) on [`PreparedPairs::full`] and print the table.
+//! and the other overlap measures, each checked against the others' results; and SciPy's
+//! cKDTree on the same full-resolution clouds ([`scipy_baseline`]), as the baseline.
 
 use std::time::Instant;
 
@@ -311,4 +311,61 @@ impl PreparedPairs {
                 .collect(),
         })
     }
+}
+
+/// The SciPy reference of the full-resolution rows, run by a Python with SciPy.
+const SCIPY_OVERLAP: &str = include_str!("../benchmarks/bench_overlap.py");
+
+/// SciPy's timing of the same pairs: mean ms per pair and, per pair, its hits both ways.
+#[derive(Debug, Clone)]
+pub struct SciPyRun {
+    pub ms: f64,
+    pub hits: Vec<[u64; 2]>,
+}
+
+/// NSO of each pair of `pairs` by SciPy's cKDTree (both trees built per pair, `workers`
+/// threads), run by `python`: the baseline of the full-resolution rows.
+pub fn scipy_baseline(
+    pairs: &[(SurfaceCloud, SurfaceCloud)],
+    radius: f32,
+    workers: usize,
+    python: &std::path::Path,
+) -> Result<SciPyRun> {
+    let dir = tempfile::tempdir().map_err(|e| ScenesError::io("a temporary folder", e))?;
+    let write = |name: String, values: &[geometry::Point3]| {
+        let bytes: Vec<u8> = values.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+        let path = dir.path().join(name);
+        std::fs::write(&path, bytes).map_err(|e| ScenesError::io(path, e))
+    };
+    for (k, (a, b)) in pairs.iter().enumerate() {
+        for (side, cloud) in [("a", a), ("b", b)] {
+            write(format!("{k}-{side}-points.f32"), &cloud.points)?;
+            write(format!("{k}-{side}-normals.f32"), &cloud.normals)?;
+        }
+    }
+    let script = dir.path().join("bench_overlap.py");
+    std::fs::write(&script, SCIPY_OVERLAP).map_err(|e| ScenesError::io(&script, e))?;
+    let out = std::process::Command::new(python)
+        .arg(&script)
+        .arg(dir.path())
+        .args([pairs.len().to_string(), radius.to_string(), workers.to_string()])
+        .output()
+        .map_err(|e| ScenesError::io(python, e))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let rows: Vec<(f64, [u64; 2])> = text
+        .lines()
+        .filter_map(|l| {
+            let f: Vec<&str> = l.strip_prefix("pair ")?.split_whitespace().collect();
+            Some((f.get(1)?.parse().ok()?, [f.get(2)?.parse().ok()?, f.get(3)?.parse().ok()?]))
+        })
+        .collect();
+    if !out.status.success() || rows.len() != pairs.len() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let last = err.lines().last().unwrap_or("no output");
+        return Err(ScenesError::invalid(python, format!("failed: {last}")));
+    }
+    Ok(SciPyRun {
+        ms: rows.iter().map(|r| r.0).sum::<f64>() / rows.len() as f64,
+        hits: rows.into_iter().map(|r| r.1).collect(),
+    })
 }

@@ -244,7 +244,7 @@ fn consecutive_real_views_of_every_sensor_weigh_nearly_their_unweighted_overlap(
             .iter()
             .map(|f| {
                 let frame = scene.frame(f).expect("the frame");
-                (frame.camera.clone(), frame.load_depth().expect("its depth reads"))
+                (frame.camera, frame.load_depth().expect("its depth reads"))
             })
             .collect();
         for (a, b) in [(0, 1), (1, 2)] {

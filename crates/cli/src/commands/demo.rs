@@ -9,9 +9,7 @@ use anyhow::Result;
 use model::net::{HeadKind, NetConfig};
 use model::train::{EvalSet, Progress, Start, TrainConfig, TrainSet};
 use model::BackboneKind;
-use scenes::synth::FrameKind;
-
-use scenes::synth::{SynthConfig, SyntheticScene};
+use scenes::synth::{FrameKind, SynthConfig, SyntheticScene};
 
 use crate::ui;
 
@@ -54,7 +52,7 @@ pub fn run(args: &Args) -> Result<()> {
         scenes::synth::write_rooms(std::slice::from_ref(&synthetic), 1.0, &scene_dir, &|_| bar.inc(1))?;
         bar.finish_and_clear();
     }
-    crate::tables::print_frame_kinds(synthetic.cameras());
+    println!("{}", report::ground_truth::frame_kinds(synthetic.cameras()));
 
     println!("\n2/5 ground-truth overlap of every pair");
     // Opened once: every later step reads its frames.
@@ -111,7 +109,7 @@ fn ground_truth(args: &Args, (scene_dir, scene): (&Path, &scenes::Scene), out: &
     };
     drop(bars);
     crate::figures::draw_ground_truth(out, whole.matrix.as_ref(), &whole.summary)?;
-    crate::tables::print_ground_truth(&whole.summary, out);
+    println!("{}", report::ground_truth::summary(&whole.summary, out));
     Ok(())
 }
 
@@ -209,7 +207,7 @@ fn learn(args: &Args, scene: &scenes::Scene, overlap_dir: &Path) -> Result<Learn
         crate::data::load_images(scene, &test_targets.names, input, &cache)
     })?;
     println!("Table 1 on the {} test frames ({} pairs, both directions):", test_targets.len(), pairs.len());
-    crate::tables::print_rows(&rows);
+    println!("{}", report::metrics::rows(&rows));
     Ok(Learned {
         box_model: checkpoints[0].clone(),
         vector_model: checkpoints[1].clone(),
@@ -229,16 +227,14 @@ fn read_the_boxes(
     println!("\n4/5 reading the boxes: relations, relative scale, a query");
     for row in &learned.rows {
         if let Some(confusion) = &row.relations {
-            crate::tables::print_confusion(&row.name, confusion);
+            println!("{}", report::metrics::confusion(&row.name, confusion));
         }
     }
     let truth = crate::data::geometric_scales(scene, None, &learned.test_names, &learned.pairs, 0.1)?;
     let scales =
         model::table::scale_rows(&model::table::box_predictions(&learned.rows), &learned.pairs, &truth);
-    crate::tables::print_scale_rows(
-        "the geometric scale of the test pairs with NSO ≥ 0.1 both ways",
-        &scales,
-    );
+    let what = "the geometric scale of the test pairs with NSO ≥ 0.1 both ways";
+    println!("{}", report::metrics::scale_rows(what, &scales));
     let meta: scenes::synth::SynthMetadata = serde_json::from_slice(&atomic::read_capped(
         &scene_dir.join(scenes::synth::METADATA_FILE),
         atomic::TEXT_LIMIT,
@@ -286,7 +282,7 @@ fn read_the_boxes(
     let q = model::infer::embed_box(&net, &query)?;
     let index = gallery.index()?;
     let hits = index.top_k(&q, 5, boxes::Ranking::Symmetric, boxes::Strategy::Auto)?;
-    crate::tables::print_hits(&gallery, &hits);
+    println!("{}", report::query::hits(&gallery, &hits).0);
     let folder = crate::data::FolderArgs::default();
     crate::figures::draw_query_figures(
         &args.out.join("query"),
@@ -330,7 +326,8 @@ fn zoom_scales(
     let predictions = model::infer::evaluate_pairs(&net, &images, &local, 32);
     let name = box_model.display().to_string();
     let rows = model::table::scale_rows(&[(name.as_str(), &predictions)], &pairs, &zooms);
-    crate::tables::print_scale_rows("the renderer's zoom of each test zoom view and its parent", &rows);
+    let what = "the renderer's zoom of each test zoom view and its parent";
+    println!("{}", report::metrics::scale_rows(what, &rows));
     Ok(())
 }
 

@@ -9,7 +9,6 @@ use model::table::{
 };
 
 use crate::data::{geometric_scales, load_images, load_model, SceneOptions};
-use crate::tables::{print_confusion, print_rows, print_scale_rows, print_seed_rows};
 use crate::ui;
 
 #[derive(Debug, Clone, clap::Args)]
@@ -101,20 +100,19 @@ pub fn run(args: &Args) -> Result<()> {
     let scales = scale_truth.as_ref().map(|truth| scale_rows(&box_predictions(&rows), &pairs, truth));
     let names: Vec<Option<&str>> = args.models.iter().map(|(n, _)| n.as_deref()).collect();
     let seeds = seed_rows(&names, &rows, scales.as_deref(), &steps);
-    print_rows(&rows);
+    println!("{}", report::metrics::rows(&rows));
     for row in &rows {
         if let Some(confusion) = &row.relations {
-            print_confusion(&row.name, confusion);
+            println!("{}", report::metrics::confusion(&row.name, confusion));
         }
     }
     if let Some(scales) = &scales {
-        print_scale_rows(
-            &format!("the geometric scale of the pairs with NSO ≥ {} both ways", args.scale_min_overlap),
-            scales,
-        );
+        let what =
+            format!("the geometric scale of the pairs with NSO ≥ {} both ways", args.scale_min_overlap);
+        println!("{}", report::metrics::scale_rows(&what, scales));
     }
     if !seeds.is_empty() {
-        print_seed_rows(&seeds);
+        println!("{}", report::metrics::seed_rows(&seeds));
     }
     if let Some(path) = &args.json {
         let mut json = serde_json::json!({

@@ -93,7 +93,7 @@ pub fn run(args: &Args) -> Result<()> {
     let bar = ui::progress(cameras.len() as u64, "rendering");
     write_rooms(&rooms, 1.0, &args.out, &|_| bar.inc(1))?;
     bar.finish_and_clear();
-    crate::tables::print_frame_kinds(cameras.iter().copied());
+    println!("{}", report::ground_truth::frame_kinds(cameras.iter().copied()));
     println!(
         "{} frames of {}×{} in {} room(s), {:.1} s → {}",
         cameras.len(),

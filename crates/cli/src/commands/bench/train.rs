@@ -5,7 +5,6 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 
 use super::TrainBenchArgs;
-use crate::ui;
 
 /// The PyTorch reference, run by the virtualenv's Python.
 const PYTORCH_TRAIN: &str = include_str!("../../../benchmarks/bench_train.py");
@@ -92,55 +91,9 @@ pub(super) fn train(args: &TrainBenchArgs) -> Result<()> {
             rust[round].0
         );
     }
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
-    let (r, t) = (median(rust.iter().map(|x| x.0).collect()), median(torch.iter().map(|x| x.0).collect()));
-    let mut table = ui::table(["trainer", "backbone", "input", "batch", "threads", "images/s", "ratio"]);
-    let input = format!("{h}×{w}");
-    table.add_row(vec![
-        "PyTorch 2.15 (baseline)".into(),
-        args.backbone.to_string(),
-        input.clone(),
-        args.batch.to_string(),
-        threads.to_string(),
-        format!("{t:.1}"),
-        "1.00".into(),
-    ]);
-    table.add_row(vec![
-        "boxoverlap (tch)".into(),
-        args.backbone.to_string(),
-        input,
-        args.batch.to_string(),
-        threads.to_string(),
-        format!("{r:.1}"),
-        format!("{:.2}", r / t),
-    ]);
-    println!("{table}");
-    // Where the difference is: the same phases timed on both sides (medians over rounds).
-    let mut phases =
-        ui::table(["phase (ms per step, median)", "PyTorch", "boxoverlap", "boxoverlap − PyTorch"]);
-    let names = ["forward", "loss", "backward", "optimizer (zero_grad + Adam)"];
-    let (mut rust_total, mut torch_total) = (0.0, 0.0);
-    for (k, name) in names.iter().enumerate() {
-        let rust_ms = median(rust.iter().map(|x| x.1[k]).collect());
-        let torch_ms = median(torch.iter().map(|x| x.1[k]).collect());
-        rust_total += rust_ms;
-        torch_total += torch_ms;
-        phases.add_row(vec![
-            (*name).into(),
-            format!("{torch_ms:.1}"),
-            format!("{rust_ms:.1}"),
-            format!("{:+.1}", rust_ms - torch_ms),
-        ]);
-    }
-    phases.add_row(vec![
-        "sum".into(),
-        format!("{torch_total:.1}"),
-        format!("{rust_total:.1}"),
-        format!("{:+.1}", rust_total - torch_total),
-    ]);
-    println!("{phases}");
+    println!(
+        "{}",
+        report::bench::train(args.backbone.name(), args.input, args.batch, threads, &rust, &torch)
+    );
     Ok(())
 }

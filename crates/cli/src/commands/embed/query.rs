@@ -81,7 +81,8 @@ pub fn query(args: &QueryArgs) -> Result<()> {
         (None, rank) => rank.into(),
     };
     let hits = index.top_k(&q, args.k, ranking, Strategy::Auto)?;
-    let rows = crate::tables::print_hits(&gallery, &hits);
+    let (text, rows) = report::query::hits(&gallery, &hits);
+    println!("{text}");
     if let Some(path) = &args.json {
         scenes::atomic::write_bytes_atomic(
             path,

@@ -108,7 +108,7 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
             return Ok(None);
         }
         RunOutcome::Shard { stats, report } => {
-            crate::tables::print_ground_truth_run(&report, &args.out);
+            println!("{}", report::ground_truth::run(&report, &args.out));
             println!(
                 "shard {shard}: {} directed pairs in {}; merge all {} with `boxoverlap overlap-merge`",
                 stats.directed_pairs,
@@ -120,7 +120,7 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
         RunOutcome::Whole(whole) => whole,
     };
     crate::figures::draw_ground_truth(&args.out, whole.matrix.as_ref(), &whole.summary)?;
-    crate::tables::print_ground_truth(&whole.summary, &args.out);
+    println!("{}", report::ground_truth::summary(&whole.summary, &args.out));
     if let (Some(grid), Some((path, pairs, seconds))) = (crop_grid, &whole.crops) {
         println!(
             "crop grids ({}×{} cells) of {pairs} directed pairs in {seconds:.0} s: {}",
@@ -207,6 +207,6 @@ pub fn merge(args: &MergeArgs) -> Result<Summary> {
     let _out = atomic::OutputFolder::lock(&args.out)?;
     let matrix = write_outputs(&args.out, &merged.truth, &mut summary)?;
     crate::figures::draw_ground_truth(&args.out, matrix.as_ref(), &summary)?;
-    crate::tables::print_ground_truth(&summary, &args.out);
+    println!("{}", report::ground_truth::summary(&summary, &args.out));
     Ok(summary)
 }

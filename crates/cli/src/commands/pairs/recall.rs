@@ -86,25 +86,7 @@ pub(super) fn measure(
 
 /// Prints the table (and with --recall-json writes it).
 pub(super) fn print(args: &PairsArgs, table: &RecallTable) -> Result<()> {
-    println!(
-        "recall of each query's true best images (NSO_sym ≥ {} in {}): {} of {} queries have any, median \
-         {} of {} gallery images",
-        table.threshold,
-        table.truth.display(),
-        table.queries_with_true_best(),
-        table.queries,
-        table.median_true_best(),
-        table.gallery
-    );
-    let mut header = vec!["retrieval".to_owned()];
-    header.extend(args.recall_at.iter().map(|n| format!("recall@{n}")));
-    let mut printed = ui::table(header);
-    for row in &table.rows {
-        let mut cells = vec![row.method.clone()];
-        cells.extend(row.recall.iter().map(|(_, r)| r.map_or("–".into(), |v| format!("{:.1}%", 100.0 * v))));
-        printed.add_row(cells);
-    }
-    println!("{printed}");
+    println!("{}", report::localization::recall(table, &args.recall_at));
     if let Some(path) = &args.recall_json {
         scenes::atomic::write_bytes_atomic(path, &serde_json::to_vec_pretty(&table.to_json())?)?;
     }

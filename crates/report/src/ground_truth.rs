@@ -1,0 +1,63 @@
+//! A ground truth's histogram and summary, how its run went, a synthetic sequence's frames.
+
+use std::path::Path;
+
+/// The histogram of a ground truth's directed NSO, its summary line and its run's.
+pub fn summary(s: &scenes::ground_truth::Summary, out: &Path) -> String {
+    let mut table = crate::table(["NSO range", "directed pairs", "share"]);
+    for (i, count) in s.histogram.iter().enumerate() {
+        let share = *count as f64 / s.directed.max(1) as f64;
+        table.add_row([
+            format!("{:.1}–{:.1}", i as f64 / 10.0, (i + 1) as f64 / 10.0),
+            count.to_string(),
+            format!("{:.1}%", 100.0 * share),
+        ]);
+    }
+    format!(
+        "{table}\n{} frames, {} pairs ({} directed); mean NSO {:.3} (sampling error ≤ {:.4} mean, {:.4} max), {:.1}% zero, \
+         mean |NSO(a→b) − NSO(b→a)| {:.3}\n{}",
+        s.frames,
+        s.pairs,
+        s.directed,
+        s.mean_nso,
+        s.sampling_error.mean,
+        s.sampling_error.max,
+        100.0 * s.share_zero,
+        s.mean_asymmetry,
+        run(&s.run, out)
+    )
+}
+
+/// How a ground-truth run went: times, pairs resumed, pruned and searched, memory.
+pub fn run(r: &scenes::ground_truth::RunReport, out: &Path) -> String {
+    let sum = |f: fn(&scenes::ground_truth::JobStats) -> u64| r.shards.iter().map(f).sum::<u64>();
+    let searched = sum(|s| s.searched_pairs);
+    format!(
+        "surveys {:.1} s, pairs {:.1} s ({:.2} ms per searched directed pair on {} threads); {} resumed, {} pruned \
+         ({:.1}%), {} searched; {} target builds, {} at once; peak RSS {} of a {} budget; outputs in {}",
+        r.seconds_surveys,
+        r.seconds_pairs,
+        1e3 * r.seconds_pairs / searched.max(1) as f64,
+        r.threads,
+        sum(|s| s.resumed_pairs),
+        sum(|s| s.pruned_pairs),
+        100.0 * r.pruned_share,
+        searched,
+        sum(|s| s.target_builds),
+        r.shards.iter().map(|s| s.concurrent_targets).max().unwrap_or(0),
+        r.peak_rss_bytes.map_or("?".into(), scenes::ground_truth::human_bytes),
+        scenes::ground_truth::human_bytes(r.memory_budget_bytes),
+        out.display()
+    )
+}
+
+/// How many frames of each kind a synthetic sequence has.
+pub fn frame_kinds<'a>(cameras: impl IntoIterator<Item = &'a scenes::synth::SynthCamera>) -> String {
+    let cameras: Vec<&scenes::synth::SynthCamera> = cameras.into_iter().collect();
+    let mut table = crate::table(["kind", "frames"]);
+    for label in scenes::synth::FrameKind::LABELS {
+        let n = cameras.iter().filter(|c| c.kind.label() == label).count();
+        table.add_row([label.to_owned(), n.to_string()]);
+    }
+    table.to_string()
+}
