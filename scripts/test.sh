@@ -19,6 +19,13 @@ status=0
 cargo test --workspace --exclude boxoverlap-python --release --locked --no-fail-fast --lib --bins --tests "$@" 2>&1 | tee "$log" || status=$?
 passed=$(grep -Eo '^test result: .* ([0-9]+) passed' "$log" | grep -Eo '[0-9]+ passed' | awk '{s += $1} END {print s + 0}')
 failed=$(grep -Eo '[0-9]+ failed;' "$log" | awk '{s += $1} END {print s + 0}')
+# A test binary that cannot start (a library it links is missing) prints no result line: count
+# it from cargo's "test failed" lines beyond those of binaries whose tests failed.
+unstarted=$(( $(grep -c '^error: test failed, to rerun pass' "$log" || true) - $(grep -c '^test result: FAILED' "$log" || true) ))
+if [ "$unstarted" -gt 0 ]; then
+    echo "error: $unstarted Rust test binar$([ "$unstarted" = 1 ] && echo y || echo ies) did not run (see above)" >&2
+    failed=$((failed + unstarted))
+fi
 skipped=$(wc -l < "$BOXOVERLAP_SKIPPED")
 if [ "$skipped" != "0" ]; then
     echo "Rust tests that skipped for want of real data:" >&2
