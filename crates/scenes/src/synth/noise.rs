@@ -85,7 +85,8 @@ impl DepthNoise {
             }
         }
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let mesh = if self == Self::Realsense { stereo_holes(w, h, &mut rng) } else { vec![false; w * h] };
+        // Only stereo leaves holes inside surfaces.
+        let mesh = (self == Self::Realsense).then(|| stereo_holes(w, h, &mut rng));
         let mut gaussian = move || {
             // Box–Muller: a standard normal from two uniforms, and the second uniform.
             let (a, b): (f64, f64) = (rng.random::<f64>().max(1e-300), rng.random());
@@ -97,7 +98,7 @@ impl DepthNoise {
                 let (sigma, step, _, edge_drop, speckle) = self.model(true_z);
                 let (n, u) = gaussian();
                 let dropped = if near_edge[i] { u < edge_drop } else { u < speckle };
-                if dropped || mesh[i] {
+                if dropped || mesh.as_ref().is_some_and(|m| m[i]) {
                     return 0.0;
                 }
                 // An outlier: a wrong match, 5–30% nearer or farther (u is uniform in
