@@ -38,8 +38,11 @@ fi
 # The Python tests drive the binary itself.
 cargo build --release --locked --bin boxoverlap
 pylog=$(mktemp)
-trap 'rm -f "$log" "$pylog" "$BOXOVERLAP_SKIPPED"' EXIT
-.venv/bin/python -m pytest tests/python -q -p no:cacheprovider 2>&1 | tee "$pylog" || status=$?
+# pytest keeps its last three runs' temporary folders (gigabytes of overlap outputs and
+# models): this run's go in one folder that leaves with it.
+pytmp=$(mktemp -d)
+trap 'rm -rf "$log" "$pylog" "$BOXOVERLAP_SKIPPED" "$pytmp"' EXIT
+.venv/bin/python -m pytest tests/python -q -p no:cacheprovider --basetemp "$pytmp/pytest" 2>&1 | tee "$pylog" || status=$?
 py_passed=$(grep -Eo '[0-9]+ passed' "$pylog" | tail -n 1 | grep -Eo '[0-9]+' || echo 0)
 py_failed=$(grep -Eo '[0-9]+ failed' "$pylog" | tail -n 1 | grep -Eo '[0-9]+' || echo 0)
 py_skipped=$(grep -Eo '[0-9]+ skipped' "$pylog" | tail -n 1 | grep -Eo '[0-9]+' || echo 0)
