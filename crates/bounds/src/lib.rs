@@ -9,6 +9,7 @@
 #![warn(clippy::unwrap_used, clippy::expect_used)]
 
 mod choice;
+pub mod text;
 
 use std::fmt;
 

@@ -47,7 +47,8 @@ pub enum EmbeddingKind {
 }
 
 impl EmbeddingKind {
-    fn name(self) -> &'static str {
+    /// `box` or `vector`, as galleries and messages name it.
+    pub fn name(self) -> &'static str {
         match self {
             EmbeddingKind::Box => "box",
             EmbeddingKind::Vector => "vector",

@@ -56,7 +56,7 @@ fn parse_intrinsics(text: &str) -> std::result::Result<geometry::Intrinsics, Str
     if path.is_file() {
         return readers::read_intrinsics(path).map_err(|e| e.to_string());
     }
-    let [fx, fy, cx, cy] = crate::ui::four_numbers::<f64>(text)
+    let [fx, fy, cx, cy] = bounds::text::four_numbers::<f64>(text)
         .map_err(|e| format!("{e} (fx,fy,cx,cy), and no file of that name holds a 3×3 K"))?;
     geometry::Intrinsics::from_integer_centred(fx, fy, cx, cy).map_err(|e| e.to_string())
 }
@@ -75,11 +75,6 @@ impl SceneOptions {
     fn reader_options(&self) -> readers::OpenOptions {
         readers::OpenOptions { colmap_depth: self.depth_maps, folder: self.folder.reader_options() }
     }
-}
-
-/// Opens `path` as a scene in `format` ([`readers::open_scene`]).
-pub fn open_scene(path: &Path, format: SceneFormat) -> Result<Scene> {
-    open_scene_with(path, &SceneOptions::with_format(format))
 }
 
 /// Opens `path` as `options` say ([`readers::open_scene_with`]).
@@ -205,6 +200,21 @@ pub fn embed_gallery(
     )?;
     bar.finish_and_clear();
     Ok(gallery)
+}
+
+/// [`model::infer::embed_into`] the gallery folder `out`, with a progress bar.
+pub fn embed_into(
+    out: &Path,
+    model: (&model::OverlapNet, &model::checkpoint::CheckpointConfig, &Path),
+    items: Vec<(String, PathBuf)>,
+    scene_fingerprint: Option<String>,
+    batch: usize,
+) -> Result<model::infer::GalleryUpdate> {
+    let bar = crate::ui::progress(items.len() as u64, "embed");
+    let update =
+        model::infer::embed_into(out, model, items, scene_fingerprint, batch, &mut |n| bar.inc(n as u64))?;
+    bar.finish_and_clear();
+    Ok(update)
 }
 
 /// The images of `names` from `scene`, decoded at `input` and cached in `cache`.

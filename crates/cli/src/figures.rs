@@ -45,14 +45,8 @@ pub fn draw_query_figures(
     let ranked: Vec<(&str, (f32, f32))> =
         all.iter().map(|h| (gallery.names()[h.index].as_str(), (h.enclosure, h.concentration))).collect();
     let (paths, scene) = image_paths(gallery_images, folder)?;
-    // The query's own name, for the ground truth: the frame whose image it is, else its file name.
-    let canonical = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_owned());
-    let query_canonical = canonical(query_image);
-    let query_name =
-        paths.iter().find(|(_, p)| canonical(p) == query_canonical).map(|(n, _)| n.clone()).unwrap_or_else(
-            || query_image.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-        );
-    // True (enclosure, concentration) by result name, where the ground truth knows both.
+    // The query's own name, for the ground truth; the true overlaps where it knows both.
+    let query_name = report::query::query_name(&paths, query_image);
     let mut truth = HashMap::new();
     if let Some(gt) = gt {
         if let Some(scene) = &scene {
@@ -60,14 +54,8 @@ pub fn draw_query_figures(
         }
         let (matrix, npy) = crate::data::read_overlap_matrix(gt)?;
         let names: Vec<&str> = ranked.iter().map(|r| r.0).collect();
-        match matrix.overlaps_with(&query_name, &names) {
-            Some(overlaps) => truth.extend(
-                names
-                    .iter()
-                    .zip(overlaps)
-                    .filter(|(_, o)| o.iter().all(|v| v.is_finite()))
-                    .map(|(n, o)| (*n, (o[0], o[1]))),
-            ),
+        match report::query::true_overlaps(&matrix, &query_name, &names) {
+            Some(known) => truth = known,
             None => eprintln!(
                 "note: {} has no frame `{query_name}`: pictures show predictions only",
                 npy.display()
@@ -91,18 +79,5 @@ pub fn draw_query_figures(
         dir.join("enclosure_concentration").display(),
         dir.join("relations").display()
     );
-    Ok(())
-}
-
-/// The pictures of the matrix (where the outputs are dense) and of the histogram.
-pub fn draw_ground_truth(
-    out: &Path,
-    matrix: Option<&scenes::pairs::OverlapMatrix>,
-    summary: &scenes::ground_truth::Summary,
-) -> Result<()> {
-    if let Some(matrix) = matrix {
-        plot::matrix(&out.join("nso"), matrix)?;
-    }
-    plot::histogram(&out.join("nso_hist"), "directed NSO", "directed pairs", &summary.histogram)?;
     Ok(())
 }

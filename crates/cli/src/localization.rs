@@ -3,7 +3,6 @@
 //! ([`report::localization`]).
 
 use std::path::Path;
-use std::time::Instant;
 
 use anyhow::Result;
 use localize::protocol::{Frames, Method, Ranker, RowSettings, RowSpec, SummaryRow};
@@ -73,46 +72,20 @@ pub fn truth_ranker(gt: &Path, measure: scenes::Measure, frames: &Frames<'_>) ->
     Ok(Ranker::from_matrix(&matrix, &npy, frames)?)
 }
 
-/// The queries' images, then the gallery's, decoded at `input` (cached in OUT/cache).
-fn query_and_gallery_images(
-    frames: &Frames<'_>,
-    input: [i64; 2],
-    out: &Path,
-) -> Result<model::data::ImageSet> {
-    let bar = ui::spinner("images");
-    let images =
-        model::data::ImageSet::load(&frames.query_then_gallery_images(), input, Some(&out.join("cache")))?;
-    bar.finish_and_clear();
-    Ok(images)
-}
-
-/// The cosine similarity of the ImageNet descriptors ([`model::descriptor`]) of every
-/// query–gallery pair, the same score both ways.
+/// The cosine similarity of the ImageNet descriptors ([`report::rankers::descriptor_ranker`])
+/// of every query–gallery pair, the same score both ways.
 pub fn descriptor_ranker(weights: Option<&Path>, frames: &Frames<'_>, out: &Path) -> Result<Ranker> {
     let descriptor = crate::data::imagenet_descriptor(weights)?;
-    let images = query_and_gallery_images(frames, model::descriptor::INPUT, out)?;
     let bar = ui::spinner("ImageNet descriptors");
-    let started = Instant::now();
-    let scores = descriptor.query_gallery_scores(&images, frames.queries.len(), 32)?;
-    let seconds_per_image = started.elapsed().as_secs_f64() / images.len() as f64;
+    let ranker = report::rankers::descriptor_ranker(&descriptor, frames, &out.join("cache"))?;
     bar.finish_and_clear();
-    Ok(Ranker::Overlaps {
-        forward: scores.clone(),
-        backward: scores,
-        directional: false,
-        seconds_per_query: seconds_per_image,
-    })
+    Ok(ranker)
 }
 
-/// Every query–gallery overlap a checkpoint predicts ([`model::infer::query_gallery_overlaps`]).
+/// Every query–gallery overlap a checkpoint predicts ([`report::rankers::model_ranker`]).
 pub fn model_ranker(checkpoint: &Path, frames: &Frames<'_>, out: &Path) -> Result<Ranker> {
-    let (net, _) = crate::data::load_model(checkpoint)?;
-    let images = query_and_gallery_images(frames, net.config.input, out)?;
     let bar = ui::spinner(&format!("embed {}", checkpoint.display()));
-    let started = Instant::now();
-    let (forward, backward) = model::infer::query_gallery_overlaps(&net, &images, frames.queries.len(), 32)?;
-    let seconds_per_image = started.elapsed().as_secs_f64() / images.len() as f64;
+    let ranker = report::rankers::model_ranker(checkpoint, frames, &out.join("cache"))?;
     bar.finish_and_clear();
-    let directional = matches!(net.config.head, model::HeadKind::Box { .. });
-    Ok(Ranker::Overlaps { forward, backward, directional, seconds_per_query: seconds_per_image })
+    Ok(ranker)
 }

@@ -67,16 +67,6 @@ pub fn spinner(what: &str) -> ProgressBar {
     bar
 }
 
-/// Parses `a,b,c,d` (four numbers separated by commas, spaces allowed after them): the form
-/// of `--window` and `--query-intrinsics`.
-pub fn four_numbers<T: std::str::FromStr>(text: &str) -> Result<[T; 4], String> {
-    let values: Vec<T> = text
-        .split(',')
-        .map(|v| v.trim().parse().map_err(|_| format!("{v:?} is not a number")))
-        .collect::<Result<_, _>>()?;
-    <[T; 4]>::try_from(values).map_err(|v| format!("expected four numbers `a,b,c,d`, got {}", v.len()))
-}
-
 /// A clap value parser for a real number in `range` (a usage error, exit 2, naming the
 /// option and the range otherwise).
 pub fn real(range: bounds::Real) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
@@ -129,44 +119,6 @@ fn possible_values<T: bounds::Choice>() -> impl Iterator<Item = clap::builder::P
     })
 }
 
-/// A network input `HxW` in pixels (each side [`bounds::INPUT_SIDE`]).
-pub fn input_size(s: &str) -> Result<[i64; 2], String> {
-    let (h, w) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected HxW, got `{s}`"))?;
-    let parse = |v: &str| bounds::INPUT_SIDE.parse::<i64>(v).map_err(|e| format!("{s}: {e}"));
-    Ok([parse(h)?, parse(w)?])
-}
-
-/// A seed: any `u64`.
-pub fn seed(text: &str) -> Result<u64, String> {
-    bounds::SEED.parse(text).map_err(|e| e.to_string())
-}
-
-/// A probability or share, in [0, 1].
-pub fn share(text: &str) -> Result<f64, String> {
-    bounds::SHARE.parse(text).map_err(|e| e.to_string())
-}
-
-/// A metric length in scene units ([`bounds::LENGTH`]).
-pub fn length(text: &str) -> Result<f64, String> {
-    bounds::LENGTH.parse(text).map_err(|e| e.to_string())
-}
-
-/// `NAME=PATH` as (Some(NAME), PATH), a bare PATH as (None, PATH): the part before the first
-/// `=` is a name when it holds no path separator.
-pub fn maybe_named_path(text: &str) -> Result<(Option<String>, std::path::PathBuf), String> {
-    match text.split_once('=') {
-        Some((name, path)) if !name.contains(['/', '\\']) => {
-            if name.is_empty() || path.is_empty() {
-                Err(format!("expected NAME=PATH or PATH, got {text:?}"))
-            } else {
-                Ok((Some(name.to_owned()), path.into()))
-            }
-        }
-        _ if text.is_empty() => Err("expected a path".into()),
-        _ => Ok((None, text.into())),
-    }
-}
-
 /// A usage error found after parsing (options that contradict each other or the input):
 /// `main` prints it as clap prints its own and exits 2.
 #[derive(Debug, thiserror::Error)]
@@ -176,22 +128,4 @@ pub struct UsageError(pub String);
 /// A [`UsageError`] as the `anyhow::Error` a command returns.
 pub fn usage(message: impl Into<String>) -> anyhow::Error {
     UsageError(message.into()).into()
-}
-
-/// `curves.png` / `curves.svg` of a training run in `out` (`train` and `demo`): the run's
-/// curve points as the plot crate's samples.
-pub fn training_curves(out: &std::path::Path, curves: &[model::train::CurvePoint]) -> anyhow::Result<()> {
-    let samples: Vec<plot::CurveSample> = curves
-        .iter()
-        .map(|c| plot::CurveSample {
-            step: c.step,
-            train_loss: c.train_loss,
-            train_acc: c.train_acc,
-            val_l1: c.val_l1,
-            val_rmse: c.val_rmse,
-            val_acc: c.val_acc,
-            val_retrieval: c.val_retrieval,
-        })
-        .collect();
-    Ok(plot::curves(out, &samples)?)
 }

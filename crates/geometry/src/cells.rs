@@ -42,6 +42,27 @@ impl CellGrid {
         Ok(Self { rows, cols })
     }
 
+    /// The fewest pixels a cell may have a side ([`CellGrid::fits`]): below it a cell holds a
+    /// handful of pixels, and the grids' size (rows × cols squared per pair) explodes for nothing.
+    pub const MIN_CELL_PIXELS: u32 = 4;
+
+    /// Whether the grid's cells are at least [`CellGrid::MIN_CELL_PIXELS`] a side on a
+    /// `width` × `height` image; the sentence that says why not, and the finest grid that fits.
+    pub fn fits(&self, width: u32, height: u32) -> std::result::Result<(), String> {
+        let min = Self::MIN_CELL_PIXELS;
+        if u32::from(self.rows) * min > height || u32::from(self.cols) * min > width {
+            return Err(format!(
+                "--crop-grid {}x{} is too fine for {width}×{height} frames: cells must be at least \
+                 {min} pixels a side (at most {}x{} here)",
+                self.rows,
+                self.cols,
+                height / min,
+                width / min
+            ));
+        }
+        Ok(())
+    }
+
     /// How many cells the grid has.
     pub fn cells(&self) -> usize {
         self.rows as usize * self.cols as usize
@@ -168,6 +189,14 @@ pub struct CellOverlap {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_grid_fits_where_its_cells_are_four_pixels_a_side() {
+        assert!(CellGrid::DEFAULT.fits(80, 64).is_ok());
+        let err = CellGrid::DEFAULT.fits(79, 64).unwrap_err();
+        assert!(err.contains("16x20 is too fine for 79×64") && err.contains("at most 16x19 here"), "{err}");
+        assert!(CellGrid::DEFAULT.fits(640, 63).is_err());
+    }
 
     #[test]
     fn cells_partition_the_image_and_spans_match_cell_of() {

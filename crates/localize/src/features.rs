@@ -22,6 +22,15 @@ pub enum ColourIntrinsics {
     Focal(f64),
 }
 
+impl std::fmt::Display for ColourIntrinsics {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::DepthK => write!(f, "the depth K (as documented for the data set)"),
+            Self::Focal(focal) => write!(f, "f = {focal} px about the image centre"),
+        }
+    }
+}
+
 /// The colour image's intrinsics at its native size `width` × `height`, for a frame whose
 /// (depth) camera is `camera`.
 pub fn colour_intrinsics(

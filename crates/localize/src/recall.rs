@@ -25,6 +25,19 @@ pub struct References<'a> {
     pub descriptor: Option<(&'a str, Vec<f32>)>,
 }
 
+/// The capture-order positions (index in `scene`) of the queries and the gallery images, for
+/// [`References::capture_order`]; None when one is not a frame of the scene.
+pub fn capture_order(
+    scene: &scenes::Scene,
+    queries: &[&str],
+    gallery: &[&str],
+) -> Option<(Vec<usize>, Vec<usize>)> {
+    let at: std::collections::HashMap<&str, usize> =
+        scene.frames.iter().enumerate().map(|(i, f)| (f.name.as_str(), i)).collect();
+    let positions = |names: &[&str]| names.iter().map(|n| at.get(n).copied()).collect::<Option<Vec<_>>>();
+    Some((positions(queries)?, positions(gallery)?))
+}
+
 /// One row: (N, recall at N) for each N asked.
 #[derive(Debug, Serialize)]
 pub struct RecallRow {

@@ -23,6 +23,9 @@ pub enum ModelError {
     /// A box was asked of a model that embeds vectors.
     #[error("this model embeds vectors; enclosure and concentration need a box model")]
     NotABoxModel,
+    /// The PyTorch reference of `bench train` printed no result (its stderr is the message).
+    #[error("PyTorch run failed: {0}")]
+    PyTorchRun(String),
     /// The box algebra refused a value.
     #[error(transparent)]
     Boxes(#[from] boxes::BoxesError),

@@ -225,6 +225,24 @@ pub fn evaluate_pairs(
     pair_predictions(&embed_images(net, images, batch), &net.config.head, pairs)
 }
 
+/// [`evaluate_pairs`] of `pairs` of frames of `scene` (indices into its frames): only the
+/// frames of the pairs are decoded (cached in `cache`) and embedded.
+pub fn evaluate_scene_pairs(
+    net: &OverlapNet,
+    scene: &scenes::Scene,
+    pairs: &[(usize, usize, [f32; 2])],
+    cache: &Path,
+    batch: usize,
+) -> Result<Vec<PairPrediction>> {
+    let used = scenes::ground_truth::frames_of(&pairs.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>());
+    let slot: std::collections::HashMap<usize, usize> =
+        used.iter().enumerate().map(|(k, &i)| (i, k)).collect();
+    let names: Vec<String> = used.iter().map(|&i| scene.frames[i].name.clone()).collect();
+    let images = ImageSet::load_frames(scene, &names, net.config.input, Some(cache))?;
+    let local: Vec<_> = pairs.iter().map(|&(a, b, truth)| (slot[&a], slot[&b], truth)).collect();
+    Ok(evaluate_pairs(net, &images, &local, batch))
+}
+
 /// [`evaluate_pairs`] for images already embedded.
 #[must_use]
 pub fn pair_predictions(

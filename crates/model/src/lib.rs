@@ -9,6 +9,7 @@
 
 pub mod algebra;
 pub mod backbone;
+pub mod bench;
 pub mod checkpoint;
 pub mod crops;
 pub mod data;

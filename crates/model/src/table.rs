@@ -151,15 +151,6 @@ pub fn box_predictions(rows: &[Row]) -> Vec<(&str, &[PairPrediction])> {
         .collect()
 }
 
-/// The distinct frames of `pairs`, in index order, and each frame's position among them.
-pub fn frames_of_pairs(
-    pairs: &[(usize, usize, [f32; 2])],
-) -> (Vec<usize>, std::collections::HashMap<usize, usize>) {
-    let used = scenes::ground_truth::frames_of(&pairs.iter().map(|p| (p.0, p.1)).collect::<Vec<_>>());
-    let slot = used.iter().enumerate().map(|(k, &i)| (i, k)).collect();
-    (used, slot)
-}
-
 /// Relations of b to a (enclosure = O(a→b), concentration = O(b→a)) with the default
 /// thresholds, true from NSO against read from the predictions; each pair counted once.
 pub fn relation_confusion(predictions: &[PairPrediction]) -> RelationConfusion {

@@ -61,3 +61,43 @@ pub fn frame_kinds<'a>(cameras: impl IntoIterator<Item = &'a scenes::synth::Synt
     }
     table.to_string()
 }
+
+/// The mean overlap of each kind of derived view of a synthetic sequence with its parent,
+/// both ways, from the ground-truth `matrix` of its frames.
+pub fn derived_views(
+    cameras: &[scenes::synth::SynthCamera],
+    matrix: &scenes::pairs::OverlapMatrix,
+) -> String {
+    let mut table = crate::table(["derived view", "count", "NSO(parent→view)", "NSO(view→parent)"]);
+    for label in &scenes::synth::FrameKind::LABELS[1..] {
+        let pairs: Vec<(f32, f32)> = cameras
+            .iter()
+            .filter(|c| c.kind.label() == *label)
+            .filter_map(|c| c.kind.parent().map(|p| (matrix.get(p, c.index), matrix.get(c.index, p))))
+            .collect();
+        if pairs.is_empty() {
+            continue;
+        }
+        let mean = |f: fn(&(f32, f32)) -> f32| pairs.iter().map(f).sum::<f32>() / pairs.len() as f32;
+        table.add_row([
+            label.replace('_', "-"),
+            pairs.len().to_string(),
+            format!("{:.3}", mean(|p| p.0)),
+            format!("{:.3}", mean(|p| p.1)),
+        ]);
+    }
+    table.to_string()
+}
+
+/// The pictures of a ground truth in `out`: the matrix `nso.png/.svg` (where the outputs are
+/// dense) and the histogram `nso_hist.png/.svg`.
+pub fn pictures(
+    out: &Path,
+    matrix: Option<&scenes::pairs::OverlapMatrix>,
+    summary: &scenes::ground_truth::Summary,
+) -> plot::Result<()> {
+    if let Some(matrix) = matrix {
+        plot::matrix(&out.join("nso"), matrix)?;
+    }
+    plot::histogram(&out.join("nso_hist"), "directed NSO", "directed pairs", &summary.histogram)
+}

@@ -9,6 +9,9 @@
 //!   sequence's frame kinds;
 //! - [`localization`]: the summary of a localization run (or each query's estimate when the
 //!   queries have no poses), the paper's Fig. 5, the recall of a retrieval;
+//! - [`rankers`]: the localization rankers that run a network (a checkpoint, the ImageNet
+//!   descriptor);
+//! - [`training`]: a training run's lines as it goes, and its curves;
 //! - [`bench`]: the benchmarks' tables.
 
 pub mod bench;
@@ -16,6 +19,8 @@ pub mod ground_truth;
 pub mod localization;
 pub mod metrics;
 pub mod query;
+pub mod rankers;
+pub mod training;
 
 use comfy_table::{presets::UTF8_FULL_CONDENSED, ContentArrangement, Table};
 

@@ -6,6 +6,23 @@ use std::path::Path;
 use localize::protocol::{Frames, Method, RowRun, SummaryRow};
 use localize::recall::RecallTable;
 
+/// The line that opens a run: `frames`' queries (from `queries`) against its gallery (of the
+/// `gallery` split) of the scene at `root`, and the colour intrinsics where they are said.
+pub fn selection(
+    frames: &Frames<'_>,
+    (queries, gallery): (&str, &str),
+    root: &Path,
+    colour: Option<localize::ColourIntrinsics>,
+) -> String {
+    format!(
+        "{} queries ({queries}) against {} gallery frames ({gallery} split) of {}{}",
+        frames.queries.len(),
+        frames.gallery.len(),
+        root.display(),
+        colour.map_or(String::new(), |c| format!("; colour intrinsics: {c}"))
+    )
+}
+
 /// "3" for the best of three, "3 pooled" for three frames' matches in one PnP.
 fn candidates_cell(candidates: usize, pooled: bool) -> String {
     if pooled {

@@ -115,3 +115,19 @@ pub fn scale_rows(what: &str, rows: &[ScaleRow]) -> String {
     }
     format!("relative scale against {what}:\n{table}")
 }
+
+/// `eval --json`: the ground truth `gt`, the pairs asked for and the seed that drew them, the
+/// rows, the scale rows, and the rows over seeds where there are any.
+pub fn evaluation_json(
+    (gt, pairs, seed): (&std::path::Path, usize, u64),
+    rows: &[Row],
+    scales: Option<&[ScaleRow]>,
+    seeds: &[SeedRow],
+) -> serde_json::Result<serde_json::Value> {
+    let mut json =
+        serde_json::json!({ "gt": gt, "pairs": pairs, "seed": seed, "rows": rows, "scale": scales });
+    if !seeds.is_empty() {
+        json["seeds"] = serde_json::to_value(seeds)?;
+    }
+    Ok(json)
+}

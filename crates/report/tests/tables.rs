@@ -92,3 +92,49 @@ fn the_localization_summary_counts_failures_among_all_queries() {
     );
     assert!(text.ends_with("failures counted as infinite errors; seconds are means per query"), "{text}");
 }
+
+#[test]
+fn a_curve_point_line_shows_validation_only_where_the_run_has_it() {
+    let mut point = model::train::CurvePoint {
+        step: 300,
+        epoch: 4,
+        lr: 1e-4,
+        elapsed_s: 403.2,
+        train_loss: 0.033,
+        train_acc: 0.527,
+        val_l1: None,
+        val_rmse: None,
+        val_acc: None,
+        val_retrieval: None,
+    };
+    assert_eq!(
+        report::training::point(&point),
+        "step    300  epoch   4  lr 1.00e-4     403 s  train loss 0.0330 acc 52.7%"
+    );
+    (point.val_l1, point.val_rmse, point.val_acc, point.val_retrieval) =
+        (Some(0.252), Some(0.221), Some(0.44), Some(0.965));
+    assert!(report::training::point(&point).ends_with("  val L1 0.252 RMSE 0.221 Acc<0.1 44.0% top-1 96.5%"));
+}
+
+#[test]
+fn the_scale_of_two_images_is_undefined_where_they_share_nothing() {
+    let policy = boxes::ScalePolicy::DownsampleOnly;
+    // B is a 2× zoom-in of A: it sees a quarter of A, all of it seen by A.
+    let zoom = report::query::pair_scale((0.25, 1.0), (100, 100), policy);
+    assert_eq!(cells(&zoom, "0.250"), ["0.250", "1.000", "zoom-in", "2.000", "1.000", "0.500"]);
+    let apart = report::query::pair_scale((0.0, 0.3), (100, 100), policy);
+    let row = cells(&apart, "0.000");
+    assert!(row[3].starts_with("undefined (") && row[4] == "–" && row[5] == "–", "{row:?}");
+}
+
+#[test]
+fn true_overlaps_skip_unknown_pairs_and_a_query_the_truth_lacks() {
+    let mut matrix = scenes::pairs::OverlapMatrix::new(vec!["q".into(), "a".into(), "b".into()]);
+    matrix.set(0, 1, 0.4); // q→a
+    matrix.set(1, 0, 0.7); // a→q
+    matrix.set(0, 2, 0.1); // q→b; b→q unknown
+    let truth = report::query::true_overlaps(&matrix, "q", &["a", "b"]).unwrap();
+    assert_eq!(truth.len(), 1);
+    assert_eq!(truth["a"], (0.4, 0.7));
+    assert!(report::query::true_overlaps(&matrix, "z", &["a"]).is_none());
+}

@@ -73,6 +73,31 @@ pub fn select_in(frames: &[Frame], split: Split, block: usize) -> Vec<(usize, &F
     frames.iter().enumerate().filter(|(i, _)| Split::of_index_in(*i, block) == split).collect()
 }
 
+/// The frames of a ground-truth job (`overlap --split --limit --against`): those of `split`
+/// (every frame when None), at most `limit` of them, then with `against` every frame of that
+/// split; and where that second group begins (the job's pairs run between the groups).
+pub fn job_frames(
+    frames: &[Frame],
+    (split, against): (Option<Split>, Option<Split>),
+    block: usize,
+    limit: Option<usize>,
+) -> (Vec<&Frame>, Option<usize>) {
+    let of = |split: Split| select_in(frames, split, block).into_iter().map(|(_, f)| f);
+    let mut chosen: Vec<&Frame> = match split {
+        Some(split) => of(split).collect(),
+        None => frames.iter().collect(),
+    };
+    chosen.truncate(limit.unwrap_or(usize::MAX));
+    let first = chosen.len();
+    match against {
+        Some(against) => {
+            chosen.extend(of(against));
+            (chosen, Some(first))
+        }
+        None => (chosen, None),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -91,5 +116,31 @@ mod tests {
         assert_eq!(Split::of_index_in(24, 5), Split::Test);
         assert_eq!(Split::of_index_in(25, 5), Split::Train);
         assert_eq!(Split::of_index_in(12, 5), Split::Val);
+    }
+
+    #[test]
+    fn job_frames_take_the_split_then_the_limit_then_the_other_split() {
+        use crate::frame::{DepthSource, Frame};
+        let frame = |i: usize| Frame {
+            name: format!("frame-{i:06}"),
+            image: "x.png".into(),
+            depth: DepthSource::ColmapBin("x.bin".into()),
+            camera: geometry::Camera {
+                intrinsics: geometry::Intrinsics::new(500.0, 500.0, 32.0, 24.0).unwrap(),
+                width: 64,
+                height: 48,
+                world_from_camera: geometry::Pose::identity(),
+            },
+        };
+        let frames: Vec<Frame> = (0..25).map(frame).collect();
+        let names =
+            |chosen: &[&Frame]| chosen.iter().map(|f| f.name[6..].parse().unwrap()).collect::<Vec<usize>>();
+        // Blocks of 5: train 0–14, val 15–19, test 20–24.
+        let (all, second) = job_frames(&frames, (None, None), 5, Some(3));
+        assert_eq!((names(&all), second), (vec![0, 1, 2], None));
+        let (test, second) = job_frames(&frames, (Some(Split::Test), None), 5, None);
+        assert_eq!((names(&test), second), (vec![20, 21, 22, 23, 24], None));
+        let (between, second) = job_frames(&frames, (Some(Split::Test), Some(Split::Val)), 5, Some(2));
+        assert_eq!((names(&between), second), (vec![20, 21, 15, 16, 17, 18, 19], Some(2)));
     }
 }

@@ -9,8 +9,10 @@ use anyhow::Result;
 use model::net::{HeadKind, NetConfig};
 use model::train::{EvalSet, Progress, Start, TrainConfig, TrainSet};
 use model::BackboneKind;
-use scenes::synth::{FrameKind, SynthConfig, SyntheticScene};
+use scenes::readers::SceneFormat;
+use scenes::synth::{SynthConfig, SyntheticScene};
 
+use crate::data::SceneOptions;
 use crate::ui;
 
 #[derive(Debug, Clone, clap::Args)]
@@ -24,7 +26,7 @@ pub struct Args {
     /// Image width (height is ¾ of it).
     #[arg(long, default_value_t = 320, value_parser = ui::whole::<u32>(bounds::Whole::new("an image width", 96, 2048)))]
     pub width: u32,
-    #[arg(long, default_value_t = 0, value_parser = ui::seed)]
+    #[arg(long, default_value_t = 0, value_parser = ui::whole::<u64>(bounds::SEED))]
     pub seed: u64,
     /// Training steps of the small box model (about 0.05 s each on 2 cores).
     #[arg(long, default_value_t = 2000, value_parser = ui::count::<u64>("a number of steps"))]
@@ -56,7 +58,7 @@ pub fn run(args: &Args) -> Result<()> {
 
     println!("\n2/5 ground-truth overlap of every pair");
     // Opened once: every later step reads its frames.
-    let scene = crate::data::open_scene(&scene_dir, scenes::readers::SceneFormat::Folder)?;
+    let scene = crate::data::open_scene_with(&scene_dir, &SceneOptions::with_format(SceneFormat::Folder))?;
     let overlap_dir = args.out.join("overlap");
     ground_truth(args, (&scene_dir, &scene), &overlap_dir)?;
     relation_table(&synthetic, &overlap_dir)?;
@@ -81,15 +83,6 @@ fn ground_truth(args: &Args, (scene_dir, scene): (&Path, &scenes::Scene), out: &
         &OverlapChoices { seed: args.seed, ..OverlapChoices::default() },
     );
     let _out = atomic::OutputFolder::lock(out)?;
-    let meta = RunMeta {
-        scene: scene_dir.to_owned(),
-        scene_fingerprint: Some(scene.fingerprint()),
-        units: scene.units,
-        metric_scale: None,
-        split: None,
-        against: None,
-        empty_frames: Vec::new(),
-    };
     println!("{}: {} frames, {radius_note}", scene_dir.display(), scene.frames.len());
     let bars = ui::StageBars::default();
     let run = FolderRun {
@@ -97,7 +90,7 @@ fn ground_truth(args: &Args, (scene_dir, scene): (&Path, &scenes::Scene), out: &
         frames: scene.frames.iter().collect(),
         config,
         options: JobOptions { memory: MemoryBudget::for_this_machine(), prune: true },
-        meta,
+        meta: RunMeta::of_scene(scene_dir, scene),
         out,
         shard: None,
         layout: Layout::Dense,
@@ -108,7 +101,7 @@ fn ground_truth(args: &Args, (scene_dir, scene): (&Path, &scenes::Scene), out: &
         anyhow::bail!("the demo's ground truth is one whole job");
     };
     drop(bars);
-    crate::figures::draw_ground_truth(out, whole.matrix.as_ref(), &whole.summary)?;
+    report::ground_truth::pictures(out, whole.matrix.as_ref(), &whole.summary)?;
     println!("{}", report::ground_truth::summary(&whole.summary, out));
     Ok(())
 }
@@ -192,7 +185,7 @@ fn learn(args: &Args, scene: &scenes::Scene, overlap_dir: &Path) -> Result<Learn
         )?;
         bar.finish_and_clear();
         println!("{}: {} steps in {:.0} s", head.name(), outcome.state.step, outcome.state.elapsed_s);
-        ui::training_curves(&out, &outcome.state.curves)?;
+        report::training::curves(&out, &outcome.state.curves)?;
         let best = outcome.best.unwrap_or(outcome.last);
         checkpoints.push(best.clone());
         nets.push((
@@ -247,16 +240,8 @@ fn read_the_boxes(
     let gallery = {
         let _out = atomic::OutputFolder::lock(&gallery_dir)?;
         let items = scene.images(Some(scenes::Split::Train), DEMO_BLOCK);
-        let bar = ui::progress(items.len() as u64, "embed");
-        let update = model::infer::embed_into(
-            &gallery_dir,
-            (&net, &config, &learned.box_model),
-            items,
-            Some(scene.fingerprint()),
-            32,
-            &mut |n| bar.inc(n as u64),
-        )?;
-        bar.finish_and_clear();
+        let model = (&net, &config, learned.box_model.as_path());
+        let update = crate::data::embed_into(&gallery_dir, model, items, Some(scene.fingerprint()), 32)?;
         println!(
             "{}: {} images, boxes D = {}",
             gallery_dir.display(),
@@ -271,9 +256,7 @@ fn read_the_boxes(
         .frames
         .iter()
         .find(|f| {
-            is_test(f.index)
-                && matches!(f.kind, FrameKind::ZoomIn { parent, .. } | FrameKind::ZoomOut { parent, .. }
-                    if demo_split(parent) == scenes::Split::Train)
+            is_test(f.index) && f.kind.zoom().is_some_and(|(p, _)| demo_split(p) == scenes::Split::Train)
         })
         .or_else(|| meta.frames.iter().find(|f| is_test(f.index)))
         .map(|f| scene.frames[f.index].image.clone())
@@ -307,7 +290,7 @@ fn zoom_scales(
     let mut pairs = Vec::new();
     let mut zooms = Vec::new();
     for f in &meta.frames {
-        if let FrameKind::ZoomIn { parent, zoom, .. } | FrameKind::ZoomOut { parent, zoom, .. } = f.kind {
+        if let Some((parent, zoom)) = f.kind.zoom() {
             if demo_split(f.index) == scenes::Split::Test {
                 pairs.push((parent, f.index, [matrix.get(parent, f.index), matrix.get(f.index, parent)]));
                 zooms.push(Some(zoom));
@@ -318,12 +301,7 @@ fn zoom_scales(
         return Ok(());
     }
     let (net, _) = crate::data::load_model(box_model)?;
-    // Only the frames of these pairs are decoded and embedded.
-    let (used, slot) = model::table::frames_of_pairs(&pairs);
-    let names: Vec<String> = used.iter().map(|&i| scene.frames[i].name.clone()).collect();
-    let images = crate::data::load_images(scene, &names, net.config.input, cache)?;
-    let local: Vec<_> = pairs.iter().map(|&(a, b, truth)| (slot[&a], slot[&b], truth)).collect();
-    let predictions = model::infer::evaluate_pairs(&net, &images, &local, 32);
+    let predictions = model::infer::evaluate_scene_pairs(&net, scene, &pairs, cache, 32)?;
     let name = box_model.display().to_string();
     let rows = model::table::scale_rows(&[(name.as_str(), &predictions)], &pairs, &zooms);
     let what = "the renderer's zoom of each test zoom view and its parent";
@@ -360,41 +338,15 @@ fn localize_test_views(
         method("box", model_ranker(&learned.box_model, &frames, &out)?),
         method("vector", model_ranker(&learned.vector_model, &frames, &out)?),
     ];
-    println!(
-        "{} queries (test split) against {} gallery frames (train split) of {}",
-        frames.queries.len(),
-        frames.gallery.len(),
-        scene.root.display()
-    );
+    println!("{}", report::localization::selection(&frames, ("test split", "train"), &scene.root, None));
     let plan = plan_rows(&methods, &[1], &[1], RowKinds { prescale: true, pool: false, refine: true });
     let settings = RowSettings { colour: localize::ColourIntrinsics::DepthK, max_angle: MAX_ANGLE };
     crate::localization::run_and_report(&out, &methods, &frames, &plan, settings, None, None)
 }
 
-/// For each kind of derived view, the mean NSO from the parent to the view and back: the
-/// asymmetry the box embedding has to learn (a zoom-in covers little of its parent, its
-/// parent covers all of it).
+/// The mean overlap of each kind of derived view with its parent ([`report::ground_truth::derived_views`]).
 fn relation_table(scene: &SyntheticScene, overlap_dir: &Path) -> Result<()> {
     let matrix = crate::data::read_overlap_matrix(overlap_dir)?.0;
-    let mut table = ui::table(["derived view", "count", "NSO(parent→view)", "NSO(view→parent)"]);
-    for label in &FrameKind::LABELS[1..] {
-        let pairs: Vec<(f32, f32)> = scene
-            .cameras()
-            .iter()
-            .filter(|c| c.kind.label() == *label)
-            .filter_map(|c| c.kind.parent().map(|p| (matrix.get(p, c.index), matrix.get(c.index, p))))
-            .collect();
-        if pairs.is_empty() {
-            continue;
-        }
-        let mean = |f: fn(&(f32, f32)) -> f32| pairs.iter().map(f).sum::<f32>() / pairs.len() as f32;
-        table.add_row([
-            label.replace('_', "-"),
-            pairs.len().to_string(),
-            format!("{:.3}", mean(|p| p.0)),
-            format!("{:.3}", mean(|p| p.1)),
-        ]);
-    }
-    println!("{table}");
+    println!("{}", report::ground_truth::derived_views(scene.cameras(), &matrix));
     Ok(())
 }

@@ -39,7 +39,7 @@ pub struct Args {
     /// Checkpoint folders (`best/` or `last/` of a training run); one table row each. As
     /// NAME=CHECKPOINT, the checkpoints of one NAME (the seeds of one recipe) also get a row of
     /// the mean ± sample standard deviation of every number, with each run's step count.
-    #[arg(long = "model", required = true, value_name = "[NAME=]CHECKPOINT", value_parser = ui::maybe_named_path)]
+    #[arg(long = "model", required = true, value_name = "[NAME=]CHECKPOINT", value_parser = bounds::text::maybe_named_path)]
     pub models: Vec<(Option<String>, PathBuf)>,
     /// Ground truth of the evaluated frames: an `overlap` output folder or its pairs.csv.
     #[arg(long)]
@@ -56,7 +56,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1000, value_parser = ui::count::<usize>("a number of pairs"))]
     pub pairs: usize,
     /// Seed of the pair sample.
-    #[arg(long, default_value_t = 0, value_parser = ui::seed)]
+    #[arg(long, default_value_t = 0, value_parser = ui::whole::<u64>(bounds::SEED))]
     pub seed: u64,
     /// Scene with the images [default: ../shared/data/7scenes-redkitchen].
     pub scene: Option<PathBuf>,
@@ -115,14 +115,13 @@ pub fn run(args: &Args) -> Result<()> {
         println!("{}", report::metrics::seed_rows(&seeds));
     }
     if let Some(path) = &args.json {
-        let mut json = serde_json::json!({
-            "gt": args.gt, "pairs": args.pairs, "seed": args.seed, "rows": rows, "scale": scales,
-        });
-        if !seeds.is_empty() {
-            json["seeds"] = serde_json::to_value(&seeds)?;
-        }
-        let json = serde_json::to_vec_pretty(&json)?;
-        scenes::atomic::write_bytes_atomic(path, &json)?;
+        let json = report::metrics::evaluation_json(
+            (&args.gt, args.pairs, args.seed),
+            &rows,
+            scales.as_deref(),
+            &seeds,
+        )?;
+        scenes::atomic::write_bytes_atomic(path, &serde_json::to_vec_pretty(&json)?)?;
     }
     if let Some(path) = &args.predictions {
         write_predictions(path, &frame_names, &pairs, &rows, scale_truth.as_deref())?;

@@ -20,7 +20,7 @@ pub struct Args {
     #[arg(long, short)]
     pub out: PathBuf,
     /// Seed of the room, its textures and the cameras.
-    #[arg(long, default_value_t = 0, value_parser = ui::seed)]
+    #[arg(long, default_value_t = 0, value_parser = ui::whole::<u64>(bounds::SEED))]
     pub seed: u64,
     /// Frames in the sequence (blocks of 50 follow the train/val/test split rule).
     #[arg(long, default_value_t = 300, value_parser = ui::whole::<usize>(FRAMES))]
@@ -82,13 +82,7 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let _out = atomic::OutputFolder::lock(&args.out)?;
     let started = Instant::now();
-    let config = args.config();
-    let rooms: Vec<SyntheticScene> = (0..args.rooms)
-        .map(|r| {
-            let frames = args.frames / args.rooms + usize::from(r < args.frames % args.rooms);
-            SyntheticScene::generate(&SynthConfig { seed: args.seed + r as u64, frames, ..config })
-        })
-        .collect();
+    let rooms = SyntheticScene::rooms(&args.config(), args.rooms);
     let cameras: Vec<_> = rooms.iter().flat_map(|r| r.cameras()).collect();
     let bar = ui::progress(cameras.len() as u64, "rendering");
     write_rooms(&rooms, 1.0, &args.out, &|_| bar.inc(1))?;

@@ -46,7 +46,7 @@ pub use log::{read_shards, MergedShards, ResultLog, ShardFiles, SHARD_FILE, SHAR
 pub use origin::{Origin, OriginCheck, SUMMARY_FILE};
 pub use outputs::{pruned_share, write_outputs, RunMeta, RunReport, SamplingError, Summary, OUTPUT_ENTRIES};
 pub use plan::{current_rss, human_bytes, machine_memory, peak_rss, MemoryBudget, Shard};
-pub use run::{FolderRun, Layout, RunOutcome, RunProgress, Silent, WholeRun};
+pub use run::{merge_shards, FolderRun, Layout, RunOutcome, RunProgress, Silent, WholeRun};
 pub use scales::{geometric_scales, DirectedScales, PairScales, SCALES_FILE, SCALE_MIN_OVERLAP};
 
 use crate::error::{Result, ScenesError};

@@ -61,6 +61,21 @@ pub struct RunMeta {
     pub empty_frames: Vec<String>,
 }
 
+impl RunMeta {
+    /// The run of every frame of `scene` (read from `path`): no split, no metric scale.
+    pub fn of_scene(path: &Path, scene: &crate::Scene) -> Self {
+        Self {
+            scene: path.to_owned(),
+            scene_fingerprint: Some(scene.fingerprint()),
+            units: scene.units,
+            metric_scale: None,
+            split: None,
+            against: None,
+            empty_frames: Vec::new(),
+        }
+    }
+}
+
 /// The sampling error of the measured points: NSO(x→y) is the mean weight of n points drawn
 /// from x's pixels, so its standard error is at most √(p(1−p)/n) (weights in [0, 1]; equal
 /// for unweighted NSO, less the finite-population factor); 0 when every pixel is measured.

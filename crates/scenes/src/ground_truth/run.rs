@@ -112,6 +112,34 @@ pub struct WholeRun {
     pub scales: Option<(PathBuf, usize, f64)>,
 }
 
+/// The shards in `dirs` (the folders `overlap --shard I/N` wrote) written to `out` as one
+/// unsharded run writes it (`boxoverlap overlap-merge`): data files byte-identical to a single
+/// run's, the "run" part of the summary one entry per shard. Returns the summary, and the
+/// matrix where the outputs are dense. The caller holds `out`'s lock.
+pub fn merge_shards(
+    dirs: &[PathBuf],
+    layout: Layout,
+    out: &Path,
+) -> Result<(Summary, Option<OverlapMatrix>)> {
+    let started = Instant::now();
+    let merged = super::read_shards(dirs)?;
+    let meta: RunMeta = serde_json::from_value(merged.meta.clone()).map_err(|e| {
+        ScenesError::invalid(dirs[0].join(SHARD_FILE), format!("the shards' run description: {e}"))
+    })?;
+    let report = RunReport {
+        seconds_pairs: started.elapsed().as_secs_f64(),
+        threads: rayon::current_num_threads(),
+        peak_rss_bytes: peak_rss(),
+        pruned_share: pruned_share(&merged.stats),
+        shards: merged.stats,
+        ..RunReport::default()
+    };
+    let listed = layout.listed(merged.truth.names.len());
+    let mut summary = Summary::new(meta, merged.key.config.clone(), &merged.truth, listed, report)?;
+    let matrix = write_outputs(out, &merged.truth, &mut summary)?;
+    Ok((summary, matrix))
+}
+
 impl FolderRun<'_> {
     /// Runs the job into `out`, resuming what its resume log holds. The caller holds the
     /// folder's lock.

@@ -154,6 +154,14 @@ impl FrameKind {
         }
     }
 
+    /// The parent and zoom factor of a zoom-in or zoom-out view.
+    pub fn zoom(&self) -> Option<(usize, f64)> {
+        match *self {
+            Self::ZoomIn { parent, zoom, .. } | Self::ZoomOut { parent, zoom, .. } => Some((parent, zoom)),
+            _ => None,
+        }
+    }
+
     /// The kind's label, as in JSON (one of [`Self::LABELS`]).
     pub fn label(&self) -> &'static str {
         let i = match self {
@@ -210,6 +218,17 @@ pub struct SyntheticScene {
 }
 
 impl SyntheticScene {
+    /// `rooms` rooms of `config`'s `frames` frames in all (the first rooms one more where
+    /// they do not divide evenly), room r from seed `config.seed + r`, for [`write_rooms`].
+    pub fn rooms(config: &SynthConfig, rooms: usize) -> Vec<Self> {
+        (0..rooms)
+            .map(|r| {
+                let frames = config.frames / rooms + usize::from(r < config.frames % rooms);
+                Self::generate(&SynthConfig { seed: config.seed + r as u64, frames, ..*config })
+            })
+            .collect()
+    }
+
     /// The random room, furniture and camera sequence of `config.seed`. The room does not
     /// depend on the number of frames or image size.
     pub fn generate(config: &SynthConfig) -> Self {

@@ -36,7 +36,7 @@ pub struct TrainBenchArgs {
     #[arg(long, default_value = "resnet18")]
     pub backbone: model::BackboneKind,
     /// Input HxW.
-    #[arg(long, default_value = "128x160", value_parser = ui::input_size)]
+    #[arg(long, default_value = "128x160", value_parser = bounds::text::input_size)]
     pub input: [i64; 2],
     #[arg(long, default_value_t = 32, value_parser = ui::whole::<usize>(bounds::Whole::new("a number of images", 2, 1024)))]
     pub batch: usize,

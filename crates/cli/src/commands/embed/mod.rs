@@ -6,7 +6,6 @@ mod scale;
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use boxes::EmbeddingKind;
 use scenes::readers::SceneFormat;
 
 use crate::data::{FolderArgs, SceneOptions};
@@ -88,36 +87,16 @@ pub fn embed(args: &EmbedArgs) -> Result<()> {
     if items.is_empty() {
         bail!("no images to embed");
     }
-    let bar = crate::ui::progress(items.len() as u64, "embed");
-    let update = model::infer::embed_into(
+    let update = crate::data::embed_into(
         &args.out,
         (&net, &config, &args.model),
         items,
         scene_fingerprint,
         args.batch,
-        &mut |n| bar.inc(n as u64),
     )?;
-    bar.finish_and_clear();
-    if update.unstamped > 0 {
-        eprintln!(
-            "note: {} images of {} carry no source stamp (an earlier version wrote them); they are \
-             kept without checking whether their files changed",
-            update.unstamped,
-            args.out.display()
-        );
+    if let Some(note) = report::query::unstamped(&update, &args.out) {
+        eprintln!("{note}");
     }
-    let (all, changed) = (&update.gallery, update.changed);
-    println!(
-        "{}: {} images ({} new, {changed} changed and embedded again, {} unchanged), {} D = {}",
-        args.out.display(),
-        all.len(),
-        update.embedded - changed,
-        update.unchanged + update.unstamped,
-        match all.kind() {
-            EmbeddingKind::Box => "boxes",
-            EmbeddingKind::Vector => "vectors",
-        },
-        all.dim()
-    );
+    println!("{}", report::query::embedded(&update, &args.out));
     Ok(())
 }

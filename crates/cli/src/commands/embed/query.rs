@@ -106,11 +106,7 @@ pub fn query(args: &QueryArgs) -> Result<()> {
 /// `folder` options were given for a scene that then does not open).
 /// `--window emin,emax,cmin,cmax`: two ranges of overlaps.
 fn parse_window(text: &str) -> Result<[f32; 4], String> {
-    let window = crate::ui::four_numbers::<String>(text)?;
-    let mut out = [0f32; 4];
-    for (o, v) in out.iter_mut().zip(&window) {
-        *o = bounds::OVERLAP.parse_f32(v).map_err(|e| e.to_string())?;
-    }
+    let out = bounds::text::four_in(text, bounds::OVERLAP)?.map(|v| v as f32);
     if out[0] > out[1] || out[2] > out[3] {
         return Err(format!("{text}: each range must run from low to high (emin ≤ emax, cmin ≤ cmax)"));
     }

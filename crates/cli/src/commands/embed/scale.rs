@@ -3,9 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use boxes::{RelationThresholds, ScalePolicy};
-
-use crate::ui;
+use boxes::ScalePolicy;
 
 #[derive(Debug, Clone, clap::Args)]
 #[command(
@@ -34,27 +32,7 @@ pub fn scale(args: &ScaleArgs) -> Result<()> {
         Ok(u64::from(w) * u64::from(h))
     };
     let policy = if args.allow_upsampling { ScalePolicy::ScaleFirst } else { ScalePolicy::DownsampleOnly };
-    let relation = RelationThresholds::default().classify(ab as f32, ba as f32);
-    let mut table =
-        ui::table(["NBO(A→B)", "NBO(B→A)", "relation of B to A", "s", "resize A by", "resize B by"]);
-    match boxes::relative_scale(ab, ba, pixels(&args.a)?, pixels(&args.b)?, policy) {
-        Ok(s) => table.add_row(vec![
-            format!("{ab:.3}"),
-            format!("{ba:.3}"),
-            relation.name().into(),
-            format!("{:.3}", s.raw),
-            format!("{:.3}", s.factor_x),
-            format!("{:.3}", s.factor_y),
-        ]),
-        Err(e) => table.add_row(vec![
-            format!("{ab:.3}"),
-            format!("{ba:.3}"),
-            relation.name().into(),
-            format!("undefined ({e})"),
-            "–".into(),
-            "–".into(),
-        ]),
-    };
-    println!("{table}");
+    let pixels = (pixels(&args.a)?, pixels(&args.b)?);
+    println!("{}", report::query::pair_scale((ab, ba), pixels, policy));
     Ok(())
 }

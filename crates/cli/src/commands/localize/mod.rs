@@ -78,13 +78,13 @@ pub struct Args {
     /// Intrinsics of the --query-images, `fx,fy,cx,cy` in pixels at their size, with pixel
     /// centres at integer coordinates as OpenCV calibrations, camera-intrinsics.txt and
     /// --intrinsics write them [default: the gallery's, scaled to each image's size].
-    #[arg(long, value_parser = parse_query_intrinsics, requires = "query_images")]
+    #[arg(long, value_parser = |t: &str| bounds::text::four_in(t, bounds::PIXELS), requires = "query_images")]
     pub query_intrinsics: Option<[f64; 4]>,
     /// At most this many queries, evenly spread over the split.
     #[arg(long, value_parser = crate::ui::count::<usize>("a number of queries"))]
     pub queries: Option<usize>,
     /// Retrieval by a trained model, `NAME=CHECKPOINT` (repeatable).
-    #[arg(long = "model", value_parser = parse_named)]
+    #[arg(long = "model", value_parser = bounds::text::named_checkpoint)]
     pub models: Vec<(String, PathBuf)>,
     /// Ground truth between the query and gallery frames (`overlap --split test --against
     /// train`): enables the `nso` oracle.
@@ -132,7 +132,7 @@ pub struct Args {
     #[arg(long, default_value_t = 30.0, allow_negative_numbers = true, value_parser = crate::ui::real(bounds::Real::closed("an angle in degrees", 0.0, 180.0)))]
     pub max_angle: f64,
     /// Seed of the `random` method.
-    #[arg(long, default_value_t = 0, value_parser = crate::ui::seed)]
+    #[arg(long, default_value_t = 0, value_parser = crate::ui::whole::<u64>(bounds::SEED))]
     pub seed: u64,
     /// Worker threads (queries run in parallel) [default: all cores].
     #[arg(long, value_parser = crate::ui::whole::<usize>(bounds::THREADS))]
@@ -153,26 +153,9 @@ pub enum Baseline {
     None,
 }
 
-fn parse_named(s: &str) -> Result<(String, PathBuf), String> {
-    match crate::ui::maybe_named_path(s) {
-        Ok((Some(name), path)) => Ok((name, path)),
-        _ => Err(format!("expected NAME=CHECKPOINT (e.g. box=runs/box/best), got {s:?}")),
-    }
-}
-
 /// Retrieved images per query (`--k`, `--candidates`): at least 1, and a gallery of a
 /// million at most.
 const RETRIEVED: bounds::Whole = bounds::Whole::new("a number of retrieved images", 1, 1_000_000);
-
-/// `fx,fy,cx,cy` in pixels.
-fn parse_query_intrinsics(text: &str) -> Result<[f64; 4], String> {
-    let values = crate::ui::four_numbers::<String>(text)?;
-    let mut k = [0f64; 4];
-    for (o, v) in k.iter_mut().zip(&values) {
-        *o = bounds::PIXELS.parse(v).map_err(|e| e.to_string())?;
-    }
-    Ok(k)
-}
 
 pub fn run(args: &Args) -> Result<()> {
     let scene = crate::data::open_scene_or_default(args.scene.as_deref(), &args.scene_options)?;
@@ -242,17 +225,8 @@ pub fn run(args: &Args) -> Result<()> {
         Some(p) => format!("from {}, without poses", p.display()),
         None => format!("{} split", args.query_split),
     };
-    println!(
-        "{} queries ({source}) against {} gallery frames ({} split) of {}; colour intrinsics: {}",
-        frames.queries.len(),
-        frames.gallery.len(),
-        args.gallery_split,
-        scene.root.display(),
-        match colour {
-            ColourIntrinsics::DepthK => "the depth K (as documented for the data set)".to_owned(),
-            ColourIntrinsics::Focal(f) => format!("f = {f} px about the image centre"),
-        }
-    );
+    let gallery = args.gallery_split.to_string();
+    println!("{}", report::localization::selection(&frames, (&source, &gallery), &scene.root, Some(colour)));
     let kinds = RowKinds { prescale: args.prescale, pool: args.pool, refine: args.refine };
     let plan = plan_rows(&methods, &args.k, &args.candidates, kinds);
     let settings = RowSettings { colour, max_angle: args.max_angle };
@@ -309,16 +283,4 @@ fn build_methods(args: &Args, frames: &Frames<'_>) -> Result<Vec<Method>> {
         methods.push(Method { name: name.clone(), ranker: model_ranker(checkpoint, frames, &args.out)? });
     }
     Ok(methods)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn named_models_parse() {
-        assert_eq!(parse_named("box=runs/a/best").unwrap(), ("box".into(), PathBuf::from("runs/a/best")));
-        assert!(parse_named("runs/a/best").is_err());
-        assert!(parse_named("=x").is_err());
-    }
 }

@@ -98,10 +98,10 @@ pub struct Args {
     #[arg(long, value_parser = parse_normal_support)]
     pub normal_support: Option<NormalSupport>,
     /// Seed of the point sampling and pair sampling.
-    #[arg(long, default_value_t = 0, value_parser = ui::seed)]
+    #[arg(long, default_value_t = 0, value_parser = ui::whole::<u64>(bounds::SEED))]
     pub seed: u64,
     /// Depth at which frustums are truncated for the frustum-overlap baseline.
-    #[arg(long, default_value_t = scenes::ground_truth::DEFAULT_FRUSTUM_FAR, allow_negative_numbers = true, value_parser = ui::length)]
+    #[arg(long, default_value_t = scenes::ground_truth::DEFAULT_FRUSTUM_FAR, allow_negative_numbers = true, value_parser = ui::real(bounds::LENGTH))]
     pub frustum_far: f64,
     /// Output folder.
     #[arg(long, short)]

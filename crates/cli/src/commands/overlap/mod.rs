@@ -3,12 +3,10 @@
 mod args;
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use scenes::ground_truth::{
-    peak_rss, pruned_share, write_outputs, FolderRun, JobOptions, Layout, MemoryBudget, PairSelection,
-    RunMeta, RunOutcome, RunReport, Shard, Summary,
+    FolderRun, JobOptions, Layout, MemoryBudget, PairSelection, RunMeta, RunOutcome, Shard, Summary,
 };
 use scenes::{Frame, Measure};
 
@@ -30,26 +28,15 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
         config.measures.retain(|&m| m != Measure::Sfm);
     }
     config.nso.validate().context("--radius")?;
-    let mut frames: Vec<&Frame> = match args.split {
-        Some(split) => scenes::split::select_in(&scene.frames, split, args.split_block)
-            .into_iter()
-            .map(|(_, f)| f)
-            .collect(),
-        None => scene.frames.iter().collect(),
-    };
-    if let Some(limit) = args.limit {
-        frames.truncate(limit);
+    if let Some(against) = args.against.filter(|&a| Some(a) == args.split) {
+        return Err(ui::usage(format!(
+            "--against {against} is --split itself: omit --against for the pairs within a split"
+        )));
     }
-    if let Some(against) = args.against {
-        if Some(against) == args.split {
-            return Err(ui::usage(format!(
-                "--against {against} is --split itself: omit --against for the pairs within a split"
-            )));
-        }
-        config.selection = PairSelection::Between { first: frames.len() };
-        frames.extend(
-            scenes::split::select_in(&scene.frames, against, args.split_block).into_iter().map(|(_, f)| f),
-        );
+    let (frames, second_group) =
+        scenes::split::job_frames(&scene.frames, (args.split, args.against), args.split_block, args.limit);
+    if let Some(first) = second_group {
+        config.selection = PairSelection::Between { first };
     }
     if frames.len() < 2 {
         bail!("{}: need at least 2 frames, the selection has {}", scene_path.display(), frames.len());
@@ -77,13 +64,10 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
         prune: !args.no_prune,
     };
     let meta = RunMeta {
-        scene: scene_path.clone(),
-        scene_fingerprint: Some(scene.fingerprint()),
-        units: scene.units,
         metric_scale: args.metric_scale,
         split: args.split,
         against: args.against,
-        empty_frames: Vec::new(),
+        ..RunMeta::of_scene(&scene_path, &scene)
     };
     println!("{}: {} frames, {radius_note}", scene_path.display(), frames.len());
     let bars = ui::StageBars::default();
@@ -119,7 +103,7 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
         }
         RunOutcome::Whole(whole) => whole,
     };
-    crate::figures::draw_ground_truth(&args.out, whole.matrix.as_ref(), &whole.summary)?;
+    report::ground_truth::pictures(&args.out, whole.matrix.as_ref(), &whole.summary)?;
     println!("{}", report::ground_truth::summary(&whole.summary, &args.out));
     if let (Some(grid), Some((path, pairs, seconds))) = (crop_grid, &whole.crops) {
         println!(
@@ -139,26 +123,13 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
     Ok(Some(whole.summary))
 }
 
-/// The smallest crop-grid cell, in pixels per side: below it a cell holds a handful of
-/// pixels, and the grids' size (rows × cols squared per pair) explodes for nothing.
-const MIN_CELL_PIXELS: u32 = 4;
-
-/// A grid whose cells are at least [`MIN_CELL_PIXELS`] on every frame.
+/// The crop grid fits the smallest of the frames ([`geometry::CellGrid::fits`]).
 fn check_crop_grid(grid: geometry::CellGrid, frames: &[&Frame]) -> Result<()> {
     let smallest = frames.iter().map(|f| (f.camera.width, f.camera.height)).min_by_key(|&(w, h)| w.min(h));
-    if let Some((width, height)) = smallest {
-        if u32::from(grid.rows) * MIN_CELL_PIXELS > height || u32::from(grid.cols) * MIN_CELL_PIXELS > width {
-            return Err(ui::usage(format!(
-                "--crop-grid {}x{} is too fine for {width}×{height} frames: cells must be at least \
-                 {MIN_CELL_PIXELS} pixels a side (at most {}x{} here)",
-                grid.rows,
-                grid.cols,
-                height / MIN_CELL_PIXELS,
-                width / MIN_CELL_PIXELS
-            )));
-        }
+    match smallest {
+        Some((width, height)) => grid.fits(width, height).map_err(ui::usage),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 /// `boxoverlap overlap-merge`: the shards of one job, joined into its outputs.
@@ -186,27 +157,14 @@ pub struct MergeArgs {
 }
 
 pub fn merge(args: &MergeArgs) -> Result<Summary> {
-    let started = Instant::now();
-    let merged = scenes::ground_truth::read_shards(&args.shards)?;
-    let meta: RunMeta = serde_json::from_value(merged.meta.clone()).context("the shards' run description")?;
-    let report = RunReport {
-        seconds_pairs: started.elapsed().as_secs_f64(),
-        threads: rayon::current_num_threads(),
-        peak_rss_bytes: peak_rss(),
-        pruned_share: pruned_share(&merged.stats),
-        shards: merged.stats,
-        ..RunReport::default()
-    };
-    let listed = args.outputs.listed(merged.truth.names.len());
-    let mut summary = Summary::new(meta, merged.key.config.clone(), &merged.truth, listed, report)?;
     // Ray's run folder holds the shard folders it merges, beside the outputs.
     atomic::Paths::new()
         .inputs("a shard folder", &args.shards)
         .output_entries("--out", &args.out, scenes::ground_truth::OUTPUT_ENTRIES)
         .check()?;
     let _out = atomic::OutputFolder::lock(&args.out)?;
-    let matrix = write_outputs(&args.out, &merged.truth, &mut summary)?;
-    crate::figures::draw_ground_truth(&args.out, matrix.as_ref(), &summary)?;
+    let (summary, matrix) = scenes::ground_truth::merge_shards(&args.shards, args.outputs, &args.out)?;
+    report::ground_truth::pictures(&args.out, matrix.as_ref(), &summary)?;
     println!("{}", report::ground_truth::summary(&summary, &args.out));
     Ok(summary)
 }

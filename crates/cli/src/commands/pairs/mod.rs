@@ -1,7 +1,6 @@
 //! `boxoverlap pairs`: retrieval pairs from box or vector galleries (read, or embedded on the
 //! fly), in the files hloc and kapture read, and their recall against ground truth.
 
-use std::collections::HashMap;
 use std::path::PathBuf;
 
 mod recall;
@@ -9,7 +8,7 @@ mod recall;
 use anyhow::{bail, Context, Result};
 use boxes::{EmbeddingKind, Gallery, Hit, RankBy};
 use scenes::readers::SceneFormat;
-use scenes::retrieval::{write_retrieval_pairs, PairsFormat, RetrievalPair};
+use scenes::retrieval::{write_retrieval_pairs, PairsFormat};
 use scenes::{Scene, Split};
 
 use crate::data::{FolderArgs, SceneOptions};
@@ -204,36 +203,13 @@ pub fn run(args: &PairsArgs) -> Result<()> {
     let depth =
         args.k.max(args.recall_gt.as_ref().map_or(0, |_| args.recall_at.iter().copied().max().unwrap_or(0)));
     let hits = gallery.top_k_each(queries, depth, args.by.into(), exclude_same)?;
-    let renamed: Option<HashMap<String, String>> = scene.as_ref().map(|scene| {
-        scene
-            .frames
-            .iter()
-            .map(|f| {
-                let relative = f.image.strip_prefix(&scene.root).unwrap_or(&f.image);
-                (f.name.clone(), relative.to_string_lossy().into_owned())
-            })
-            .collect()
-    });
-    let name = |n: &str| renamed.as_ref().and_then(|m| m.get(n).cloned()).unwrap_or_else(|| n.to_owned());
-    let mut pairs = Vec::new();
-    for (q, hits) in hits.iter().enumerate() {
-        for (rank, h) in hits.iter().take(args.k).enumerate() {
-            pairs.push(RetrievalPair {
-                query: name(&queries.names()[q]),
-                gallery: name(&gallery.names()[h.index]),
-                rank: rank as u32 + 1,
-                score: h.score,
-                enclosure: h.enclosure,
-                concentration: h.concentration,
-            });
-        }
-    }
+    let pairs = report::query::retrieval_pairs((queries, &gallery), &hits, args.k, scene.as_ref());
     // Recall is measured (and the ground truth checked) before anything is written.
     let recall = match &args.recall_gt {
         Some(gt) => {
             let label = format!(
                 "{} model ({}), by {}",
-                kind_name(gallery.kind()),
+                gallery.kind().name(),
                 args.model
                     .as_ref()
                     .map_or_else(|| gallery.created_by().to_owned(), |m| m.display().to_string()),
@@ -254,18 +230,11 @@ pub fn run(args: &PairsArgs) -> Result<()> {
         queries.len(),
         args.k,
         gallery.len(),
-        kind_name(gallery.kind()),
+        gallery.kind().name(),
         args.by
     );
     if let Some(table) = recall {
         recall::print(args, &table)?;
     }
     Ok(())
-}
-
-fn kind_name(kind: EmbeddingKind) -> &'static str {
-    match kind {
-        EmbeddingKind::Box => "box",
-        EmbeddingKind::Vector => "vector",
-    }
 }

@@ -2,10 +2,9 @@
 //! queries (the frustum overlap of the true poses, capture order, random, an off-the-shelf
 //! ImageNet descriptor, the ground truth itself).
 
-use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use boxes::Gallery;
 use localize::recall::{RecallQuestion, RecallTable, References};
 use scenes::Scene;
@@ -54,17 +53,18 @@ pub(super) fn measure(
         eprintln!("note: {} has no pairs.csv: no frustum-overlap row", gt.display());
         None
     };
-    let capture_order = match sets.scene.map(|s| capture_order(s, &query_names, &gallery_names)) {
-        Some(Some(order)) => Some(order),
-        Some(None) => {
-            eprintln!("note: not every image is a frame of --scene: no capture-order row");
-            None
-        }
-        None => {
-            eprintln!("note: no --scene: no capture-order row");
-            None
-        }
-    };
+    let capture_order =
+        match sets.scene.map(|s| localize::recall::capture_order(s, &query_names, &gallery_names)) {
+            Some(Some(order)) => Some(order),
+            Some(None) => {
+                eprintln!("note: not every image is a frame of --scene: no capture-order row");
+                None
+            }
+            None => {
+                eprintln!("note: no --scene: no capture-order row");
+                None
+            }
+        };
     let descriptor = match args.recall_imagenet {
         true => Some((
             "ImageNet EfficientNet-Lite0, GeM, cosine (no training)",
@@ -93,15 +93,6 @@ pub(super) fn print(args: &PairsArgs, table: &RecallTable) -> Result<()> {
     Ok(())
 }
 
-/// The capture-order positions (index in the scene) of the queries and the gallery images,
-/// or None when one is not a frame of the scene.
-fn capture_order(scene: &Scene, queries: &[&str], gallery: &[&str]) -> Option<(Vec<usize>, Vec<usize>)> {
-    let at: HashMap<&str, usize> =
-        scene.frames.iter().enumerate().map(|(i, f)| (f.name.as_str(), i)).collect();
-    let positions = |names: &[&str]| names.iter().map(|n| at.get(n).copied()).collect::<Option<Vec<_>>>();
-    Some((positions(queries)?, positions(gallery)?))
-}
-
 /// The ImageNet descriptor's cosine similarity of every query–gallery pair (row-major), the
 /// images read from the scene's frames of those names.
 fn imagenet_scores(
@@ -113,20 +104,10 @@ fn imagenet_scores(
     let Some(scene) = scene else {
         return Err(ui::usage("--recall-imagenet reads the frames' images: give --scene"));
     };
-    let images: HashMap<&str, &Path> =
-        scene.frames.iter().map(|f| (f.name.as_str(), f.image.as_path())).collect();
-    let items = queries
-        .iter()
-        .chain(gallery)
-        .map(|&n| match images.get(n) {
-            Some(path) => Ok((n.to_owned(), path.to_path_buf())),
-            None => bail!("--recall-imagenet: image {n} is not a frame of {}", scene.root.display()),
-        })
-        .collect::<Result<Vec<(String, PathBuf)>>>()?;
     let descriptor = crate::data::imagenet_descriptor(args.descriptor_weights.as_deref())?;
     let bar = ui::spinner("ImageNet descriptors");
-    let set = model::data::ImageSet::load(&items, model::descriptor::INPUT, None)?;
-    let scores = descriptor.query_gallery_scores(&set, queries.len(), args.batch)?;
+    let scores = report::rankers::descriptor_scores(&descriptor, scene, (queries, gallery), args.batch)
+        .context("--recall-imagenet")?;
     bar.finish_and_clear();
     Ok(scores)
 }

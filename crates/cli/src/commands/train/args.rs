@@ -94,13 +94,13 @@ pub struct Args {
     /// the learning rate falls linearly to 0, so that the last checkpoint is a settled one
     /// rather than wherever the clock stopped. 0 keeps the decay to the end [default: 0.25
     /// for box, 0 for vector].
-    #[arg(long, value_name = "SHARE", value_parser = crate::ui::share)]
+    #[arg(long, value_name = "SHARE", value_parser = crate::ui::real(bounds::SHARE))]
     pub anneal: Option<f64>,
     /// Decoupled (AdamW) weight decay [default: 0.5 for box, 0 for vector].
     #[arg(long, value_parser = ui::real(bounds::Real::closed("a weight decay", 0.0, 1e3)))]
     pub weight_decay: Option<f64>,
     /// Probability of flipping an image horizontally (NSO does not change).
-    #[arg(long, default_value_t = 0.5, value_parser = ui::share)]
+    #[arg(long, default_value_t = 0.5, value_parser = ui::real(bounds::SHARE))]
     pub flip: f64,
     /// Brightness / contrast jitter: factors in [1 − j, 1 + j].
     #[arg(long, default_value_t = 0.2, value_parser = ui::real(bounds::Real::closed("a jitter", 0.0, 1.0)))]
@@ -131,13 +131,13 @@ pub struct Args {
     #[arg(long, requires = "weights")]
     pub trust_pickle: bool,
     /// Seed of initialisation, batches and augmentation.
-    #[arg(long, default_value_t = 0, value_parser = ui::seed)]
+    #[arg(long, default_value_t = 0, value_parser = ui::whole::<u64>(bounds::SEED))]
     pub seed: u64,
     /// Probability that a batch image is replaced by a crop of whole cells of its frame
     /// (resized to the input: a true zoom), trained with its exact overlaps from the ground
     /// truth's crops.safetensors (`overlap --split train` writes them) [default where every
     /// --train-gt has crop grids: 0.42 for box, 0.25 for vector; else 0]. 0 turns crops off.
-    #[arg(long, value_name = "SHARE", value_parser = crate::ui::share)]
+    #[arg(long, value_name = "SHARE", value_parser = crate::ui::real(bounds::SHARE))]
     pub crops: Option<f64>,
     /// The smallest crop in grid rows (columns keep the aspect ratio) [default: half the
     /// grid's rows, a 2× zoom].
@@ -195,7 +195,7 @@ pub struct NetArgs {
     pub dim: i64,
     /// Network input HxW; images are resized to it. 128x160 trains at ~47 img/s on 2 cores
     /// (the paper used 256x456).
-    #[arg(long, default_value = "128x160", value_parser = ui::input_size)]
+    #[arg(long, default_value = "128x160", value_parser = bounds::text::input_size)]
     pub input: [i64; 2],
 }
 

@@ -8,8 +8,8 @@ use anyhow::{bail, Context, Result};
 use model::crops::CropAugment;
 use model::data::Augment;
 use model::optim::AdamConfig;
-use model::train::{self, EvalSet, Progress, ScaleTarget, Selection, Start, TrainConfig, TrainSet};
-use model::train_set::{Needs, Part, ScalesFrom};
+use model::train::{self, EvalSet, Progress, ScaleTarget, Start, TrainConfig, TrainSet};
+use model::train_set::{Needs, Part};
 
 use crate::data::open_scene_or_default;
 use crate::ui;
@@ -62,20 +62,7 @@ fn training_set(
         parts.push(Part { gt, scene: set_scene, targets });
     }
     if parts.len() > 1 {
-        let place = |s: &scenes::Scene| std::fs::canonicalize(&s.root).unwrap_or_else(|_| s.root.clone());
-        eprintln!(
-            "training sets: {}",
-            parts
-                .iter()
-                .map(|p| format!(
-                    "{} ({} frames of {})",
-                    p.gt.display(),
-                    p.targets.len(),
-                    place(p.scene).display()
-                ))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
+        eprintln!("{}", report::training::parts(&parts));
     }
     // Grids are read for every set, or for none (see `missing`).
     let needs = Needs {
@@ -87,14 +74,8 @@ fn training_set(
     let bar = ui::spinner("training set");
     let (set, scales_from) = TrainSet::assemble(parts, &needs, &|| bar.inc(1))?;
     bar.finish_and_clear();
-    for from in &scales_from {
-        if let ScalesFrom::Computed { pairs, known, seconds } = from {
-            eprintln!(
-                "geometric scales of {known} of {pairs} directed pairs (NSO ≥ {} both ways) in {seconds:.0} s \
-                 (`overlap --scales` keeps them with the ground truth)",
-                train::SCALE_MIN_OVERLAP,
-            );
-        }
+    for line in scales_from.iter().filter_map(report::training::computed_scales) {
+        eprintln!("{line}");
     }
     let Some(crops) = &set.crops else { return Ok((set, None)) };
     let rows = crops.grid_rows();
@@ -189,23 +170,7 @@ pub fn run(args: &Args) -> Result<()> {
         }
         None => None,
     };
-    eprintln!(
-        "training a {} {} (D = {}, input {}×{}) on {} frames, {} labelled directed pairs, {} steps per epoch{}{}, on {device:?}",
-        config.net.backbone,
-        config.net.head.name(),
-        config.net.dim,
-        config.net.input[0],
-        config.net.input[1],
-        train_set.targets.len(),
-        train_set.targets.known_pairs(),
-        config.steps_per_epoch(&train_set),
-        config.crops.map_or(String::new(), |c| format!(
-            ", {:.0}% of the images cropped ({} grid rows or more)",
-            100.0 * c.share,
-            c.min_rows
-        )),
-        if config.scale_weight > 0.0 { format!(", scale term weight {}", config.scale_weight) } else { String::new() },
-    );
+    eprintln!("{}", report::training::plan(&config, &train_set, device));
     let start = match (&args.weights, args.resume) {
         (Some(_), true) => {
             return Err(ui::usage("--weights and --resume: a resumed run continues from its own checkpoint"))
@@ -226,46 +191,12 @@ pub fn run(args: &Args) -> Result<()> {
             bar.set_position(step);
             bar.set_message(format!("loss {loss:.4} acc {:.0}%", 100.0 * acc));
         }
-        Progress::Point(c) => bar.suspend(|| {
-            eprintln!(
-                "step {:>6}  epoch {:>3}  lr {:.2e}  {:>6.0} s  train loss {:.4} acc {:.1}%{}{}",
-                c.step,
-                c.epoch,
-                c.lr,
-                c.elapsed_s,
-                c.train_loss,
-                100.0 * c.train_acc,
-                match (c.val_l1, c.val_rmse, c.val_acc) {
-                    (Some(l1), Some(rmse), Some(acc)) =>
-                        format!("  val L1 {l1:.3} RMSE {rmse:.3} Acc<0.1 {:.1}%", 100.0 * acc),
-                    _ => String::new(),
-                },
-                c.val_retrieval.map_or(String::new(), |r| format!(" top-1 {:.1}%", 100.0 * r))
-            )
-        }),
+        Progress::Point(c) => bar.suspend(|| eprintln!("{}", report::training::point(c))),
     };
     let outcome =
         train::train(&config, &train_set, val.as_ref(), &args.out, &start, device, &mut on_progress)?;
     bar.finish_and_clear();
-    ui::training_curves(&args.out, &outcome.state.curves)?;
-    let s = &outcome.state;
-    eprintln!(
-        "{} steps in {:.0} s; last checkpoint {}{}",
-        s.step,
-        s.elapsed_s,
-        outcome.last.display(),
-        match (&outcome.best, s.best_step, s.best_val) {
-            (Some(b), Some(step), Some(score)) => format!(
-                "; best {} (step {step}, val {} {:.1}%)",
-                b.display(),
-                match config.select {
-                    Selection::Acc => "Acc<0.1",
-                    Selection::Retrieval => "top-1 retrieval",
-                },
-                100.0 * score
-            ),
-            _ => String::new(),
-        }
-    );
+    report::training::curves(&args.out, &outcome.state.curves)?;
+    eprintln!("{}", report::training::finished(&outcome, config.select));
     Ok(())
 }
