@@ -1,6 +1,8 @@
-//! The result tables as text, so that every front end shows the same numbers the same way:
-//! each function returns what a command prints (tables with comfy-table, and the lines that
-//! explain them), and the caller prints it.
+//! What every front end runs and shows beyond the core libraries. Mostly the result tables as
+//! text, so that every front end shows the same numbers the same way: each function returns
+//! what a command prints (tables with comfy-table, and the lines that explain them), and the
+//! caller prints it; and the few runs that join several crates (the rankers that need a
+//! network, for the localization protocol that does not).
 //!
 //! - [`metrics`]: Table 1 ([`model::table`] rows), the relation confusion, the rows over
 //!   seeds, relative scale;
