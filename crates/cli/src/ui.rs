@@ -57,8 +57,6 @@ impl Drop for StageBars {
     }
 }
 
-pub use report::table;
-
 /// A spinner for work of unknown length (hidden when stderr is not a terminal).
 pub fn spinner(what: &str) -> ProgressBar {
     let bar = ProgressBar::new_spinner();

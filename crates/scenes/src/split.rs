@@ -135,12 +135,12 @@ mod tests {
         let frames: Vec<Frame> = (0..25).map(frame).collect();
         let names =
             |chosen: &[&Frame]| chosen.iter().map(|f| f.name[6..].parse().unwrap()).collect::<Vec<usize>>();
-        // Blocks of 5: train 0–14, val 15–19, test 20–24.
+        // Blocks of 5: train 0–9 and 15–19, val 10–14, test 20–24.
         let (all, second) = job_frames(&frames, (None, None), 5, Some(3));
         assert_eq!((names(&all), second), (vec![0, 1, 2], None));
         let (test, second) = job_frames(&frames, (Some(Split::Test), None), 5, None);
         assert_eq!((names(&test), second), (vec![20, 21, 22, 23, 24], None));
         let (between, second) = job_frames(&frames, (Some(Split::Test), Some(Split::Val)), 5, Some(2));
-        assert_eq!((names(&between), second), (vec![20, 21, 15, 16, 17, 18, 19], Some(2)));
+        assert_eq!((names(&between), second), (vec![20, 21, 10, 11, 12, 13, 14], Some(2)));
     }
 }
