@@ -245,8 +245,11 @@ def overlap_matrix(
     ``frustum[i, j]`` the frustum overlap, both n×n float32 with ones on the diagonal.
     ``measure`` puts another measure of the same job in NSO's place, as
     ``boxoverlap overlap --measure`` computes it: ``"reprojection"``, ``"superglue"``
-    (SuperGlue's / LoFTR's ScanNet score), ``"mapanything"`` or ``"frustum"``
-    (docs/src/overlap-measures.md gives each definition and its source).
+    (SuperGlue's / LoFTR's ScanNet score), ``"mapanything"``, ``"frustum"``, and on scenes
+    with a sparse model (COLMAP, MegaDepth) ``"sfm"`` (D2-Net's overlap) or ``"sfm-scale"``
+    (D2-Net's scale ratio of the shared points: symmetric, ≥ 1, not an overlap; NaN where
+    two frames share no point) (docs/src/overlap-measures.md gives each definition and its
+    source).
 
     The same job as the CLI, value for value: exact pruning of pairs that cannot overlap,
     target frames built on demand within ``memory`` (e.g. ``"2G"``; default half of the

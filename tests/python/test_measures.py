@@ -182,6 +182,109 @@ def test_sfm_is_the_shared_share_of_pycolmaps_own_tracks(tmp_path: Path) -> None
     np.testing.assert_array_equal(np.load(out / "sfm.npy"), sfm)
 
 
+def d2net_scale_ratio(rec) -> tuple[list[str], np.ndarray]:
+    """D2-Net's `scale_ratio_matrix` (mihaidusmanu/d2-net megadepth_utils/preprocess_scene.py
+    :145-152, :189-193, :222-228) from pycolmap's own reconstruction: each observed point's
+    depth z in the image's camera (cam_from_world) over the camera's mean focal length
+    (fx + fy)/2, then for each pair the smallest max(nd_i/nd_j, nd_j/nd_i) over the points
+    both observe; NaN (D2-Net: −1) where they share none, points at z ≤ 0 left out."""
+    images = sorted(rec.images.values(), key=lambda im: im.name)
+    normalised = []
+    for image in images:
+        camera = rec.cameras[image.camera_id]
+        focal = (camera.focal_length_x + camera.focal_length_y) / 2
+        cam_from_world = image.cam_from_world().matrix()
+        depths = {}
+        for p in image.points2D:
+            if p.has_point3D():
+                z = cam_from_world[2, :3] @ rec.points3D[p.point3D_id].xyz + cam_from_world[2, 3]
+                if z > 0:
+                    depths[p.point3D_id] = z / focal
+        normalised.append(depths)
+    n = len(images)
+    scale = np.full((n, n), np.nan)
+    for i in range(n):
+        for j in range(n):
+            shared = normalised[i].keys() & normalised[j].keys()
+            if shared:
+                ratios = [normalised[i][p] / normalised[j][p] for p in shared]
+                scale[i, j] = min(max(r, 1 / r) for r in ratios)
+    return [im.name for im in images], scale
+
+
+def test_sfm_scale_is_d2nets_scale_ratio_of_pycolmaps_own_model(tmp_path: Path) -> None:
+    """`sfm-scale` from a COLMAP model that pycolmap writes (two cameras of other focal
+    lengths, poses turned and moved in depth), against D2-Net's ratio computed here from the
+    reconstruction's points, poses and cameras; the package's job and the CLI's files."""
+    import pycolmap
+
+    from test_formats import workspace
+
+    rng = np.random.default_rng(11)
+    rec = pycolmap.Reconstruction()
+    rec.add_camera_with_trivial_rig(
+        pycolmap.Camera(model="PINHOLE", width=64, height=48, params=[60.0, 61.0, 32.0, 24.0], camera_id=1))
+    rec.add_camera_with_trivial_rig(
+        pycolmap.Camera(model="PINHOLE", width=64, height=48, params=[95.0, 88.0, 32.0, 24.0], camera_id=2))
+    images, keypoints = [21, 22, 23, 24, 25, 26], 150
+    for k, image_id in enumerate(images):
+        image = pycolmap.Image(name=f"im{k}.png", keypoints=rng.uniform(0, 40, size=(keypoints, 2)),
+                               camera_id=1 + k % 2, image_id=image_id)
+        angle = 0.08 * (k - 2)  # about y: (x, y, z, w)
+        rotation = pycolmap.Rotation3d(np.array([0.0, math.sin(angle / 2), 0.0, math.cos(angle / 2)]))
+        rec.add_image_with_trivial_frame(image, pycolmap.Rigid3d(rotation, [0.1 * k, -0.05 * k, 0.7 * k]))
+    used = {i: 0 for i in images}
+    for _ in range(130):
+        seen = [i for i in images if rng.uniform() < 0.55]
+        if images[0] in seen and images[-1] in seen:
+            seen.remove(images[-1])  # the first and the last image share no point
+        if not seen:
+            continue
+        track = pycolmap.Track()
+        for i in seen:
+            track.add_element(i, used[i])
+            used[i] += 1
+        rec.add_point3D(rng.uniform(-1, 1, 3) + [0, 0, 4], track, np.array([1, 2, 3], dtype=np.uint8))
+    want_names, want = d2net_scale_ratio(rec)
+    ws = workspace(tmp_path / "ws", rec, binary=True)
+    scene = bo.open_scene(ws, format="colmap")
+    names, scale, _ = bo.overlap_matrix(scene, measure="sfm-scale", progress=False)
+    assert names == want_names
+    assert scale.dtype == np.float32
+    np.testing.assert_allclose(scale, want, rtol=0, atol=1e-6, equal_nan=True)
+    off = ~np.eye(len(names), dtype=bool)
+    assert np.isnan(scale[0, -1]) and np.isnan(scale[-1, 0]), "no shared point: NaN"
+    assert np.count_nonzero(np.isnan(scale[off])) == 2, scale
+    np.testing.assert_array_equal(scale, scale.T)
+    assert np.all(scale[off & ~np.isnan(scale)] >= 1.0)
+    assert np.count_nonzero(scale[off] > 1.05) >= 20, scale  # the depths and focal lengths differ
+    out = tmp_path / "gt"
+    run = subprocess.run([str(BINARY), "overlap", str(ws), "--format", "colmap", "--out", str(out),
+                          "--measure", "sfm-scale"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert (out / "sfm_scale.names.txt").read_text().split() == names
+    np.testing.assert_array_equal(np.load(out / "sfm_scale.npy"), scale)
+    with open(out / "pairs.csv") as f:
+        reader = csv.DictReader(f)
+        rows = list(reader)
+        assert (reader.fieldnames or [])[-2:] == ["sfm_scale_ab", "sfm_scale_ba"]
+    index = {n: i for i, n in enumerate(names)}
+    for row in rows:
+        i, j = index[row["name_a"]], index[row["name_b"]]
+        assert row["sfm_scale_ab"] == row["sfm_scale_ba"], row
+        if np.isnan(want[i, j]):
+            assert row["sfm_scale_ab"] == "", row
+        else:
+            assert abs(float(row["sfm_scale_ab"]) - want[i, j]) < 1e-9, row
+    # `all` on a scene with tracks includes it, beside sfm, with the same values.
+    every = tmp_path / "all"
+    run = subprocess.run([str(BINARY), "overlap", str(ws), "--format", "colmap", "--out", str(every),
+                          "--measure", "all"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    np.testing.assert_array_equal(np.load(every / "sfm_scale.npy"), scale)
+    assert (every / "sfm.npy").exists()
+
+
 def test_sfm_on_a_scene_without_tracks_names_what_is_missing(tmp_path: Path) -> None:
     scene_dir = tmp_path / "room"
     subprocess.run([str(BINARY), "synth", "--out", str(scene_dir), "--frames", "3", "--width", "48",
@@ -192,3 +295,8 @@ def test_sfm_on_a_scene_without_tracks_names_what_is_missing(tmp_path: Path) -> 
     assert not (tmp_path / "gt" / "pairs.csv").exists()
     with pytest.raises(ValueError, match="sparse model's tracks"):
         bo.overlap_matrix(bo.open_scene(scene_dir), measure="sfm", progress=False)
+    run = subprocess.run([str(BINARY), "overlap", str(scene_dir), "--out", str(tmp_path / "gt"), "--measure",
+                          "sfm-scale"], capture_output=True, text=True)
+    assert run.returncode != 0 and "--measure sfm-scale needs a sparse model's tracks" in run.stderr, run.stderr
+    with pytest.raises(ValueError, match="sfm-scale needs a sparse model's tracks"):
+        bo.overlap_matrix(bo.open_scene(scene_dir), measure="sfm-scale", progress=False)

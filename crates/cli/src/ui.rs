@@ -103,6 +103,25 @@ pub fn choice<T: bounds::Choice + Clone + Send + Sync>() -> impl clap::builder::
     })
 }
 
+/// [`choice`] of an overlap measure in [0, 1], for the options that learn, score or rank by
+/// one (`train --target`, `eval --target`, `localize --oracle-measure`): a measure that is not
+/// an overlap (D2-Net's scale ratio) is left out of `--help` and refused with the reason
+/// ([`scenes::Measure::not_an_overlap`]), a usage error (exit 2).
+pub fn overlap_measure() -> impl clap::builder::TypedValueParser<Value = scenes::Measure> {
+    use bounds::Choice;
+    use clap::builder::{PossibleValuesParser, TypedValueParser};
+    let values = possible_values::<scenes::Measure>()
+        .zip(scenes::Measure::CHOICES)
+        .map(|(value, (_, _, measure))| value.hide(!measure.is_overlap()));
+    PossibleValuesParser::new(values).try_map(|name: String| {
+        let measure = scenes::Measure::CHOICES
+            .iter()
+            .find(|(n, _, _)| *n == name)
+            .map_or(scenes::Measure::Nso, |(_, _, v)| *v);
+        measure.not_an_overlap().map_or(Ok(measure), Err)
+    })
+}
+
 /// A name of [`choice`]'s list, or `all`; the name as given.
 pub fn choice_or_all<T: bounds::Choice>() -> clap::builder::PossibleValuesParser {
     use clap::builder::{PossibleValue, PossibleValuesParser};

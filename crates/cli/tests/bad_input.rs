@@ -667,6 +667,52 @@ fn cases() -> Vec<Case> {
             never_says: &[],
             absent: &[""],
         },
+        // D2-Net's scale ratio (≥ 1) is an output of `overlap`, not an overlap to learn,
+        // score or rank by: refused before any ground truth is read.
+        Case {
+            name: "training on the scale ratio",
+            setup: intact,
+            args: |c| c.train(&["--target", "sfm-scale"]),
+            code: 2,
+            says: &["--target", "sfm-scale", "scale ratio", "not an overlap in [0, 1]"],
+            never_says: &["no sfm-scale", "possible values"],
+            absent: &[""],
+        },
+        Case {
+            name: "scoring against the scale ratio",
+            setup: intact,
+            args: |c| {
+                ["eval", s(&c.scene), "--model", s(&c.model), "--gt", s(&c.gt), "--target", "sfm-scale"]
+                    .map(String::from)
+                    .into()
+            },
+            code: 2,
+            says: &["--target", "sfm-scale", "scale ratio", "not an overlap in [0, 1]"],
+            never_says: &["no sfm-scale"],
+            absent: &[],
+        },
+        Case {
+            name: "an oracle ranking by the scale ratio",
+            setup: intact,
+            args: |c| {
+                [
+                    "localize",
+                    s(&c.scene),
+                    "--nso-gt",
+                    s(&c.gt),
+                    "--oracle-measure",
+                    "sfm-scale",
+                    "--out",
+                    s(&c.out),
+                ]
+                .map(String::from)
+                .into()
+            },
+            code: 2,
+            says: &["--oracle-measure", "sfm-scale", "scale ratio", "not an overlap in [0, 1]"],
+            never_says: &["no sfm-scale"],
+            absent: &[""],
+        },
         Case {
             name: "a scale overlap of 2",
             setup: intact,

@@ -73,7 +73,8 @@ impl OverlapTargets {
     /// and each of `measures` both ways per record; NSO and the measures 0 where
     /// `unlisted_zero(i, j)` says an unlisted pair is, NaN elsewhere, 1 on the diagonal. A NaN
     /// or out-of-range overlap, or a record of a frame not in `names`, is an error naming the
-    /// row; a measure a record lacks stays NaN.
+    /// row; a measure a record lacks stays NaN. A measure that is not an overlap (D2-Net's
+    /// scale ratio, `sfm-scale`) is no target: it is left out.
     fn from_records(
         path: &Path,
         names: Vec<String>,
@@ -81,6 +82,8 @@ impl OverlapTargets {
         records: &[scenes::pairs::PairRecord],
         unlisted_zero: impl Fn(usize, usize) -> bool,
     ) -> Result<Self> {
+        let measures: Vec<Target> = measures.iter().copied().filter(|m| m.is_overlap()).collect();
+        let measures = &measures[..];
         let index: HashMap<&str, usize> = names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
         let n = names.len();
         let all = matrix_order(measures);
@@ -237,8 +240,12 @@ impl OverlapTargets {
         self.measures.iter().map(|(m, _)| *m).collect()
     }
 
-    /// An error unless the targets hold `target`, saying how to compute it.
+    /// An error unless the targets hold `target`, saying how to compute it, or why it cannot
+    /// be a target (a measure that is not an overlap in [0, 1]).
     pub fn require(&self, target: Target) -> Result<()> {
+        if let Some(why) = target.not_an_overlap() {
+            return Err(ModelError::Data(why));
+        }
         if self.has(target) {
             return Ok(());
         }
@@ -405,5 +412,26 @@ mod tests {
         let mixed = OverlapTargets::combine(&[(&with, "", 0), (&without, "y:", 1)]).unwrap();
         assert!(!mixed.has(Target::Superglue), "a measure one part lacks is not combined");
         assert_ne!(with.hash(), targets(&["a", "b"], &[pair("a", "b", [0.7, 0.4], [0.8, 0.6])]).hash());
+    }
+
+    #[test]
+    fn a_scale_ratio_beside_the_overlaps_is_no_target_and_says_why() {
+        // `overlap --measure all` on a COLMAP scene: sfm beside D2-Net's scale ratio (≥ 1).
+        let mut record = pair("a", "b", [0.7, 0.4], [0.8, 0.6]);
+        for (values, sfm) in [(&mut record.measures.0, 0.3), (&mut record.measures.1, 0.6)] {
+            values.set(Target::Sfm, sfm);
+            values.set(Target::SfmScale, 1.75);
+        }
+        let names: Vec<String> = vec!["a".into(), "b".into()];
+        let measures = [Target::Sfm, Target::SfmScale];
+        let read = OverlapTargets::from_records(Path::new("p"), names, &measures, &[record], |_, _| false)
+            .expect("the overlaps read; the scale ratio is left out, not refused as out of [0, 1]");
+        assert_eq!(read.measures(), vec![Target::Sfm]);
+        assert_eq!(read.value(Target::Sfm, 1, 0), 0.6);
+        let e = read.clone().scored_by(Target::SfmScale).unwrap_err().to_string();
+        assert!(
+            e.contains("sfm-scale is D2-Net's scale ratio") && e.contains("not an overlap in [0, 1]"),
+            "{e}"
+        );
     }
 }

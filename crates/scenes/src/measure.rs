@@ -22,6 +22,9 @@ pub enum Measure {
     Mapanything,
     /// D2-Net's SfM covisibility from a sparse model's tracks ([`geometry::sfm_covisibility`]).
     Sfm,
+    /// D2-Net's scale ratio of the shared points, from the same tracks
+    /// ([`geometry::SfmCovisibility::scale`]): symmetric and ≥ 1, not an overlap.
+    SfmScale,
 }
 
 impl bounds::Choice for Measure {
@@ -67,6 +70,15 @@ impl bounds::Choice for Measure {
              depth maps. Needs a COLMAP or MegaDepth scene",
             Self::Sfm,
         ),
+        (
+            "sfm-scale",
+            "D2-Net's MegaDepth scale ratio (mihaidusmanu/d2-net megadepth_utils/preprocess_scene.py:145-152, \
+             :189-193, :222-228): the minimum over the 3D points x and y share of max(d_x/d_y, d_y/d_x), d a \
+             point's depth in the camera divided by its mean focal length (fx + fy)/2; symmetric, ≥ 1 (a scale \
+             ratio, not an overlap: no train/eval target or oracle), NaN without a shared point. Needs a COLMAP \
+             or MegaDepth scene",
+            Self::SfmScale,
+        ),
     ];
 }
 
@@ -74,21 +86,32 @@ bounds::choice_text!(Measure);
 
 impl Measure {
     /// Every measure, in the order outputs list them.
-    pub const ALL: [Measure; 6] =
-        [Self::Nso, Self::Frustum, Self::Reprojection, Self::Superglue, Self::Mapanything, Self::Sfm];
+    pub const ALL: [Measure; 7] = [
+        Self::Nso,
+        Self::Frustum,
+        Self::Reprojection,
+        Self::Superglue,
+        Self::Mapanything,
+        Self::Sfm,
+        Self::SfmScale,
+    ];
     /// The measures computed on request, in the order outputs list them.
-    pub const EXTRA: [Measure; 4] = [Self::Reprojection, Self::Superglue, Self::Mapanything, Self::Sfm];
+    pub const EXTRA: [Measure; 5] =
+        [Self::Reprojection, Self::Superglue, Self::Mapanything, Self::Sfm, Self::SfmScale];
 
     /// The name of its pair-CSV columns (`<name>_ab`, `<name>_ba`) and of its dense matrix
-    /// (`<name>.npy`).
+    /// (`<name>.npy`): its name with `_` for `-` (`sfm-scale` → `sfm_scale_ab`, `sfm_scale.npy`).
     pub fn column(self) -> &'static str {
-        bounds::Choice::name(self)
+        match self {
+            Self::SfmScale => "sfm_scale",
+            _ => bounds::Choice::name(self),
+        }
     }
 
     /// Its depth test, sampling and denominator, for the reprojection measures.
     pub fn reprojection(self) -> Option<ReprojectionOptions> {
         match self {
-            Self::Nso | Self::Frustum | Self::Sfm => None,
+            Self::Nso | Self::Frustum | Self::Sfm | Self::SfmScale => None,
             Self::Reprojection => Some(ReprojectionOptions::default()),
             Self::Superglue => Some(ReprojectionOptions::superglue()),
             Self::Mapanything => Some(ReprojectionOptions::mapanything_gt()),
@@ -98,6 +121,29 @@ impl Measure {
     /// Whether every job computes it (NSO and the frustum overlap).
     pub fn always_computed(self) -> bool {
         matches!(self, Self::Nso | Self::Frustum)
+    }
+
+    /// Whether it comes from a sparse model's tracks ([`SceneTracks`]) rather than depth maps.
+    pub fn needs_tracks(self) -> bool {
+        matches!(self, Self::Sfm | Self::SfmScale)
+    }
+
+    /// Whether it is an overlap in [0, 1] (a share of x that y sees), which models learn and
+    /// rank by; D2-Net's scale ratio (≥ 1) is not.
+    pub fn is_overlap(self) -> bool {
+        !matches!(self, Self::SfmScale)
+    }
+
+    /// Why it cannot be what a model learns, is scored against or an oracle ranks by
+    /// (`train --target`, `eval --target`, `localize --oracle-measure`), when it cannot.
+    pub fn not_an_overlap(self) -> Option<String> {
+        (!self.is_overlap()).then(|| {
+            format!(
+                "{self} is D2-Net's scale ratio of the shared points (≥ 1, symmetric), not an overlap in [0, 1]: \
+                 it cannot be learnt, scored against or ranked by; use it to filter pairs (e.g. \
+                 D2-Net's max_scale_ratio), and sfm for D2-Net's overlap"
+            )
+        })
     }
 
     /// The measures a job computes besides the ones it always does, from names (`all` for
@@ -140,9 +186,26 @@ impl SceneTracks {
 }
 
 /// One direction's values of the measures computed on request, by measure (`None`: not
-/// computed). Copy-sized, so a job's results stay plain values.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct MeasureValues([Option<f64>; 4]);
+/// computed). Copy-sized, so a job's results stay plain values. Serialized as a list in
+/// [`Measure::EXTRA`]'s order; a shorter list (a log written before the later measures
+/// existed) reads with the missing ones not computed.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct MeasureValues([Option<f64>; Measure::EXTRA.len()]);
+
+impl<'de> Deserialize<'de> for MeasureValues {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let values = Vec::<Option<f64>>::deserialize(deserializer)?;
+        let mut out = Self::default();
+        if values.len() > out.0.len() {
+            return Err(serde::de::Error::invalid_length(
+                values.len(),
+                &"at most one value per measure on request",
+            ));
+        }
+        out.0[..values.len()].copy_from_slice(&values);
+        Ok(out)
+    }
+}
 
 impl MeasureValues {
     fn slot(measure: Measure) -> Option<usize> {
@@ -176,7 +239,13 @@ mod tests {
     fn names_parse_all_expands_and_extras_come_in_one_order() {
         assert_eq!(
             Measure::extras_named(&["all"]).unwrap(),
-            vec![Measure::Reprojection, Measure::Superglue, Measure::Mapanything, Measure::Sfm]
+            vec![
+                Measure::Reprojection,
+                Measure::Superglue,
+                Measure::Mapanything,
+                Measure::Sfm,
+                Measure::SfmScale
+            ]
         );
         assert_eq!(
             Measure::extras_named(&["mapanything", "nso", "reprojection", "mapanything"]).unwrap(),
@@ -187,7 +256,25 @@ mod tests {
         assert!(e.contains("unknown overlap measure \"covis\"") && e.contains("superglue"), "{e}");
         for m in Measure::ALL {
             assert_eq!(m.to_string().parse::<Measure>().unwrap(), m);
-            assert_eq!(m.reprojection().is_none(), m.always_computed() || m == Measure::Sfm);
+            assert_eq!(m.reprojection().is_none(), m.always_computed() || m.needs_tracks());
+            assert_eq!(m.not_an_overlap().is_some(), m == Measure::SfmScale);
         }
+        assert_eq!("sfm-scale".parse::<Measure>().unwrap(), Measure::SfmScale);
+        assert_eq!(Measure::SfmScale.column(), "sfm_scale");
+        assert!(Measure::SfmScale.not_an_overlap().unwrap().contains("not an overlap in [0, 1]"));
+    }
+
+    #[test]
+    fn measure_values_of_an_older_log_read_with_the_later_measures_not_computed() {
+        let old: MeasureValues = serde_json::from_str("[0.5,null,0.25,1.0]").unwrap();
+        assert_eq!(old.get(Measure::Reprojection), Some(0.5));
+        assert_eq!(old.get(Measure::Sfm), Some(1.0));
+        assert_eq!(old.get(Measure::SfmScale), None);
+        let mut now = old;
+        now.set(Measure::SfmScale, 1.5);
+        let text = serde_json::to_string(&now).unwrap();
+        assert_eq!(text, "[0.5,null,0.25,1.0,1.5]");
+        assert_eq!(serde_json::from_str::<MeasureValues>(&text).unwrap(), now);
+        assert!(serde_json::from_str::<MeasureValues>("[1,2,3,4,5,6]").is_err());
     }
 }

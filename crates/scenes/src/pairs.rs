@@ -421,14 +421,18 @@ impl ListedPairs {
 
     /// The dense matrix of `measure`, as [`ListedPairs::matrix`] for NSO (a sparse listing
     /// leaves out pairs where NSO and every measure on request are 0 both ways) and
-    /// [`ListedPairs::frustum_matrix`] for the frustum overlap. An error names the measures
-    /// the folder has when it lacks `measure`.
+    /// [`ListedPairs::frustum_matrix`] for the frustum overlap; the scale ratio (`sfm-scale`)
+    /// is NaN, not 0, where a pair is unlisted. An error names the measures the folder has
+    /// when it lacks `measure`.
     pub fn measure_matrix(&self, measure: Measure) -> Result<OverlapMatrix> {
         if !measure.always_computed() && !self.measures.contains(&measure) {
             return Err(missing_measure(Path::new("pairs.csv"), measure, &self.measures));
         }
-        // Each direction on its own: one may be undefined (SfM of a frame without points).
-        self.matrix_of(|r| r.measure(measure).map(|v| v.unwrap_or(f64::NAN)), measure != Measure::Frustum)
+        // Each direction on its own: one may be undefined (SfM of a frame without points). An
+        // unlisted pair has no frustum overlap recorded, and no shared point (a scale ratio
+        // would have listed it): NaN for both.
+        let unlisted_zero = measure != Measure::Frustum && measure.is_overlap();
+        self.matrix_of(|r| r.measure(measure).map(|v| v.unwrap_or(f64::NAN)), unlisted_zero)
     }
 
     fn matrix_of(

@@ -171,3 +171,143 @@ fn sfm_needs_tracks_and_a_frame_the_model_lacks_has_no_value() {
     assert_eq!((sfm(0, 2), sfm(2, 0)), (Some(0.0), None), "0/0 for a frame without points");
     assert_eq!((sfm(0, 3), sfm(3, 0)), (None, None), "a frame the model lacks");
 }
+
+/// D2-Net's scale ratio of x and y by brute force from the tracks a test writes: the shared
+/// ids with a positive depth in both, nd = z / ((fx + fy)/2), the smallest max(nd_x/nd_y,
+/// nd_y/nd_x); none without such a point or where either frame is not in the model.
+fn brute_force_scale(x: Option<&geometry::SfmImage>, y: Option<&geometry::SfmImage>) -> Option<f64> {
+    let (x, y) = (x?, y?);
+    let mut best: Option<f64> = None;
+    for (a, &id) in x.points.iter().enumerate() {
+        for (b, _) in y.points.iter().enumerate().filter(|(_, &other)| other == id) {
+            let (za, zb) = (x.depths[a], y.depths[b]);
+            if za <= 0.0 || zb <= 0.0 {
+                continue;
+            }
+            let (na, nb) = (za / x.focal, zb / y.focal);
+            let ratio = (na / nb).max(nb / na);
+            best = Some(best.map_or(ratio, |r: f64| r.min(ratio)));
+        }
+    }
+    best
+}
+
+#[test]
+fn sfm_scale_is_d2nets_scale_ratio_of_the_tracks_and_reaches_the_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = small_scene(&dir.path().join("scene"), 4);
+    // Frames 0–3 in one room, 4–7 the same 50 m away: NSO 0 between the rooms.
+    let frames = two_rooms(&scene.frames);
+    // Frame f < 6 observes ids 5f … 5f + 11 (f and f + 1 share 7, f and f + 2 share 2, f and
+    // f + 3 none; 3 and 4 share across the rooms), frame 6 none, frame 7 is not in the model.
+    // Depths vary with frame and point, focal lengths with frame; frame 2 sees point 12 behind
+    // it (left out: no usable depth), frame 1 twice as far as frame 0 sees it.
+    let depth = |f: u64, id: u64| -> f64 {
+        match (f, id) {
+            (2, 12) => -3.0,
+            (1, 7) => 4.0,
+            (0, 7) => 2.0,
+            _ => 0.75 + ((id * 7 + f * 13) % 17) as f64 / 4.0,
+        }
+    };
+    let image = |f: u64| {
+        let k =
+            geometry::Intrinsics::new(300.0 + 40.0 * f as f64, 310.0 + 25.0 * f as f64, 40.0, 30.0).unwrap();
+        let ids: Vec<u64> = if f < 6 { (5 * f..5 * f + 12).collect() } else { vec![] };
+        let depths = ids.iter().map(|&id| depth(f, id)).collect();
+        geometry::SfmImage::new(ids, depths, &k)
+    };
+    let model: Vec<Option<geometry::SfmImage>> = (0..8u64).map(|f| (f < 7).then(|| image(f))).collect();
+    let tracks = scenes::SceneTracks::new(
+        model.iter().enumerate().filter_map(|(f, im)| Some((frames[f].name.clone(), im.clone()?))).collect(),
+    );
+    // In the order callers give them (`Measure::extras`, as `--measure sfm-scale --measure sfm`).
+    let measures = Measure::extras(&[Measure::SfmScale, Measure::Sfm]);
+    let config = OverlapConfig { measures, ..OverlapConfig::default() };
+    let chosen: Vec<&Frame> = frames.iter().collect();
+    let e = OverlapJob::prepare(chosen.clone(), config.clone(), generous(), &|| {}).unwrap_err().to_string();
+    assert!(e.contains("--measure sfm needs a sparse model's tracks"), "{e}");
+    let alone = OverlapConfig { measures: vec![Measure::SfmScale], ..OverlapConfig::default() };
+    let e = OverlapJob::prepare(chosen.clone(), alone, generous(), &|| {}).unwrap_err().to_string();
+    assert!(e.contains("--measure sfm-scale needs a sparse model's tracks"), "{e}");
+    let job =
+        OverlapJob::prepare_with_tracks(chosen, Some(&tracks), config.clone(), generous(), &|| {}).unwrap();
+    let (results, stats) =
+        job.run(Shard::WHOLE, &mut scenes::ground_truth::InMemory, Default::default(), &|_| {}).unwrap();
+    let truth = GroundTruth { names: job.names(), pairs: job.pairs().to_vec(), results };
+    // The job's frames are in name order: map them back to the model's.
+    let at: Vec<usize> =
+        truth.names.iter().map(|n| frames.iter().position(|f| &f.name == n).unwrap()).collect();
+    let (mut defined, mut above_one) = (0, 0);
+    for (&(x, y), d) in &truth.results {
+        let (fx, fy) = (at[x as usize], at[y as usize]);
+        let want = brute_force_scale(model[fx].as_ref(), model[fy].as_ref());
+        let got = d.measures.get(Measure::SfmScale);
+        match (got, want) {
+            (Some(g), Some(w)) => assert!((g - w).abs() <= 1e-12 * w, "{fx}→{fy}: {g} vs {w}"),
+            _ => assert_eq!(got, want, "{fx}→{fy}"),
+        }
+        assert_eq!(got, truth.results[&(y, x)].measures.get(Measure::SfmScale), "symmetric");
+        assert!(d.measures.get(Measure::Sfm).is_some() || fx >= 6 || fy == 7, "{fx}→{fy}: sfm beside it");
+        defined += usize::from(want.is_some());
+        above_one += usize::from(want.is_some_and(|w| w > 1.0 + 1e-9));
+    }
+    // 0–1, 1–2, 2–3, 3–4, 4–5 and 0–2, 1–3, 2–4, 3–5, both ways.
+    assert_eq!(defined, 18, "pairs with a shared point");
+    assert!(above_one >= 16, "the depths differ: {above_one}");
+    let (f0, f1) = (
+        truth.names.iter().position(|n| *n == frames[0].name).unwrap() as u32,
+        truth.names.iter().position(|n| *n == frames[1].name).unwrap() as u32,
+    );
+    let d01 = truth.results[&(f0, f1)].measures.get(Measure::SfmScale).unwrap();
+    assert!(d01 <= (4.0 / ((340.0 + 335.0) / 2.0)) / (2.0 / 305.0), "at most point 7's ratio: {d01}");
+
+    // The outputs: a column pair per direction, a matrix, and readers that find them.
+    let meta = RunMeta {
+        scene: dir.path().join("scene"),
+        scene_fingerprint: None,
+        units: Units::Metric,
+        metric_scale: None,
+        split: None,
+        against: None,
+        empty_frames: vec![],
+    };
+    for listed in [Listed::All, Listed::Nonzero] {
+        let out = dir.path().join(format!("scale-{listed:?}"));
+        std::fs::create_dir_all(&out).unwrap();
+        let report = RunReport { shards: vec![stats.clone()], ..RunReport::default() };
+        let mut summary = Summary::new(meta.clone(), config.clone(), &truth, listed, report).unwrap();
+        write_outputs(&out, &truth, &mut summary).unwrap();
+        let header = std::fs::read_to_string(out.join("pairs.csv")).unwrap();
+        assert!(
+            header.lines().next().unwrap().ends_with(",sfm_ab,sfm_ba,sfm_scale_ab,sfm_scale_ba"),
+            "{header}"
+        );
+        let read = ListedPairs::read(&out).unwrap();
+        assert_eq!(read.measures, vec![Measure::Sfm, Measure::SfmScale]);
+        let from_pairs = read.measure_matrix(Measure::SfmScale).unwrap();
+        let from_job = truth.matrix_of(Measure::SfmScale);
+        if listed == Listed::All {
+            // NaN where no point is shared: compared bit for bit.
+            let bits = |m: &OverlapMatrix| {
+                (m.names.clone(), m.values.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
+            };
+            assert_eq!(bits(&OverlapMatrix::read(&out.join("sfm_scale.npy")).unwrap()), bits(&from_job));
+            let (matrix, file) = scenes::pairs::read_measure_matrix(&out, Measure::SfmScale).unwrap();
+            assert_eq!((bits(&matrix), file), (bits(&from_job), out.join("sfm_scale.npy")));
+        } else {
+            assert!(!out.join("sfm_scale.npy").exists());
+            assert!(read.records.len() < truth.pairs.len(), "some pairs are unlisted");
+        }
+        let n = truth.names.len();
+        for i in 0..n {
+            for j in 0..n {
+                let (p, q) = (from_pairs.get(i, j), from_job.get(i, j));
+                // Unlisted pairs share no point: NaN, not the 0 of an unlisted overlap.
+                assert!((p.is_nan() && q.is_nan()) || (p - q).abs() < 1e-6, "{listed:?} {i}→{j}: {p} vs {q}");
+            }
+        }
+        // NSO's statistics are NSO's alone.
+        assert!(summary.histogram.iter().sum::<usize>() == 2 * truth.pairs.len());
+    }
+}

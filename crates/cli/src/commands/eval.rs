@@ -47,7 +47,7 @@ pub struct Args {
     /// The overlap the models are scored against: nso (the paper), frustum, or a measure the
     /// ground truth computed with `overlap --measure` (then the symmetric floor is that
     /// measure's mean of both directions).
-    #[arg(long, default_value_t = model::Target::Nso, value_parser = ui::choice::<model::Target>())]
+    #[arg(long, default_value_t = model::Target::Nso, value_parser = ui::overlap_measure())]
     pub target: model::Target,
     /// Training ground truth, for the constant-mean floor.
     #[arg(long)]

@@ -211,7 +211,7 @@ pub struct OverlapJob<'a> {
     /// Each column's expected cost, which shards are balanced by.
     column_costs: Vec<u64>,
     key: JobKey,
-    /// The SfM covisibility of the frames, with `--measure sfm`.
+    /// The SfM covisibility of the frames, with `--measure sfm` or `sfm-scale`.
     sfm: Option<SfmCovisibility>,
 }
 
@@ -325,8 +325,9 @@ impl<'a> OverlapJob<'a> {
         Self::prepare_with_tracks(frames, None, config, options, tick)
     }
 
-    /// [`OverlapJob::prepare`], with the sparse model's observations that `--measure sfm`
-    /// needs (a scene's [`crate::Scene::tracks`]). A frame the model lacks has no SfM values.
+    /// [`OverlapJob::prepare`], with the sparse model's observations that `--measure sfm` and
+    /// `sfm-scale` need (a scene's [`crate::Scene::tracks`]). A frame the model lacks has no
+    /// SfM values.
     pub fn prepare_with_tracks(
         frames: Vec<&'a Frame>,
         tracks: Option<&SceneTracks>,
@@ -359,15 +360,16 @@ impl<'a> OverlapJob<'a> {
         let source_bytes = frames::source_bytes(per_source) + frames::reprojection_bytes(largest, &config);
         let keep_sources = n * source_bytes <= room / 4;
         let coarse = matches!(config.selection, PairSelection::Sampled { .. });
-        let sfm = match (config.measures.contains(&Measure::Sfm), tracks) {
-            (false, _) => None,
-            (true, None) => {
-                return Err(ScenesError::invalid(
-                    "<overlap job>",
-                    "--measure sfm needs a sparse model's tracks (a COLMAP or MegaDepth scene); this scene has none",
-                ))
-            }
-            (true, Some(tracks)) => Some(sfm_images(&frames, tracks)),
+        let sfm = match (config.measures.iter().find(|m| m.needs_tracks()), tracks) {
+            (None, _) => None,
+            (Some(measure), None) => return Err(ScenesError::invalid(
+                "<overlap job>",
+                format!(
+                    "--measure {measure} needs a sparse model's tracks (a COLMAP or MegaDepth scene); this \
+                         scene has none"
+                ),
+            )),
+            (Some(_), Some(tracks)) => Some(sfm_images(&frames, tracks)),
         };
         let cell = config.footprint_cell(typical_depth(&frames)?);
         let mut surveys: Vec<FrameSurvey> = frames
@@ -839,11 +841,20 @@ impl<'a> OverlapJob<'a> {
         }
     }
 
-    /// The SfM value of x→y, when the job measures it.
+    /// The SfM values of x→y (overlap, scale ratio), those the job measures: from one
+    /// [`sfm_covisibility`] of the tracks, computed once for the job. An undefined value
+    /// (NaN: a frame the model lacks, 0/0, no shared point for the scale) is none.
     fn sfm_values(&self, x: u32, y: u32) -> MeasureValues {
         let mut values = MeasureValues::default();
         if let Some(sfm) = &self.sfm {
-            values.set(Measure::Sfm, sfm.overlap(x as usize, y as usize));
+            let (x, y) = (x as usize, y as usize);
+            for &measure in &self.config.measures {
+                match measure {
+                    Measure::Sfm => values.set(measure, sfm.overlap(x, y)),
+                    Measure::SfmScale => values.set(measure, sfm.scale(x, y)),
+                    _ => {}
+                }
+            }
         }
         values
     }

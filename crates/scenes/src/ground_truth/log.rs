@@ -26,8 +26,9 @@ pub const SHARD_FILE: &str = "shard.json";
 pub const SHARD_PAIRS_FILE: &str = "shard.pairs.jsonl";
 
 /// A column as one log line: `{"t": y, "r": [[x, weighted, hits, points, frustum, pruned], …]}`,
-/// and `"m": [[reprojection, superglue, mapanything, sfm], …]` beside `r` when the job computes
-/// measures on request (`null` for those it does not).
+/// and `"m": [[reprojection, superglue, mapanything, sfm, sfm_scale], …]` beside `r` when the
+/// job computes measures on request (`null` for those it does not; a log written before
+/// `sfm_scale` existed has four).
 #[derive(Serialize, Deserialize)]
 struct Line {
     t: u32,

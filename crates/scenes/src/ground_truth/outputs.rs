@@ -30,6 +30,8 @@ pub const OUTPUT_ENTRIES: &[&str] = &[
     "mapanything.names.txt",
     "sfm.npy",
     "sfm.names.txt",
+    "sfm_scale.npy",
+    "sfm_scale.names.txt",
     SUMMARY_FILE,
     "nso.png",
     "nso.svg",
@@ -181,7 +183,9 @@ impl Summary {
 /// matrix when the outputs are dense (for pictures); sparse outputs remove an earlier run's
 /// `nso.npy` and its pictures (`nso.png`, `nso.svg`), which would contradict them. Each
 /// measure on request gets its dense matrix, `<measure>.npy` (dense outputs only); a sparse
-/// listing keeps every pair where NSO or one of them is not 0.
+/// listing keeps every pair where NSO or one of them is not 0 (for the scale ratio, which is
+/// ≥ 1 where defined: every pair with a shared point). The statistics of overlap.json are
+/// NSO's alone, so a measure that is not an overlap in [0, 1] changes none of them.
 pub fn write_outputs(
     out: &Path,
     truth: &GroundTruth,

@@ -92,7 +92,7 @@ pub struct Args {
     pub nso_gt: Option<PathBuf>,
     /// The measure of --nso-gt the oracle ranks by: nso, or one the ground truth computed
     /// with `overlap --measure` (the method is then named after it, e.g. `superglue`).
-    #[arg(long, default_value_t = scenes::Measure::Nso, value_parser = crate::ui::choice::<scenes::Measure>(), requires = "nso_gt")]
+    #[arg(long, default_value_t = scenes::Measure::Nso, value_parser = crate::ui::overlap_measure(), requires = "nso_gt")]
     pub oracle_measure: scenes::Measure,
     /// Methods that need no trained model (`none` for only --model and --nso-gt).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "time,pose,random")]

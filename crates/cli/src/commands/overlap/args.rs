@@ -18,7 +18,7 @@ use crate::ui;
                    (and <measure>_ab, <measure>_ba for each --measure)\n  \
     nso.npy        float32 matrix, row i = source frame i (NumPy .npy; NaN = not computed)\n  \
     nso.names.txt  the frame names of the matrix rows, one per line\n  \
-    <measure>.npy  with --measure: its matrix, as nso.npy (and <measure>.names.txt)\n  \
+    <measure>.npy  with --measure: its matrix, as nso.npy (and <measure>.names.txt; sfm-scale: sfm_scale.npy)\n  \
     overlap.json   the parameters, counts, sampling error, histogram; under \"run\" timing, memory, pruning\n  \
     nso.png/.svg   the matrix as a heat map; nso_hist.svg/.png its histogram\n  \
     crops.safetensors  with --crop-grid: the per-cell overlaps that `train --crops` trains crops with\n\n\
@@ -144,9 +144,11 @@ pub struct Args {
     pub no_prune: bool,
     /// Also compute this overlap measure in the same job (repeat the option for several, or
     /// `all`): each gets a pair of columns `<measure>_ab`, `<measure>_ba` in pairs.csv and its
-    /// matrix `<measure>.npy` (with `<measure>.names.txt`). NSO and the frustum overlap are
-    /// always computed; `all` leaves out sfm on scenes without a sparse model. The definitions, with the lines of the code they follow:
-    /// docs/src/overlap-measures.md.
+    /// matrix `<measure>.npy` (with `<measure>.names.txt`; `sfm-scale` is written `sfm_scale`).
+    /// NSO and the frustum overlap are always computed; `all` leaves out sfm and sfm-scale on
+    /// scenes without a sparse model. An undefined value (an SfM frame without points, a scale
+    /// ratio without a shared point) is an empty cell and NaN in the matrix. The definitions,
+    /// with the lines of the code they follow: docs/src/overlap-measures.md.
     #[arg(long = "measure", value_name = "MEASURE", value_parser = ui::choice_or_all::<Measure>())]
     pub measures: Vec<String>,
 }

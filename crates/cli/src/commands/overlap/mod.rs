@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 use scenes::ground_truth::{
     FolderRun, JobOptions, Layout, MemoryBudget, PairSelection, RunMeta, RunOutcome, Shard, Summary,
 };
-use scenes::{Frame, Measure};
+use scenes::Frame;
 
 use crate::data::open_scene_with;
 use crate::ui;
@@ -25,7 +25,7 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
     let (mut config, radius_note) = args.config(scene.units);
     if scene.tracks.is_none() && args.measures.iter().any(|m| m == "all") {
         // `all`: every measure this scene can give.
-        config.measures.retain(|&m| m != Measure::Sfm);
+        config.measures.retain(|&m| !m.needs_tracks());
     }
     config.nso.validate().context("--radius")?;
     if let Some(against) = args.against.filter(|&a| Some(a) == args.split) {

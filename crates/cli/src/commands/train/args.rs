@@ -65,7 +65,7 @@ pub struct Args {
     pub net: NetArgs,
     /// What the model learns: nso (the paper), frustum (the frustum-overlap vector baseline),
     /// or a measure the ground truth computed with `overlap --measure`.
-    #[arg(long, default_value_t = Target::Nso, value_parser = ui::choice::<Target>())]
+    #[arg(long, default_value_t = Target::Nso, value_parser = ui::overlap_measure())]
     pub target: Target,
     /// Images per batch (at least 2: the pairs within a batch are the supervision).
     #[arg(long, default_value_t = 32, value_parser = ui::whole::<usize>(BATCH))]
