@@ -362,13 +362,13 @@ impl<'a> OverlapJob<'a> {
         let coarse = matches!(config.selection, PairSelection::Sampled { .. });
         let sfm = match (config.measures.iter().find(|m| m.needs_tracks()), tracks) {
             (None, _) => None,
-            (Some(measure), None) => return Err(ScenesError::invalid(
-                "<overlap job>",
-                format!(
-                    "--measure {measure} needs a sparse model's tracks (a COLMAP or MegaDepth scene); this \
-                         scene has none"
-                ),
-            )),
+            (Some(measure), None) => {
+                let why = format!(
+                    "--measure {measure} needs a sparse model's tracks (a COLMAP or MegaDepth scene); \
+                     this scene has none"
+                );
+                return Err(ScenesError::invalid("<overlap job>", why));
+            }
             (Some(_), Some(tracks)) => Some(sfm_images(&frames, tracks)),
         };
         let cell = config.footprint_cell(typical_depth(&frames)?);
