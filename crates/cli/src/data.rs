@@ -161,12 +161,8 @@ fn project_venv_file(relative: &str) -> Option<PathBuf> {
     [Path::new(".venv").join(relative), built_from].into_iter().find(|p| p.exists())
 }
 
-/// An overlap matrix given as an `overlap` output folder or its `nso.npy`, and the file read.
-pub fn read_overlap_matrix(gt: &Path) -> Result<(scenes::pairs::OverlapMatrix, PathBuf)> {
-    read_measure_matrix(gt, scenes::Measure::Nso)
-}
-
-/// The matrix of `measure` in an `overlap` output folder ([`scenes::pairs::read_measure_matrix`]).
+/// The matrix of `measure` in an `overlap` output folder (or the `.npy` given), and the file read
+/// ([`scenes::pairs::read_measure_matrix`]).
 pub fn read_measure_matrix(
     gt: &Path,
     measure: scenes::Measure,

@@ -52,7 +52,7 @@ pub fn draw_query_figures(
         if let Some(scene) = &scene {
             crate::data::check_ground_truth_scene(gt, scene)?;
         }
-        let (matrix, npy) = crate::data::read_overlap_matrix(gt)?;
+        let (matrix, npy) = crate::data::read_measure_matrix(gt, scenes::Measure::Nso)?;
         let names: Vec<&str> = ranked.iter().map(|r| r.0).collect();
         match report::query::true_overlaps(&matrix, &query_name, &names) {
             Some(known) => truth = known,

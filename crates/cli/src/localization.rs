@@ -68,9 +68,6 @@ pub fn run_and_report(
 
 /// The true overlaps of an `overlap --against` output (its `measure`) as a ranking.
 pub fn truth_ranker(gt: &Path, measure: scenes::Measure, frames: &Frames<'_>) -> Result<Ranker> {
-    if let Some(why) = measure.not_an_overlap() {
-        return Err(ui::usage(why));
-    }
     let (matrix, npy) = crate::data::read_measure_matrix(gt, measure)?;
     Ok(Ranker::from_matrix(&matrix, &npy, frames)?)
 }

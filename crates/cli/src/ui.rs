@@ -108,16 +108,12 @@ pub fn choice<T: bounds::Choice + Clone + Send + Sync>() -> impl clap::builder::
 /// an overlap (D2-Net's scale ratio) is left out of `--help` and refused with the reason
 /// ([`scenes::Measure::not_an_overlap`]), a usage error (exit 2).
 pub fn overlap_measure() -> impl clap::builder::TypedValueParser<Value = scenes::Measure> {
-    use bounds::Choice;
     use clap::builder::{PossibleValuesParser, TypedValueParser};
-    let values = possible_values::<scenes::Measure>()
-        .zip(scenes::Measure::CHOICES)
-        .map(|(value, (_, _, measure))| value.hide(!measure.is_overlap()));
+    let measures = <scenes::Measure as bounds::Choice>::CHOICES.iter().map(|c| c.2);
+    let values = possible_values::<scenes::Measure>().zip(measures).map(|(v, m)| v.hide(!m.is_overlap()));
     PossibleValuesParser::new(values).try_map(|name: String| {
-        let measure = scenes::Measure::CHOICES
-            .iter()
-            .find(|(n, _, _)| *n == name)
-            .map_or(scenes::Measure::Nso, |(_, _, v)| *v);
+        // Only the table's names get here, so the parse succeeds.
+        let measure: scenes::Measure = name.parse().unwrap_or(scenes::Measure::Nso);
         measure.not_an_overlap().map_or(Ok(measure), Err)
     })
 }

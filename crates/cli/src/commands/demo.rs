@@ -61,7 +61,8 @@ pub fn run(args: &Args) -> Result<()> {
     let scene = crate::data::open_scene_with(&scene_dir, &SceneOptions::with_format(SceneFormat::Folder))?;
     let overlap_dir = args.out.join("overlap");
     ground_truth(args, (&scene_dir, &scene), &overlap_dir)?;
-    relation_table(&synthetic, &overlap_dir)?;
+    let matrix = crate::data::read_measure_matrix(&overlap_dir, scenes::Measure::Nso)?.0;
+    println!("{}", report::ground_truth::derived_views(synthetic.cameras(), &matrix));
     println!(
         "\npictures: {} (NSO matrix, row = source frame), {} (histogram)",
         overlap_dir.join("nso.png").display(),
@@ -286,7 +287,7 @@ fn zoom_scales(
     box_model: &Path,
     cache: &Path,
 ) -> Result<()> {
-    let matrix = crate::data::read_overlap_matrix(overlap_dir)?.0;
+    let matrix = crate::data::read_measure_matrix(overlap_dir, scenes::Measure::Nso)?.0;
     let mut pairs = Vec::new();
     let mut zooms = Vec::new();
     for f in &meta.frames {
@@ -342,11 +343,4 @@ fn localize_test_views(
     let plan = plan_rows(&methods, &[1], &[1], RowKinds { prescale: true, pool: false, refine: true });
     let settings = RowSettings { colour: localize::ColourIntrinsics::DepthK, max_angle: MAX_ANGLE };
     crate::localization::run_and_report(&out, &methods, &frames, &plan, settings, None, None)
-}
-
-/// The mean overlap of each kind of derived view with its parent ([`report::ground_truth::derived_views`]).
-fn relation_table(scene: &SyntheticScene, overlap_dir: &Path) -> Result<()> {
-    let matrix = crate::data::read_overlap_matrix(overlap_dir)?.0;
-    println!("{}", report::ground_truth::derived_views(scene.cameras(), &matrix));
-    Ok(())
 }

@@ -40,7 +40,7 @@ pub(super) fn measure(
             }
         }
     }
-    let (truth, npy) = crate::data::read_overlap_matrix(gt)?;
+    let (truth, npy) = crate::data::read_measure_matrix(gt, scenes::Measure::Nso)?;
     let query_names: Vec<&str> = sets.queries.names().iter().map(String::as_str).collect();
     let gallery_names: Vec<&str> = sets.gallery.names().iter().map(String::as_str).collect();
     let listed = gt.join("pairs.csv");
