@@ -104,15 +104,7 @@ fn outputs_hold_a_column_pair_and_a_matrix_per_measure_and_readers_find_them() {
     let scene = small_scene(&dir.path().join("scene"), 6);
     let config = OverlapConfig { measures: vec![Measure::Superglue], ..OverlapConfig::default() };
     let (truth, stats) = run(&scene.frames, &config, generous(), &dir.path().join("log"));
-    let meta = RunMeta {
-        scene: dir.path().join("scene"),
-        scene_fingerprint: None,
-        units: Units::Metric,
-        metric_scale: None,
-        split: None,
-        against: None,
-        empty_frames: vec![],
-    };
+    let meta = meta_of(&dir.path().join("scene"));
     for listed in [Listed::All, Listed::Nonzero] {
         let out = dir.path().join(format!("{listed:?}"));
         std::fs::create_dir_all(&out).unwrap();
@@ -263,15 +255,7 @@ fn sfm_scale_is_d2nets_scale_ratio_of_the_tracks_and_reaches_the_outputs() {
     assert!(d01 <= (4.0 / ((340.0 + 335.0) / 2.0)) / (2.0 / 305.0), "at most point 7's ratio: {d01}");
 
     // The outputs: a column pair per direction, a matrix, and readers that find them.
-    let meta = RunMeta {
-        scene: dir.path().join("scene"),
-        scene_fingerprint: None,
-        units: Units::Metric,
-        metric_scale: None,
-        split: None,
-        against: None,
-        empty_frames: vec![],
-    };
+    let meta = meta_of(&dir.path().join("scene"));
     for listed in [Listed::All, Listed::Nonzero] {
         let out = dir.path().join(format!("scale-{listed:?}"));
         std::fs::create_dir_all(&out).unwrap();
@@ -309,5 +293,18 @@ fn sfm_scale_is_d2nets_scale_ratio_of_the_tracks_and_reaches_the_outputs() {
         }
         // NSO's statistics are NSO's alone.
         assert!(summary.histogram.iter().sum::<usize>() == 2 * truth.pairs.len());
+    }
+}
+
+/// What the outputs record of a test scene at `scene`: metric, no split, no fingerprint.
+fn meta_of(scene: &std::path::Path) -> RunMeta {
+    RunMeta {
+        scene: scene.to_owned(),
+        scene_fingerprint: None,
+        units: Units::Metric,
+        metric_scale: None,
+        split: None,
+        against: None,
+        empty_frames: vec![],
     }
 }
