@@ -134,6 +134,17 @@ def test_the_cli_writes_each_measure_as_the_package_computes_it(tmp_path: Path) 
         bo.overlap_matrix(scene, measure="covis", progress=False)
 
 
+def add_point(rec, seen: list, used: dict, xyz) -> None:
+    """A 3D point at `xyz` observed by the images `seen` (each image's next 2D point)."""
+    import pycolmap
+
+    track = pycolmap.Track()
+    for i in seen:
+        track.add_element(i, used[i])
+        used[i] += 1
+    rec.add_point3D(xyz, track, np.array([1, 2, 3], dtype=np.uint8))
+
+
 def test_sfm_is_the_shared_share_of_pycolmaps_own_tracks(tmp_path: Path) -> None:
     """D2-Net's overlap |P_i ∩ P_j| / |P_i| from a COLMAP model that pycolmap writes, against
     the 3D point ids of each image's 2D points as pycolmap lists them."""
@@ -155,13 +166,8 @@ def test_sfm_is_the_shared_share_of_pycolmaps_own_tracks(tmp_path: Path) -> None
     for _ in range(120):
         # Later images see fewer points: the overlaps are asymmetric.
         seen = [i for n, i in enumerate(images) if rng.uniform() < 0.8 - 0.12 * n]
-        if not seen:
-            continue
-        track = pycolmap.Track()
-        for i in seen:
-            track.add_element(i, used[i])
-            used[i] += 1
-        rec.add_point3D(rng.uniform(-1, 1, 3) + [0, 0, 4], track, np.array([1, 2, 3], dtype=np.uint8))
+        if seen:
+            add_point(rec, seen, used, rng.uniform(-1, 1, 3) + [0, 0, 4])
     ws = workspace(tmp_path / "ws", rec, binary=True)
     observed = {}
     for image in rec.images.values():
@@ -238,13 +244,8 @@ def test_sfm_scale_is_d2nets_scale_ratio_of_pycolmaps_own_model(tmp_path: Path) 
         seen = [i for i in images if rng.uniform() < 0.55]
         if images[0] in seen and images[-1] in seen:
             seen.remove(images[-1])  # the first and the last image share no point
-        if not seen:
-            continue
-        track = pycolmap.Track()
-        for i in seen:
-            track.add_element(i, used[i])
-            used[i] += 1
-        rec.add_point3D(rng.uniform(-1, 1, 3) + [0, 0, 4], track, np.array([1, 2, 3], dtype=np.uint8))
+        if seen:
+            add_point(rec, seen, used, rng.uniform(-1, 1, 3) + [0, 0, 4])
     want_names, want = d2net_scale_ratio(rec)
     ws = workspace(tmp_path / "ws", rec, binary=True)
     scene = bo.open_scene(ws, format="colmap")
