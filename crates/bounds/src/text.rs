@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use crate::{Real, Whole, INPUT_SIDE};
+use crate::{Real, INPUT_SIDE};
 
 /// Parses `a,b,c,d` (four values separated by commas, spaces allowed after them): the form
 /// of `--window`, `--query-intrinsics` and `--intrinsics`.
@@ -26,13 +26,8 @@ pub fn four_in(text: &str, range: Real) -> Result<[f64; 4], String> {
 
 /// A network input `HxW` in pixels, each side in [`INPUT_SIDE`].
 pub fn input_size(text: &str) -> Result<[i64; 2], String> {
-    size_in(text, INPUT_SIDE)
-}
-
-/// `HxW` (or `HXW`), each side in `side`.
-pub fn size_in(text: &str, side: Whole) -> Result<[i64; 2], String> {
     let (h, w) = text.split_once(['x', 'X']).ok_or_else(|| format!("expected HxW, got `{text}`"))?;
-    let parse = |v: &str| side.parse::<i64>(v).map_err(|e| format!("{text}: {e}"));
+    let parse = |v: &str| INPUT_SIDE.parse::<i64>(v).map_err(|e| format!("{text}: {e}"));
     Ok([parse(h)?, parse(w)?])
 }
 

@@ -60,8 +60,7 @@ pub fn run(args: &Args) -> Result<()> {
     // Opened once: every later step reads its frames.
     let scene = crate::data::open_scene_with(&scene_dir, &SceneOptions::with_format(SceneFormat::Folder))?;
     let overlap_dir = args.out.join("overlap");
-    ground_truth(args, (&scene_dir, &scene), &overlap_dir)?;
-    let matrix = crate::data::read_measure_matrix(&overlap_dir, scenes::Measure::Nso)?.0;
+    let matrix = ground_truth(args, (&scene_dir, &scene), &overlap_dir)?;
     println!("{}", report::ground_truth::derived_views(synthetic.cameras(), &matrix));
     println!(
         "\npictures: {} (NSO matrix, row = source frame), {} (histogram)",
@@ -69,13 +68,17 @@ pub fn run(args: &Args) -> Result<()> {
         overlap_dir.join("nso_hist.svg").display()
     );
     let learned = learn(args, &scene, &overlap_dir)?;
-    read_the_boxes(args, (&scene_dir, &scene), &overlap_dir, &learned)?;
+    read_the_boxes(args, (&scene_dir, &scene), (&overlap_dir, &matrix), &learned)?;
     localize_test_views(args, &scene, &overlap_dir, &learned)
 }
 
 /// Step 2: the exact NSO of every pair (`overlap`'s defaults), with the crop grids the box
-/// model trains on.
-fn ground_truth(args: &Args, (scene_dir, scene): (&Path, &scenes::Scene), out: &Path) -> Result<()> {
+/// model trains on; its matrix, as written.
+fn ground_truth(
+    args: &Args,
+    (scene_dir, scene): (&Path, &scenes::Scene),
+    out: &Path,
+) -> Result<scenes::pairs::OverlapMatrix> {
     use scenes::ground_truth::{
         FolderRun, JobOptions, Layout, MemoryBudget, OverlapChoices, OverlapConfig, RunMeta, RunOutcome,
     };
@@ -104,7 +107,7 @@ fn ground_truth(args: &Args, (scene_dir, scene): (&Path, &scenes::Scene), out: &
     drop(bars);
     report::ground_truth::pictures(out, whole.matrix.as_ref(), &whole.summary)?;
     println!("{}", report::ground_truth::summary(&whole.summary, out));
-    Ok(())
+    whole.matrix.ok_or_else(|| anyhow::anyhow!("the demo's dense outputs hold the matrix"))
 }
 
 /// What step 3 leaves for the later steps.
@@ -215,7 +218,7 @@ fn learn(args: &Args, scene: &scenes::Scene, overlap_dir: &Path) -> Result<Learn
 fn read_the_boxes(
     args: &Args,
     (scene_dir, scene): (&Path, &scenes::Scene),
-    overlap_dir: &Path,
+    (overlap_dir, matrix): (&Path, &scenes::pairs::OverlapMatrix),
     learned: &Learned,
 ) -> Result<()> {
     println!("\n4/5 reading the boxes: relations, relative scale, a query");
@@ -233,7 +236,7 @@ fn read_the_boxes(
         &scene_dir.join(scenes::synth::METADATA_FILE),
         atomic::TEXT_LIMIT,
     )?)?;
-    zoom_scales(&meta, overlap_dir, scene, &learned.box_model, &args.out.join("models/cache"))?;
+    zoom_scales(&meta, matrix, scene, &learned.box_model, &args.out.join("models/cache"))?;
 
     let gallery_dir = args.out.join("gallery");
     let _ = std::fs::remove_dir_all(&gallery_dir);
@@ -282,12 +285,11 @@ fn read_the_boxes(
 /// renderer applied (defined at the parent's image centre).
 fn zoom_scales(
     meta: &scenes::synth::SynthMetadata,
-    overlap_dir: &Path,
+    matrix: &scenes::pairs::OverlapMatrix,
     scene: &scenes::Scene,
     box_model: &Path,
     cache: &Path,
 ) -> Result<()> {
-    let matrix = crate::data::read_measure_matrix(overlap_dir, scenes::Measure::Nso)?.0;
     let mut pairs = Vec::new();
     let mut zooms = Vec::new();
     for f in &meta.frames {
