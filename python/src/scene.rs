@@ -198,6 +198,30 @@ pub(crate) fn _surface_scales<'py>(
     Ok(scales.into_iter().map(|s| s.map_or(f64::NAN, |s| s.scale)).collect::<Vec<_>>().into_pyarray(py))
 }
 
+/// `measure` (`sfm` or `sfm-scale`) of a sparse model alone, from its tracks, and a frustum
+/// matrix of NaN (no depth range to truncate frustums with).
+fn tracks_only_matrix<'py>(
+    py: Python<'py>,
+    scene: &scenes::Scene,
+    frames: &[&scenes::Frame],
+    measure: scenes::Measure,
+) -> PyResult<(Vec<String>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>)> {
+    let tracks = scene.tracks.as_ref().filter(|_| measure.needs_tracks()).ok_or_else(|| {
+        value_error(format!(
+            "measure {measure} needs depth maps; {} is a sparse model alone: use measure=\"sfm\" or \"sfm-scale\"",
+            scene.name
+        ))
+    })?;
+    let sfm = scenes::ground_truth::SfmMatrices::compute(frames, tracks, geometry::SfmConventions::Nan)
+        .map_err(scenes_error)?;
+    let n = frames.len();
+    let array = |values: Vec<f32>| -> PyResult<Bound<'py, PyArray2<f32>>> {
+        Ok(Array2::from_shape_vec((n, n), values).map_err(value_error)?.into_pyarray(py))
+    };
+    let values = sfm.matrix(measure).values;
+    Ok((sfm.names, array(values)?, array(vec![f32::NAN; n * n])?))
+}
+
 /// The overlap job of `boxoverlap overlap` on a scene: (names, `measure` n×n (NSO by
 /// default), frustum n×n).
 #[pyfunction]
@@ -239,6 +263,9 @@ pub(crate) fn _overlap_matrix<'py>(
         None => MemoryBudget::for_this_machine(),
     };
     let options = JobOptions { memory, ..JobOptions::default() };
+    if scene.is_tracks_only() {
+        return tracks_only_matrix(py, scene, &chosen, measure);
+    }
     let truth = py.detach(|| -> PyResult<GroundTruth> {
         let job = OverlapJob::prepare_with_tracks(chosen, scene.tracks.as_ref(), config, options, &|| ())
             .map_err(scenes_error)?;

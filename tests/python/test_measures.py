@@ -301,3 +301,80 @@ def test_sfm_on_a_scene_without_tracks_names_what_is_missing(tmp_path: Path) -> 
     assert run.returncode != 0 and "--measure sfm-scale needs a sparse model's tracks" in run.stderr, run.stderr
     with pytest.raises(ValueError, match="sfm-scale needs a sparse model's tracks"):
         bo.overlap_matrix(bo.open_scene(scene_dir), measure="sfm-scale", progress=False)
+
+
+def test_a_sparse_model_alone_gives_d2nets_matrices_from_pycolmaps_own_tracks(tmp_path: Path) -> None:
+    """A COLMAP model that pycolmap writes with distorted cameras (SIMPLE_RADIAL, OPENCV) and no
+    depth maps or images: `overlap --measure sfm --measure sfm-scale` and the package's
+    `overlap_matrix` against D2-Net's matrices computed here from pycolmap's track lists, with
+    NaN and with D2-Net's -1 conventions; what needs depth is refused by name."""
+    import pycolmap
+
+    rng = np.random.default_rng(5)
+    rec = pycolmap.Reconstruction()
+    rec.add_camera_with_trivial_rig(pycolmap.Camera(
+        model="SIMPLE_RADIAL", width=64, height=48, params=[58.0, 32.0, 24.0, -0.15], camera_id=1))
+    rec.add_camera_with_trivial_rig(pycolmap.Camera(
+        model="OPENCV", width=64, height=48, params=[90.0, 84.0, 32.0, 24.0, 0.05, -0.01, 0.001, 0.0], camera_id=2))
+    images, keypoints = [31, 32, 33, 34, 35], 140
+    for k, image_id in enumerate(images):
+        image = pycolmap.Image(name=f"v{k}.jpg", keypoints=rng.uniform(0, 40, size=(keypoints, 2)),
+                               camera_id=1 + k % 2, image_id=image_id)
+        rec.add_image_with_trivial_frame(image, pycolmap.Rigid3d(
+            pycolmap.Rotation3d(np.array([0.0, 0.0, 0.0, 1.0])), [0.1 * k, 0.0, 0.4 * k]))
+    used = {i: 0 for i in images}
+    for _ in range(120):
+        seen = [i for n, i in enumerate(images) if rng.uniform() < 0.75 - 0.1 * n]
+        if images[0] in seen and images[-1] in seen:
+            seen.remove(images[-1])  # the first and the last image share no point
+        if seen:
+            add_point(rec, seen, used, rng.uniform(-1, 1, 3) + [0, 0, 4])
+    model = tmp_path / "model"
+    (model / "sparse" / "0").mkdir(parents=True)
+    rec.write(str(model / "sparse" / "0"))
+    names, want_scale = d2net_scale_ratio(rec)
+    by_name = {im.name: im for im in rec.images.values()}
+    observed = [{p.point3D_id for p in by_name[n].points2D if p.has_point3D()} for n in names]
+    n = len(names)
+    shared = np.array([[len(observed[i] & observed[j]) for j in range(n)] for i in range(n)])
+    want = shared / np.array([len(o) for o in observed], dtype=float)[:, None]
+
+    scene = bo.open_scene(model)
+    got_names, sfm, frustum = bo.overlap_matrix(scene, measure="sfm", progress=False)
+    assert got_names == names and np.isnan(frustum).all()
+    np.testing.assert_allclose(sfm, want, rtol=0, atol=1e-6)
+    _, scale, _ = bo.overlap_matrix(scene, measure="sfm-scale", progress=False)
+    np.testing.assert_allclose(scale, want_scale, rtol=0, atol=1e-6, equal_nan=True)
+    assert np.isnan(scale[0, -1]) and np.count_nonzero(scale[~np.isnan(scale)] > 1.05) >= 10, scale
+    with pytest.raises(ValueError, match="needs depth maps"):
+        bo.overlap_matrix(scene, progress=False)
+
+    out = tmp_path / "gt"
+    run = subprocess.run([str(BINARY), "overlap", str(model), "--out", str(out), "--measure", "sfm",
+                          "--measure", "sfm-scale"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    np.testing.assert_array_equal(np.load(out / "sfm.npy"), sfm)
+    np.testing.assert_array_equal(np.load(out / "sfm_scale.npy"), scale)
+    with open(out / "sfm_pairs.csv") as f:
+        rows = list(csv.DictReader(f))
+    index = {name: i for i, name in enumerate(names)}
+    listed = {(index[r["name_a"]], index[r["name_b"]]): int(r["shared_points"]) for r in rows}
+    assert listed == {(i, j): shared[i, j] for i in range(n) for j in range(i + 1, n) if shared[i, j]}
+
+    # D2-Net's -1 (preprocess_scene.py:203-204, :220-221): the diagonal, no shared point's scale.
+    d2 = tmp_path / "gt-d2net"
+    run = subprocess.run([str(BINARY), "overlap", str(model), "--out", str(d2), "--measure", "all",
+                          "--sfm-conventions", "d2net"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    want_d2 = want.copy()
+    np.fill_diagonal(want_d2, -1)
+    want_scale_d2 = np.where(np.isnan(want_scale), -1, want_scale)
+    np.fill_diagonal(want_scale_d2, -1)
+    np.testing.assert_allclose(np.load(d2 / "sfm.npy"), want_d2, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(np.load(d2 / "sfm_scale.npy"), want_scale_d2, rtol=0, atol=1e-6)
+
+    for extra, says in [([], "give --measure sfm"), (["--measure", "superglue"], "--measure superglue needs depth maps")]:
+        run = subprocess.run([str(BINARY), "overlap", str(model), "--out", str(tmp_path / "no")] + extra,
+                             capture_output=True, text=True)
+        assert run.returncode == 1 and says in run.stderr, run.stderr
+    assert not (tmp_path / "no" / "overlap.json").exists()

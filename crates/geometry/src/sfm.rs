@@ -66,6 +66,26 @@ pub enum SfmConventions {
     D2Net,
 }
 
+impl bounds::Choice for SfmConventions {
+    const WHAT: &'static str = "convention for undefined SfM entries";
+    const CHOICES: &'static [(&'static str, &'static str, Self)] = &[
+        (
+            "nan",
+            "NaN where an entry is undefined (an image with no points, a scale ratio without a shared point); \
+             the diagonal is 1",
+            Self::Nan,
+        ),
+        (
+            "d2net",
+            "D2-Net's -1 (mihaidusmanu/d2-net megadepth_utils/preprocess_scene.py:203-204, :220-221): on the \
+             diagonal, for an image with no points, and in the scale ratio of pairs without a shared point",
+            Self::D2Net,
+        ),
+    ];
+}
+
+bounds::choice_text!(SfmConventions);
+
 /// How [`sfm_covisibility`] normalises and writes undefined entries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct SfmOptions {

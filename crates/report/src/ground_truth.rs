@@ -28,6 +28,49 @@ pub fn summary(s: &scenes::ground_truth::Summary, out: &Path) -> String {
     )
 }
 
+/// What a whole run wrote beside its pairs: the crop grids (of `grid`) and the geometric
+/// scales, where it wrote them.
+pub fn written_beside(
+    whole: &scenes::ground_truth::WholeRun,
+    grid: Option<geometry::CellGrid>,
+) -> Vec<String> {
+    let mut lines = Vec::new();
+    if let (Some(grid), Some((path, pairs, seconds))) = (grid, &whole.crops) {
+        lines.push(format!(
+            "crop grids ({}×{} cells) of {pairs} directed pairs in {seconds:.0} s: {}",
+            grid.rows,
+            grid.cols,
+            path.display()
+        ));
+    }
+    if let Some((path, pairs, seconds)) = &whole.scales {
+        lines.push(format!(
+            "geometric scales of {pairs} pairs (NSO ≥ {} both ways) in {seconds:.0} s: {}",
+            scenes::ground_truth::SCALE_MIN_OVERLAP,
+            path.display()
+        ));
+    }
+    lines
+}
+
+/// What a tracks-only run (a sparse model alone) wrote.
+pub fn tracks(s: &scenes::ground_truth::TracksSummary, out: &Path) -> String {
+    let files: Vec<String> = s.measures.iter().map(|m| format!("{}.npy", m.column())).collect();
+    format!(
+        "{} frames, {} pairs share a 3D point; mean SfM overlap {:.3} (undefined entries: {}), in {:.2} s\n\
+         wrote {}, {} and {} in {}",
+        s.frames,
+        s.pairs_shared,
+        s.mean_sfm,
+        s.sfm_conventions,
+        s.seconds,
+        files.join(", "),
+        scenes::ground_truth::TRACKS_PAIRS_FILE,
+        scenes::ground_truth::SUMMARY_FILE,
+        out.display()
+    )
+}
+
 /// How a ground-truth run went: times, pairs resumed, pruned and searched, memory.
 pub fn run(r: &scenes::ground_truth::RunReport, out: &Path) -> String {
     let sum = |f: fn(&scenes::ground_truth::JobStats) -> u64| r.shards.iter().map(f).sum::<u64>();

@@ -14,12 +14,18 @@ pub enum DepthSource {
     ColmapBin(PathBuf),
     /// A MegaDepth depth file (HDF5, dataset `/depth`, float32, 0 invalid).
     MegaDepthH5(PathBuf),
+    /// None: a frame of a sparse model alone (`colmap-sparse`), whose tracks give the SfM
+    /// measures only. The path is the model's images file, for messages.
+    Absent(PathBuf),
 }
 
 impl DepthSource {
     pub fn path(&self) -> &Path {
         match self {
-            Self::Png16 { path, .. } | Self::ColmapBin(path) | Self::MegaDepthH5(path) => path,
+            Self::Png16 { path, .. }
+            | Self::ColmapBin(path)
+            | Self::MegaDepthH5(path)
+            | Self::Absent(path) => path,
         }
     }
 }
@@ -45,6 +51,16 @@ impl Frame {
             }
             DepthSource::ColmapBin(_) => crate::depth_io::read_colmap_bin(path)?,
             DepthSource::MegaDepthH5(_) => crate::depth_io::read_megadepth_h5(path)?,
+            DepthSource::Absent(_) => {
+                return Err(ScenesError::Unsupported {
+                    path: path.to_owned(),
+                    message: format!(
+                        "frame {} has no depth map: the scene is a sparse model alone, whose tracks give \
+                         only --measure sfm and sfm-scale",
+                        self.name
+                    ),
+                })
+            }
         };
         depth
             .check_size(self.camera.width, self.camera.height)
@@ -76,6 +92,22 @@ pub enum Units {
 }
 
 impl Scene {
+    /// Whether the scene is a sparse model without depth maps (`colmap-sparse`): its tracks
+    /// give the SfM measures, and nothing else can be computed from it.
+    pub fn is_tracks_only(&self) -> bool {
+        self.frames.iter().any(|f| matches!(f.depth, DepthSource::Absent(_)))
+    }
+
+    /// Whether the scene has what `measure` is computed from: tracks for the SfM measures,
+    /// depth maps for the others.
+    pub fn can_compute(&self, measure: crate::Measure) -> bool {
+        if measure.needs_tracks() {
+            self.tracks.is_some()
+        } else {
+            !self.is_tracks_only()
+        }
+    }
+
     pub fn frame(&self, name: &str) -> Option<&Frame> {
         self.frames.iter().find(|f| f.name == name)
     }

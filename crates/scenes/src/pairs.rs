@@ -361,7 +361,11 @@ impl ListedPairs {
     /// Whether `path` is an `overlap` output folder without a dense matrix (`--outputs
     /// sparse`), whose pairs only [`ListedPairs::read`] can read.
     pub fn is_sparse_folder(path: &Path) -> bool {
-        path.is_dir() && !path.join("nso.npy").exists() && path.join("overlap.json").exists()
+        // A tracks-only run's folder (sfm_pairs.csv, no pairs.csv) has no nso.npy either.
+        path.is_dir()
+            && !path.join("nso.npy").exists()
+            && path.join("overlap.json").exists()
+            && path.join("pairs.csv").exists()
     }
 
     /// Reads `dir`'s `pairs.csv`, `nso.names.txt` and `overlap.json`.
@@ -488,6 +492,15 @@ pub fn read_measure_matrix(gt: &Path, measure: Measure) -> Result<(OverlapMatrix
     if measure == Measure::Frustum {
         // No dense frustum matrix is written: it comes from the pairs.
         return Ok((ListedPairs::read(gt)?.frustum_matrix()?, gt.join("pairs.csv")));
+    }
+    if !npy.exists() && gt.join(crate::ground_truth::TRACKS_PAIRS_FILE).exists() {
+        return Err(ScenesError::invalid(
+            gt,
+            format!(
+                "this ground truth of a sparse model alone has no {measure}: it holds only the SfM measures its \
+                 overlap run computed from the tracks (see overlap.json)"
+            ),
+        ));
     }
     if !npy.exists() && measure != Measure::Nso {
         let has = read_pair_csv_with_measures(&gt.join("pairs.csv")).map(|(m, _)| m).unwrap_or_default();

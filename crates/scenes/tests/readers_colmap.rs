@@ -490,3 +490,143 @@ fn bad_megadepth_files_are_errors_naming_the_file() {
     builder.write(&path).unwrap();
     message_naming(read_megadepth_h5(&path).unwrap_err(), &path, None);
 }
+
+// ---- a sparse model alone -----------------------------------------------------------------
+
+/// Four images of two distorted cameras (a radial one and a fisheye): 0 and 1 share points
+/// 1–3, 1 and 2 share point 3, image 3 observes nothing.
+fn distorted_tracks_model() -> Model {
+    let observing = |id: u32, camera_id: u32, name: &str, points: &[u64], z: f64| ColmapImage {
+        points2d: points.iter().map(|&p| Point2D { xy: [1.0, 2.0], point3d_id: Some(p) }).collect(),
+        ..image(id, camera_id, name, Vector3::zeros(), [0.0, 0.0, z])
+    };
+    let point = |id: u64, seen: &[u32]| ColmapPoint3D {
+        id,
+        xyz: [0.1 * id as f64, 0.0, 2.0],
+        rgb: [0, 0, 0],
+        error: 0.5,
+        track: seen.iter().map(|&image_id| TrackElement { image_id, point2d_idx: 0 }).collect(),
+    };
+    Model {
+        cameras: vec![
+            camera(1, CameraModel::SimpleRadial, 640, 480, &[500.0, 320.0, 240.0, -0.12]),
+            camera(
+                2,
+                CameraModel::OpenCvFisheye,
+                320,
+                240,
+                &[250.0, 260.0, 160.0, 120.0, 0.1, 0.0, 0.0, 0.0],
+            ),
+        ],
+        images: vec![
+            observing(1, 1, "a.jpg", &[1, 2, 3, 4], 0.0),
+            observing(2, 2, "b.jpg", &[1, 2, 3], 1.0),
+            observing(3, 1, "c.jpg", &[3, 5], 0.5),
+            observing(4, 2, "d.jpg", &[], 0.0),
+        ],
+        points: vec![
+            point(1, &[1, 2]),
+            point(2, &[1, 2]),
+            point(3, &[1, 2, 3]),
+            point(4, &[1]),
+            point(5, &[3]),
+        ],
+    }
+}
+
+#[test]
+fn a_sparse_model_alone_is_a_scene_without_depth_whose_tracks_give_the_sfm_measures() {
+    use scenes::ground_truth::{FolderRun, JobOptions, Layout, OverlapConfig, RunMeta, RunOutcome, Silent};
+    use scenes::pairs::OverlapMatrix;
+    use scenes::readers::{detect_format, open_scene, SceneFormat};
+    use scenes::Measure;
+
+    let dir = tempfile::tempdir().unwrap();
+    let model = distorted_tracks_model();
+    write_colmap_binary(&dir.path().join("sparse/0"), &model);
+    assert_eq!(detect_format(dir.path()).unwrap(), SceneFormat::ColmapSparse);
+    let scene = open_scene(dir.path(), SceneFormat::Auto).unwrap();
+    assert!(scene.is_tracks_only());
+    assert!(scene.can_compute(Measure::Sfm) && !scene.can_compute(Measure::Nso));
+    let names: Vec<&str> = scene.frames.iter().map(|f| f.name.as_str()).collect();
+    assert_eq!(names, ["a.jpg", "b.jpg", "c.jpg", "d.jpg"]);
+    // The pinhole part of a distorted camera; no depth to load, said by name.
+    assert_eq!(scene.frames[1].camera.intrinsics, Intrinsics::new(250.0, 260.0, 160.0, 120.0).unwrap());
+    let error = scene.frames[0].load_depth().unwrap_err().to_string();
+    assert!(error.contains("frame a.jpg has no depth map") && error.contains("sfm"), "{error}");
+
+    let run = |measures: Vec<Measure>, conventions, out: &Path| {
+        let config = OverlapConfig { measures, ..OverlapConfig::default() };
+        FolderRun {
+            scene: &scene,
+            frames: scene.frames.iter().collect(),
+            config,
+            options: JobOptions::default(),
+            meta: RunMeta::of_scene(dir.path(), &scene),
+            out,
+            shard: None,
+            layout: Layout::Auto,
+            crop_grid: None,
+            scales: false,
+            sfm_conventions: conventions,
+        }
+        .run(&Silent)
+    };
+    let out = dir.path().join("gt");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("nso.npy"), b"an earlier run's").unwrap();
+    let outcome = run(vec![Measure::Sfm, Measure::SfmScale], geometry::SfmConventions::Nan, &out).unwrap();
+    let RunOutcome::Tracks(summary) = outcome else { panic!("a tracks-only run") };
+    assert_eq!((summary.frames, summary.pairs_shared), (4, 3));
+    assert!(!out.join("nso.npy").exists(), "an earlier run's matrix would contradict this one");
+
+    // Brute force over the model's own observations: |P_i ∩ P_j| / |P_i|.
+    let observed: Vec<std::collections::BTreeSet<u64>> = ["a.jpg", "b.jpg", "c.jpg", "d.jpg"]
+        .iter()
+        .map(|n| {
+            let image = model.images.iter().find(|i| i.name == *n).unwrap();
+            image.points2d.iter().filter_map(|p| p.point3d_id).collect()
+        })
+        .collect();
+    let (sfm, file) = scenes::pairs::read_measure_matrix(&out, Measure::Sfm).unwrap();
+    assert_eq!(file, out.join("sfm.npy"));
+    let error = scenes::pairs::read_measure_matrix(&out, Measure::Nso).unwrap_err().to_string();
+    assert!(error.contains("sparse model alone has no nso"), "{error}");
+    for i in 0..4 {
+        for j in 0..4 {
+            let shared = observed[i].intersection(&observed[j]).count() as f32;
+            let want = shared / observed[i].len() as f32;
+            let got = sfm.get(i, j);
+            assert!((got.is_nan() && want.is_nan()) || got == want, "{i}→{j}: {got} vs {want}");
+        }
+    }
+    assert!(sfm.get(3, 0).is_nan() && sfm.get(0, 3) == 0.0, "no points: 0/0 is undefined");
+    let csv = std::fs::read_to_string(out.join("sfm_pairs.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0], "name_a,name_b,shared_points,sfm_ab,sfm_ba,sfm_scale_ab,sfm_scale_ba");
+    assert!(lines[1].starts_with("a.jpg,b.jpg,3,0.75,1,") && lines[2].starts_with("a.jpg,c.jpg,1,0.25,0.5,"));
+    assert_eq!((lines.len(), &lines[3][..14]), (4, "b.jpg,c.jpg,1,"), "{csv}");
+
+    // D2-Net's −1: the diagonal, the image without points, no shared point for the scale.
+    let d2 = dir.path().join("gt-d2net");
+    std::fs::create_dir_all(&d2).unwrap();
+    run(vec![Measure::Sfm, Measure::SfmScale], geometry::SfmConventions::D2Net, &d2).unwrap();
+    let d2_sfm = OverlapMatrix::read(&d2.join("sfm.npy")).unwrap();
+    let d2_scale = OverlapMatrix::read(&d2.join("sfm_scale.npy")).unwrap();
+    assert_eq!((d2_sfm.get(0, 0), d2_sfm.get(3, 0), d2_sfm.get(0, 1)), (-1.0, -1.0, 0.75));
+    assert_eq!((d2_scale.get(0, 2), d2_scale.get(1, 1)), (d2_scale.get(2, 0), -1.0));
+    assert_eq!(d2_scale.get(0, 3), -1.0);
+
+    // What a sparse model alone cannot give, refused by name.
+    for (measures, conventions, says) in [
+        (vec![], geometry::SfmConventions::Nan, "give --measure sfm"),
+        (
+            vec![Measure::Superglue, Measure::Sfm],
+            geometry::SfmConventions::Nan,
+            "--measure superglue needs depth maps",
+        ),
+    ] {
+        let error = run(measures, conventions, &out).unwrap_err().to_string();
+        assert!(error.contains(says), "{error}");
+    }
+}

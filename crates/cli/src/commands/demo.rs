@@ -100,6 +100,7 @@ fn ground_truth(
         layout: Layout::Dense,
         crop_grid: Some(geometry::CellGrid::DEFAULT),
         scales: false,
+        sfm_conventions: geometry::SfmConventions::Nan,
     };
     let RunOutcome::Whole(whole) = run.run(&bars)? else {
         anyhow::bail!("the demo's ground truth is one whole job");

@@ -283,7 +283,7 @@ fn typical_depth(frames: &[&Frame]) -> Result<f32> {
 
 /// The observations of each frame for the SfM covisibility; a frame the model lacks takes no
 /// part (its values are undefined).
-fn sfm_images(frames: &[&Frame], tracks: &SceneTracks) -> Vec<SfmImage> {
+pub(crate) fn sfm_images(frames: &[&Frame], tracks: &SceneTracks) -> Vec<SfmImage> {
     frames
         .iter()
         .map(|f| {

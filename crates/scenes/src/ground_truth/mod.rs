@@ -26,6 +26,7 @@ mod outputs;
 mod plan;
 mod run;
 mod scales;
+mod tracks;
 
 use std::path::Path;
 
@@ -48,6 +49,7 @@ pub use outputs::{pruned_share, write_outputs, RunMeta, RunReport, SamplingError
 pub use plan::{current_rss, human_bytes, machine_memory, peak_rss, MemoryBudget, Shard};
 pub use run::{merge_shards, FolderRun, Layout, RunOutcome, RunProgress, Silent, WholeRun};
 pub use scales::{geometric_scales, DirectedScales, PairScales, SCALES_FILE, SCALE_MIN_OVERLAP};
+pub use tracks::{write_tracks_outputs, SfmMatrices, TracksSummary, TRACKS_PAIRS_FILE};
 
 use crate::error::{Result, ScenesError};
 use crate::frame::{Frame, Units};

@@ -39,6 +39,7 @@ pub const OUTPUT_ENTRIES: &[&str] = &[
     "nso_hist.svg",
     super::CROPS_FILE,
     super::SCALES_FILE,
+    super::TRACKS_PAIRS_FILE,
 ];
 
 /// What the caller knows about a run that the job does not: recorded in every shard, so a
@@ -207,7 +208,8 @@ pub fn write_outputs(
         Some(m) => m.write(&npy)?,
         None => write_names(&npy, &truth.names)?,
     }
-    let mut stale: Vec<PathBuf> = Vec::new();
+    // A tracks-only run's pair table (of an earlier run into this folder) would contradict it.
+    let mut stale: Vec<PathBuf> = vec![out.join(super::TRACKS_PAIRS_FILE)];
     if !dense {
         stale.extend([npy.clone(), out.join("nso.png"), out.join("nso.svg")]);
     }

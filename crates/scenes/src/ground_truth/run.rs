@@ -12,9 +12,11 @@ use super::{
     PairScales, ResultLog, RunMeta, RunReport, Shard, ShardFiles, Summary, CROPS_FILE, RESUME_LOG,
     SCALES_FILE, SHARD_FILE,
 };
+use super::{write_tracks_outputs, TracksSummary};
 use crate::error::{Result, ScenesError};
 use crate::frame::{Frame, Scene};
 use crate::pairs::{Listed, OverlapMatrix};
+use geometry::SfmConventions;
 
 /// Dense or sparse outputs (`overlap --outputs`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -87,6 +89,9 @@ pub struct FolderRun<'a> {
     pub crop_grid: Option<CellGrid>,
     /// The geometric scale of every pair with overlap both ways ([`SCALES_FILE`]).
     pub scales: bool,
+    /// How the SfM matrices of a sparse model alone write undefined entries (the depth job
+    /// writes NaN).
+    pub sfm_conventions: SfmConventions,
 }
 
 /// What a run wrote.
@@ -98,6 +103,8 @@ pub enum RunOutcome {
     Shard { stats: JobStats, report: RunReport },
     /// The whole job's outputs.
     Whole(Box<WholeRun>),
+    /// The SfM measures of a sparse model alone ([`write_tracks_outputs`]).
+    Tracks(Box<TracksSummary>),
 }
 
 /// The outputs of a whole job.
@@ -144,6 +151,16 @@ impl FolderRun<'_> {
     /// Runs the job into `out`, resuming what its resume log holds. The caller holds the
     /// folder's lock.
     pub fn run(mut self, progress: &dyn RunProgress) -> Result<RunOutcome> {
+        if self.scene.is_tracks_only() {
+            return self.run_tracks(progress);
+        }
+        if self.sfm_conventions != SfmConventions::Nan {
+            return Err(ScenesError::invalid(
+                &self.scene.root,
+                "D2-Net's -1 conventions are written for a sparse model alone: open the model with \
+                 --format colmap-sparse (the depth job writes NaN)",
+            ));
+        }
         let started = Instant::now();
         progress.stage("frames", self.frames.len() as u64);
         let job = OverlapJob::prepare_with_tracks(
@@ -234,5 +251,41 @@ impl FolderRun<'_> {
         };
         log.finish()?;
         Ok(RunOutcome::Whole(Box::new(WholeRun { summary, matrix, crops, scales })))
+    }
+
+    /// The SfM measures of a scene without depth maps, every pair at once.
+    fn run_tracks(self, progress: &dyn RunProgress) -> Result<RunOutcome> {
+        let refuse =
+            |message: String| Err(ScenesError::Unsupported { path: self.scene.root.clone(), message });
+        let measures = &self.config.measures;
+        let Some(tracks) = self.scene.tracks.as_ref().filter(|_| !measures.is_empty()) else {
+            return refuse(
+                "a sparse model alone has no depth maps for NSO and the frustum overlap: give --measure sfm \
+                 (and/or sfm-scale), which its tracks give"
+                    .into(),
+            );
+        };
+        if let Some(m) = measures.iter().find(|m| !m.needs_tracks()) {
+            return refuse(format!("--measure {m} needs depth maps, which a sparse model alone lacks"));
+        }
+        if self.shard.is_some() {
+            return refuse(
+                "--shard: the SfM covisibility of a sparse model takes well under a second; run it whole"
+                    .into(),
+            );
+        }
+        if self.config.selection != super::PairSelection::All {
+            return refuse(
+                "every pair is computed from the tracks at once: omit --pairs and --against".into(),
+            );
+        }
+        if self.crop_grid.is_some() || self.scales {
+            progress.note("note: no crop grids or geometric scales: they need depth maps");
+        }
+        progress.stage("SfM covisibility", 1);
+        let summary =
+            write_tracks_outputs(&self.frames, tracks, measures, self.sfm_conventions, self.meta, self.out)?;
+        progress.advance(1);
+        Ok(RunOutcome::Tracks(Box::new(summary)))
     }
 }

@@ -7,7 +7,8 @@
 //! - [`read_seven_scenes`]: an original 7-Scenes scene with `seq-XX` folders and its splits;
 //! - [`read_tum`]: a TUM RGB-D sequence, associating depth, colour and ground truth by time;
 //! - [`read_colmap_model`] and [`read_colmap_workspace`]: COLMAP sparse models (text or
-//!   binary) and dense workspaces;
+//!   binary) and dense workspaces; [`read_colmap_sparse`]: a sparse model alone, as a scene
+//!   without depth for the SfM measures;
 //! - [`read_megadepth`] and [`read_megadepth_scene`]: MegaDepth `dense*` folders.
 //!
 //! Intrinsics whose pixel centres sit at integers (7-Scenes, TUM) are shifted by +0.5 on read;
@@ -20,8 +21,8 @@ mod text;
 mod tum;
 
 pub use colmap::{
-    read_colmap_model, read_colmap_workspace, CameraModel, ColmapCamera, ColmapDepthKind, ColmapImage,
-    ColmapModel, ColmapPoint3D, ModelFormat, Point2D, TrackElement,
+    read_colmap_model, read_colmap_sparse, read_colmap_workspace, CameraModel, ColmapCamera, ColmapDepthKind,
+    ColmapImage, ColmapModel, ColmapPoint3D, ModelFormat, Point2D, TrackElement,
 };
 pub use folder::{
     read_frame_folder, read_frame_folder_with, read_intrinsics, read_seven_scenes, FolderOptions,
@@ -83,6 +84,8 @@ pub enum SceneFormat {
     Colmap,
     /// A MegaDepth `dense*` folder: `imgs/`, `depths/*.h5`, `sparse/`.
     Megadepth,
+    /// A COLMAP sparse model alone, without depth maps: the SfM measures only.
+    ColmapSparse,
 }
 
 impl bounds::Choice for SceneFormat {
@@ -103,6 +106,12 @@ impl bounds::Choice for SceneFormat {
         ("tum", "TUM RGB-D: `rgb.txt`, `depth.txt`, `groundtruth.txt`", Self::Tum),
         ("colmap", "A COLMAP dense workspace: `sparse/`, `images/`, `stereo/depth_maps/`", Self::Colmap),
         ("megadepth", "A MegaDepth `dense*` folder: `imgs/`, `depths/*.h5`, `sparse/`", Self::Megadepth),
+        (
+            "colmap-sparse",
+            "A COLMAP sparse model alone (`cameras`, `images`, `points3D`, here or in `sparse/` or \
+             `sparse/0/`; any camera model): no depth maps, so only `overlap --measure sfm` and `sfm-scale`",
+            Self::ColmapSparse,
+        ),
     ];
 }
 
@@ -156,6 +165,7 @@ pub fn open_scene_with(path: &Path, format: SceneFormat, options: &OpenOptions) 
         SceneFormat::Tum => read_tum(path, &TumOptions::default())?,
         SceneFormat::Colmap => read_colmap_workspace(path, options.colmap_depth)?,
         SceneFormat::Megadepth => read_megadepth(path)?,
+        SceneFormat::ColmapSparse => read_colmap_sparse(path)?,
     };
     if scene.frames.is_empty() {
         return Err(ScenesError::invalid(path, "the scene has no frames"));
@@ -188,10 +198,13 @@ pub fn detect_format(path: &Path) -> Result<SceneFormat> {
         SceneFormat::Megadepth
     } else if has("stereo") && has("sparse") {
         SceneFormat::Colmap
+    } else if colmap::find_model_dir(path).is_ok() {
+        SceneFormat::ColmapSparse
     } else {
         return Err(ScenesError::invalid(
             path,
-            "cannot tell the data set layout; pass a format (folder, seven-scenes, tum, colmap, megadepth)",
+            "cannot tell the data set layout; pass a format (folder, seven-scenes, tum, colmap, megadepth, \
+             colmap-sparse)",
         ));
     })
 }

@@ -151,6 +151,10 @@ pub struct Args {
     /// with the lines of the code they follow: docs/src/overlap-measures.md.
     #[arg(long = "measure", value_name = "MEASURE", value_parser = ui::choice_or_all::<Measure>())]
     pub measures: Vec<String>,
+    /// How the SfM matrices of a sparse model alone (`--format colmap-sparse`) write undefined
+    /// entries: `nan`, or `d2net` for D2-Net's -1 (also on the diagonal) as its scene files hold.
+    #[arg(long, default_value_t = geometry::SfmConventions::Nan, value_parser = ui::choice::<geometry::SfmConventions>())]
+    pub sfm_conventions: geometry::SfmConventions,
 }
 
 fn parse_grid(s: &str) -> Result<geometry::CellGrid, String> {

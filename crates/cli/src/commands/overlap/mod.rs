@@ -23,9 +23,9 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
     };
     let scene = open_scene_with(&scene_path, &args.scene_options)?;
     let (mut config, radius_note) = args.config(scene.units);
-    if scene.tracks.is_none() && args.measures.iter().any(|m| m == "all") {
+    if args.measures.iter().any(|m| m == "all") {
         // `all`: every measure this scene can give.
-        config.measures.retain(|&m| !m.needs_tracks());
+        config.measures.retain(|&m| scene.can_compute(m));
     }
     config.nso.validate().context("--radius")?;
     if let Some(against) = args.against.filter(|&a| Some(a) == args.split) {
@@ -69,7 +69,8 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
         against: args.against,
         ..RunMeta::of_scene(&scene_path, &scene)
     };
-    println!("{}: {} frames, {radius_note}", scene_path.display(), frames.len());
+    let what = if scene.is_tracks_only() { "SfM measures from the tracks alone" } else { &radius_note };
+    println!("{}: {} frames, {what}", scene_path.display(), frames.len());
     let bars = ui::StageBars::default();
     let outcome = FolderRun {
         scene: &scene,
@@ -82,6 +83,7 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
         layout: args.outputs,
         crop_grid,
         scales: args.scales(),
+        sfm_conventions: args.sfm_conventions,
     }
     .run(&bars)?;
     drop(bars);
@@ -102,24 +104,14 @@ pub fn run(args: &Args) -> Result<Option<Summary>> {
             return Ok(None);
         }
         RunOutcome::Whole(whole) => whole,
+        RunOutcome::Tracks(tracks) => {
+            println!("{}", report::ground_truth::tracks(&tracks, &args.out));
+            return Ok(None);
+        }
     };
     report::ground_truth::pictures(&args.out, whole.matrix.as_ref(), &whole.summary)?;
     println!("{}", report::ground_truth::summary(&whole.summary, &args.out));
-    if let (Some(grid), Some((path, pairs, seconds))) = (crop_grid, &whole.crops) {
-        println!(
-            "crop grids ({}×{} cells) of {pairs} directed pairs in {seconds:.0} s: {}",
-            grid.rows,
-            grid.cols,
-            path.display()
-        );
-    }
-    if let Some((path, pairs, seconds)) = &whole.scales {
-        println!(
-            "geometric scales of {pairs} pairs (NSO ≥ {} both ways) in {seconds:.0} s: {}",
-            scenes::ground_truth::SCALE_MIN_OVERLAP,
-            path.display()
-        );
-    }
+    report::ground_truth::written_beside(&whole, crop_grid).iter().for_each(|line| println!("{line}"));
     Ok(Some(whole.summary))
 }
 

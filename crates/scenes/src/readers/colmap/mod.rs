@@ -191,6 +191,31 @@ impl ColmapCamera {
     }
 }
 
+impl ColmapCamera {
+    /// `[fx, fy, cx, cy]`, the leading parameters of every model but the panorama: its
+    /// pinhole part, distortion left out. What a sparse model alone gives a frame (its tracks
+    /// need no projection) and D2-Net's focal normaliser of the scale ratio, which is a
+    /// ratio of depths over focal lengths and so unaffected by lens distortion.
+    pub fn focal_and_centre(&self) -> Option<[f64; 4]> {
+        let p = &self.params;
+        match self.model.spec().2 {
+            Projection::Spherical => None,
+            Projection::Perspective { shared_focal: true, .. } => Some([p[0], p[0], p[1], p[2]]),
+            Projection::Fisheye | Projection::Fov | Projection::Perspective { .. } => {
+                // One-focal fisheye models (SIMPLE_RADIAL_FISHEYE, RADIAL_FISHEYE, SIMPLE_FISHEYE)
+                // start f, cx, cy; the others fx, fy, cx, cy.
+                let shared = matches!(
+                    self.model,
+                    CameraModel::SimpleRadialFisheye
+                        | CameraModel::RadialFisheye
+                        | CameraModel::SimpleFisheye
+                );
+                Some(if shared { [p[0], p[0], p[1], p[2]] } else { [p[0], p[1], p[2], p[3]] })
+            }
+        }
+    }
+}
+
 /// One 2D feature of an image, and the 3D point it observes if any.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Point2D {
@@ -323,15 +348,16 @@ impl ColmapModel {
     }
 
     /// What each image observes, by image name (the frames' names): the ids of the 3D points
-    /// of its 2D points and their z-depths in its camera, with the SfM camera's intrinsics
-    /// (D2-Net's focal normaliser, `preprocess_scene.py:145-152`). A 2D point of an id that
-    /// points3D lacks is an error naming the image.
+    /// of its 2D points and their z-depths in its camera, with the SfM camera's focal lengths
+    /// (D2-Net's focal normaliser, `preprocess_scene.py:145-152`; any camera model but the
+    /// panorama, see [`ColmapCamera::focal_and_centre`]). A 2D point of an id that points3D
+    /// lacks is an error naming the image.
     pub fn tracks(&self) -> Result<crate::SceneTracks> {
         let frames = self
             .images
             .values()
             .map(|image| {
-                let (k, _, _) = self.pinhole_camera(image.camera_id)?;
+                let k = self.any_camera(image.camera_id)?.0;
                 let named = |message: String| {
                     ScenesError::invalid(
                         self.file("images"),
@@ -354,13 +380,79 @@ impl ColmapModel {
         Ok(crate::SceneTracks::new(frames))
     }
 
-    /// The validated pinhole intrinsics and size of camera `id`.
-    fn pinhole_camera(&self, id: u32) -> Result<(Intrinsics, u64, u64)> {
+    /// One frame per image, sorted by image name, as [`ColmapModel::frames`] makes them but
+    /// without depth ([`DepthSource::Absent`]) and from any camera model but the panorama
+    /// (its pinhole part, [`ColmapCamera::focal_and_centre`]; undistorted or not, the tracks
+    /// do not care): the frames of a sparse model alone, for the SfM measures.
+    pub fn sparse_frames(&self, image_dir: &Path) -> Result<Vec<Frame>> {
+        let mut images: Vec<&ColmapImage> = self.images.values().collect();
+        images.sort_by(|a, b| a.name.cmp(&b.name));
+        images
+            .into_iter()
+            .map(|image| {
+                let (intrinsics, width, height) = self.any_camera(image.camera_id)?;
+                let size = |v: u64| {
+                    u32::try_from(v).map_err(|_| {
+                        ScenesError::invalid(
+                            self.file("cameras"),
+                            format!("camera {}: size {v}", image.camera_id),
+                        )
+                    })
+                };
+                let world_from_camera = image.world_from_camera().map_err(|e| {
+                    ScenesError::invalid(
+                        self.file("images"),
+                        format!("image {} ({}): {e}", image.id, image.name),
+                    )
+                })?;
+                Ok(Frame {
+                    name: image.name.clone(),
+                    image: image_dir.join(&image.name),
+                    depth: DepthSource::Absent(self.file("images")),
+                    camera: Camera {
+                        intrinsics,
+                        width: size(width)?,
+                        height: size(height)?,
+                        world_from_camera,
+                    },
+                })
+            })
+            .collect()
+    }
+
+    /// Camera `id`, defined and sized: the camera itself.
+    fn camera(&self, id: u32) -> Result<&ColmapCamera> {
         let path = self.file("cameras");
         let camera = self
             .cameras
             .get(&id)
             .ok_or_else(|| ScenesError::invalid(&path, format!("camera {id} is not defined")))?;
+        if camera.width == 0 || camera.height == 0 {
+            return Err(ScenesError::invalid(
+                &path,
+                format!("camera {id} has size {}×{}", camera.width, camera.height),
+            ));
+        }
+        Ok(camera)
+    }
+
+    /// The pinhole part of camera `id` of any model but the panorama, and its size.
+    fn any_camera(&self, id: u32) -> Result<(Intrinsics, u64, u64)> {
+        let path = self.file("cameras");
+        let camera = self.camera(id)?;
+        let [fx, fy, cx, cy] = camera.focal_and_centre().ok_or_else(|| ScenesError::Unsupported {
+            path: path.clone(),
+            message: format!("camera {id} is a {} panorama, which has no focal length", camera.model),
+        })?;
+        let k = Intrinsics::new(fx, fy, cx, cy)
+            .map_err(|e| ScenesError::invalid(&path, format!("camera {id}: {e}")))?;
+        Ok((k, camera.width, camera.height))
+    }
+
+    /// The validated pinhole intrinsics and size of camera `id`.
+    fn pinhole_camera(&self, id: u32) -> Result<(Intrinsics, u64, u64)> {
+        let path = self.file("cameras");
+        let camera = self.camera(id)?;
         let [fx, fy, cx, cy] = camera.pinhole_params().ok_or_else(|| ScenesError::Unsupported {
             path: path.clone(),
             message: format!(
@@ -372,12 +464,6 @@ impl ColmapModel {
         })?;
         let k = Intrinsics::new(fx, fy, cx, cy)
             .map_err(|e| ScenesError::invalid(&path, format!("camera {id}: {e}")))?;
-        if camera.width == 0 || camera.height == 0 {
-            return Err(ScenesError::invalid(
-                &path,
-                format!("camera {id} has size {}×{}", camera.width, camera.height),
-            ));
-        }
         Ok((k, camera.width, camera.height))
     }
 }
@@ -436,6 +522,21 @@ pub fn read_colmap_workspace(workspace: &Path, kind: ColmapDepthKind) -> Result<
         name: super::folder_name(workspace),
         root: workspace.to_path_buf(),
         frames,
+        units: Units::Arbitrary,
+        tracks: Some(model.tracks()?),
+    })
+}
+
+/// Reads a COLMAP sparse model alone (`cameras`, `images`, `points3D` in `dir`, `dir/sparse`
+/// or `dir/sparse/0`, text or binary): one frame per registered image without depth, images
+/// looked for in `dir/images`, and the model's tracks — a scene for `--measure sfm` and
+/// `sfm-scale` only. Any camera model but the panorama.
+pub fn read_colmap_sparse(dir: &Path) -> Result<Scene> {
+    let model = read_colmap_model(&find_model_dir(dir)?)?;
+    Ok(Scene {
+        name: super::folder_name(dir),
+        root: dir.to_path_buf(),
+        frames: model.sparse_frames(&dir.join("images"))?,
         units: Units::Arbitrary,
         tracks: Some(model.tracks()?),
     })
