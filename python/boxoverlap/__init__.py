@@ -214,7 +214,8 @@ def open_scene(
 ) -> Scene:
     """Opens a posed RGB-D scene: ``"folder"`` (7-Scenes-style frame files, the synthetic
     scenes), ``"seven-scenes"``, ``"tum"``, ``"colmap"`` (a dense workspace),
-    ``"megadepth"``, or ``"auto"`` to tell from the files. ``depth_maps`` picks a COLMAP
+    ``"megadepth"``, ``"colmap-sparse"`` (a sparse model alone, without depth: the SfM
+    measures only), or ``"auto"`` to tell from the files. ``depth_maps`` picks a COLMAP
     workspace's ``"geometric"`` or ``"photometric"`` depth maps (as the CLI's
     ``--depth-maps``). For a folder of frames, ``K`` (3×3, this package's convention: use
     :func:`K_from_opencv` on an OpenCV calibration) replaces ``camera-intrinsics.txt``,
@@ -249,7 +250,9 @@ def overlap_matrix(
     with a sparse model (COLMAP, MegaDepth) ``"sfm"`` (D2-Net's overlap) or ``"sfm-scale"``
     (D2-Net's scale ratio of the shared points: symmetric, ≥ 1, not an overlap; NaN where
     two frames share no point) (docs/src/overlap-measures.md gives each definition and its
-    source).
+    source). On a sparse model alone (``open_scene(path, format="colmap-sparse")``, no depth
+    maps) only ``"sfm"`` and ``"sfm-scale"`` can be computed, every pair at once from the
+    tracks, and the frustum matrix is NaN.
 
     The same job as the CLI, value for value: exact pruning of pairs that cannot overlap,
     target frames built on demand within ``memory`` (e.g. ``"2G"``; default half of the
