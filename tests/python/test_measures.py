@@ -15,6 +15,7 @@ import math
 import os
 import subprocess
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import pytest
@@ -26,30 +27,52 @@ BINARY = Path(os.environ.get("BOXOVERLAP_BIN", REPO / "target" / "release" / "bo
 DATA = (REPO / ".." / "shared" / "data").resolve()
 
 
+def mapanything_resize(depth: np.ndarray, K: np.ndarray, long_side: int) -> tuple[np.ndarray, np.ndarray]:
+    """MapAnything's resize before its covisibility (covis_utils.py:78-94, ops.py:410-436): the
+    long side to `long_side`, the short side int(short·long_side/long); PyTorch's nearest
+    interpolation (output i reads input min(floor(i·(in/out)), in−1), in float32); fx, cx
+    scaled by W'/W and fy, cy by H'/H with pixel centres at integers (K here has them at +0.5)."""
+    h, w = depth.shape
+    out_h, out_w = (long_side, int(w * long_side / h)) if h > w else (int(h * long_side / w), long_side)
+
+    def nearest(size: int, out: int) -> np.ndarray:
+        index = np.floor(np.arange(out, dtype=np.float32) * np.float32(size / out))
+        return np.minimum(index.astype(np.int64), size - 1)
+
+    small = depth[nearest(h, out_h)][:, nearest(w, out_w)]
+    sx, sy = out_w / w, out_h / h
+    scaled = K.astype(np.float64).copy()
+    scaled[0, 0], scaled[1, 1] = K[0, 0] * sx, K[1, 1] * sy
+    scaled[0, 2], scaled[1, 2] = (K[0, 2] - 0.5) * sx + 0.5, (K[1, 2] - 0.5) * sy + 0.5
+    return small, scaled
+
+
 def covisibility(src: bo.Frame, dst: bo.Frame, *, stride: int, test: str, min_depth: float,
-                 invalid_as_zero: bool, denominator: str) -> float:
+                 invalid_as_zero: bool, denominator: str, resize: Optional[int] = None) -> float:
     """Share of src's pixels on the stride grid that land in dst, in front of it, and agree
-    with dst's depth at the landing pixel (pixel centres at +0.5, as the library's K)."""
-    depth = src.depth().astype(np.float64)
+    with dst's depth at the landing pixel (pixel centres at +0.5, as the library's K); both
+    depth maps resized as MapAnything resizes them first when `resize` is given."""
+    depth, K = src.depth().astype(np.float64), src.K
+    target, Kd = dst.depth().astype(np.float64), dst.K
+    if resize:
+        depth, K = mapanything_resize(depth, K, resize)
+        target, Kd = mapanything_resize(target, Kd, resize)
     h, w = depth.shape
     rows, cols = h // stride, w // stride
     v, u = np.mgrid[0:rows, 0:cols] * stride
     d = depth[v, u]
     valid = np.isfinite(d) & (d > 0)
-    K = src.K
     x = (u[valid] + 0.5 - K[0, 2]) / K[0, 0] * d[valid]
     y = (v[valid] + 0.5 - K[1, 2]) / K[1, 1] * d[valid]
     world = np.stack([x, y, d[valid]], axis=1) @ src.pose[:3, :3].T + src.pose[:3, 3]
     in_dst = (world - dst.pose[:3, 3]) @ dst.pose[:3, :3]  # Rᵀ(p − t), row-wise
     z = in_dst[:, 2]
     front = z > min_depth
-    Kd = dst.K
     with np.errstate(divide="ignore", invalid="ignore"):
         px = Kd[0, 0] * in_dst[:, 0] / z + Kd[0, 2]
         py = Kd[1, 1] * in_dst[:, 1] / z + Kd[1, 2]
-    dh, dw = dst.depth().shape
+    dh, dw = target.shape
     inside = front & (px >= 0) & (px < dw) & (py >= 0) & (py < dh)
-    target = dst.depth().astype(np.float64)
     D = np.full(z.shape, np.nan)
     D[inside] = target[py[inside].astype(int), px[inside].astype(int)]
     target_valid = np.isfinite(D) & (D > 0)
@@ -72,6 +95,8 @@ MEASURES = {
     "reprojection": dict(stride=1, test="relative", min_depth=1e-9, invalid_as_zero=False, denominator="valid"),
     "superglue": dict(stride=10, test="relative", min_depth=1e-9, invalid_as_zero=False, denominator="all"),
     "mapanything": dict(stride=1, test="absolute", min_depth=0.04, invalid_as_zero=True, denominator="all"),
+    "mapanything-224": dict(stride=1, test="absolute", min_depth=0.04, invalid_as_zero=True, denominator="all",
+                            resize=224),
 }
 
 
@@ -112,17 +137,18 @@ def test_the_cli_writes_each_measure_as_the_package_computes_it(tmp_path: Path) 
         reader = csv.DictReader(f)
         rows = list(reader)
         header = reader.fieldnames or []
-    assert header[-6:] == ["reprojection_ab", "reprojection_ba", "superglue_ab", "superglue_ba",
-                           "mapanything_ab", "mapanything_ba"]
+    assert header[-8:] == ["reprojection_ab", "reprojection_ba", "superglue_ab", "superglue_ba",
+                           "mapanything_ab", "mapanything_ba", "mapanything_224_ab", "mapanything_224_ba"]
     for measure in MEASURES:
         names, values, _ = bo.overlap_matrix(scene, measure=measure, progress=False)
-        assert names == (out / f"{measure}.names.txt").read_text().split()
-        np.testing.assert_array_equal(values, np.load(out / f"{measure}.npy"))
+        column = measure.replace("-", "_")
+        assert names == (out / f"{column}.names.txt").read_text().split()
+        np.testing.assert_array_equal(values, np.load(out / f"{column}.npy"))
         index = {n: i for i, n in enumerate(names)}
         for row in rows:
             i, j = index[row["name_a"]], index[row["name_b"]]
-            assert abs(values[i, j] - float(row[f"{measure}_ab"])) < 1e-6
-            assert abs(values[j, i] - float(row[f"{measure}_ba"])) < 1e-6
+            assert abs(values[i, j] - float(row[f"{column}_ab"])) < 1e-6
+            assert abs(values[j, i] - float(row[f"{column}_ba"])) < 1e-6
     # NSO is what a job without the measures writes.
     plain = tmp_path / "plain"
     subprocess.run([str(BINARY), "overlap", str(scene_dir), "--out", str(plain)], check=True, capture_output=True)

@@ -47,8 +47,8 @@ pub use nso::{
 pub use pose::{Pose, RIGIDITY_TOLERANCE};
 pub use radius::Radius;
 pub use reprojection::{
-    reprojection_covisibility, Covisibility, Denominator, DepthTest, InvalidTarget, ReprojectionOptions,
-    ReprojectionSource,
+    reprojection_covisibility, resize_like_mapanything, Covisibility, Denominator, DepthTest, InvalidTarget,
+    ReprojectionOptions, ReprojectionSource,
 };
 pub use scale::{surface_scale, SurfaceScale};
 pub use sfm::{

@@ -156,7 +156,7 @@ impl ReprojectionOptions {
 
     /// MapAnything's ground-truth-depth configuration (`covisibility_gt_depth*.yaml:17-19`):
     /// |z − D| < 0.1 + 0.0693 + 0.005·z, z > 0.04, all pixels, invalid targets as 0. Its
-    /// resize to a long side of 224 is the caller's (`covis_utils.py:78-94`).
+    /// resize to a long side of 224 is the caller's ([`resize_like_mapanything`]).
     pub fn mapanything_gt() -> Self {
         Self {
             test: DepthTest::mapanything(0.1, 0.005, 0.1),
@@ -321,6 +321,52 @@ impl ReprojectionSource {
         };
         Ok(Covisibility { covisible, sampled, valid: self.valid, denominator })
     }
+}
+
+/// `depth` (of `camera`) resized as MapAnything resizes depth before its covisibility
+/// (`covis_utils.py:78-94`, `ops.py:410-436`, facebookresearch/map-anything @ the commit in
+/// docs/experiments/overlap-measures-sources.md): to a long side of `long_side` pixels, the
+/// short side `⌊short·long_side/long⌋`, by PyTorch's nearest interpolation (output pixel i
+/// reads input pixel min(⌊i·(in/out)⌋, in − 1), the ratio and product in float32), and the
+/// intrinsics scaled by W'/W and H'/H with MapAnything's pixel centres at integers (here at
+/// +0.5: c' = (c − 0.5)·s + 0.5).
+pub fn resize_like_mapanything(
+    depth: &DepthMap,
+    camera: &Camera,
+    long_side: u32,
+) -> Result<(DepthMap, Camera)> {
+    depth.check_size(camera.width, camera.height)?;
+    let (w, h) = (depth.width(), depth.height());
+    if long_side == 0 || w == 0 || h == 0 {
+        return Err(GeometryError::InvalidParameter(format!(
+            "cannot resize {w}×{h} to a long side of {long_side}"
+        )));
+    }
+    // `int(w * long_side / h)` in Python: the product first, then the quotient, truncated.
+    let (out_w, out_h) = if h > w {
+        ((u64::from(w) * u64::from(long_side) / u64::from(h)) as u32, long_side)
+    } else {
+        (long_side, (u64::from(h) * u64::from(long_side) / u64::from(w)) as u32)
+    };
+    if out_w == 0 || out_h == 0 {
+        return Err(GeometryError::InvalidParameter(format!(
+            "{w}×{h} resized to a long side of {long_side} is empty"
+        )));
+    }
+    let nearest = |input: u32, output: u32| -> Vec<usize> {
+        let scale = input as f32 / output as f32;
+        (0..output).map(|i| ((i as f32 * scale).floor() as u32).min(input - 1) as usize).collect()
+    };
+    let (columns, rows) = (nearest(w, out_w), nearest(h, out_h));
+    let values = depth.values();
+    let resized: Vec<f32> =
+        rows.iter().flat_map(|&r| columns.iter().map(move |&c| values[r * w as usize + c])).collect();
+    let (sx, sy) = (f64::from(out_w) / f64::from(w), f64::from(out_h) / f64::from(h));
+    let k = camera.intrinsics;
+    let intrinsics =
+        crate::Intrinsics::new(k.fx * sx, k.fy * sy, (k.cx - 0.5) * sx + 0.5, (k.cy - 0.5) * sy + 0.5)?;
+    let camera = Camera { intrinsics, width: out_w, height: out_h, ..*camera };
+    Ok((DepthMap::new(out_w, out_h, resized)?, camera))
 }
 
 /// Reprojection covisibility of `source` (a depth map of `source_camera`) in `target` (of

@@ -376,3 +376,34 @@ fn bad_options_and_sizes_are_refused() {
     let none = run(ReprojectionOptions { stride: 1000, ..relative(0.1) }).unwrap();
     assert_eq!((none.sampled, none.share()), (0, 0.0));
 }
+
+#[test]
+fn mapanythings_resize_by_hand() {
+    // 640×480 → 224×168: output column c reads input ⌊c·640/224⌋ = ⌊c·2.857…⌋, row r ⌊r·2.857…⌋.
+    let values: Vec<f32> =
+        (0..480u32).flat_map(|v| (0..640u32).map(move |u| (v * 1000 + u) as f32)).collect();
+    let depth = DepthMap::new(640, 480, values).unwrap();
+    let k = Intrinsics::new(500.0, 510.0, 320.5, 240.5).unwrap();
+    let cam = camera(640, 480, k, Pose::identity());
+    let (small, small_cam) = geometry::resize_like_mapanything(&depth, &cam, 224).unwrap();
+    assert_eq!((small.width(), small.height(), small_cam.width, small_cam.height), (224, 168, 224, 168));
+    let at = |c: u32, r: u32| small.values()[(r * 224 + c) as usize];
+    assert_eq!(at(0, 0), 0.0);
+    assert_eq!(at(7, 0), 20.0, "7·640/224 = 20 exactly: float32 keeps it");
+    assert_eq!(at(1, 1), 2002.0);
+    assert_eq!(at(223, 167), (477 * 1000 + 637) as f32, "⌊223·2.857⌋ = 637, ⌊167·2.857⌋ = 477");
+    // Scaled by 0.35 with centres at integers: (320.5 − 0.5)·0.35 + 0.5 = 112.5.
+    let ks = small_cam.intrinsics;
+    for (got, want) in [(ks.fx, 175.0), (ks.fy, 178.5), (ks.cx, 112.5), (ks.cy, 84.5)] {
+        assert!((got - want).abs() < 1e-9, "{ks:?}");
+    }
+    assert_eq!(small_cam.world_from_camera, cam.world_from_camera);
+    // Portrait, and upsampling (smaller than the long side) by the same rule.
+    let tall = DepthMap::new(3, 5, (0..15).map(|i| i as f32).collect()).unwrap();
+    let tall_cam = camera(3, 5, Intrinsics::new(4.0, 4.0, 1.5, 2.5).unwrap(), Pose::identity());
+    let (up, up_cam) = geometry::resize_like_mapanything(&tall, &tall_cam, 10).unwrap();
+    assert_eq!((up.width(), up.height()), (6, 10));
+    assert!((up_cam.intrinsics.cx - 2.5).abs() < 1e-12, "(1.5 − 0.5)·2 + 0.5");
+    assert_eq!(&up.values()[..6], &[0.0, 0.0, 1.0, 1.0, 2.0, 2.0]);
+    assert!(geometry::resize_like_mapanything(&tall, &tall_cam, 0).is_err());
+}

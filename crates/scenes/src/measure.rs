@@ -25,6 +25,9 @@ pub enum Measure {
     /// D2-Net's scale ratio of the shared points, from the same tracks
     /// ([`geometry::SfmCovisibility::scale`]): symmetric and ≥ 1, not an overlap.
     SfmScale,
+    /// [`Measure::Mapanything`] after MapAnything's resize of both depth maps to a long side
+    /// of 224 ([`geometry::resize_like_mapanything`]), as its shipped configurations run it.
+    Mapanything224,
 }
 
 impl bounds::Choice for Measure {
@@ -79,6 +82,13 @@ impl bounds::Choice for Measure {
              or MegaDepth scene",
             Self::SfmScale,
         ),
+        (
+            "mapanything-224",
+            "MapAnything's covisibility as its shipped configurations run it (covisibility_gt_depth.yaml: \
+             target_size 224): both depth maps first resized to a long side of 224 by nearest interpolation \
+             (covis_utils.py:78-94), the intrinsics scaled with them, then the mapanything test",
+            Self::Mapanything224,
+        ),
     ];
 }
 
@@ -86,7 +96,7 @@ bounds::choice_text!(Measure);
 
 impl Measure {
     /// Every measure, in the order outputs list them.
-    pub const ALL: [Measure; 7] = [
+    pub const ALL: [Measure; 8] = [
         Self::Nso,
         Self::Frustum,
         Self::Reprojection,
@@ -94,18 +104,32 @@ impl Measure {
         Self::Mapanything,
         Self::Sfm,
         Self::SfmScale,
+        Self::Mapanything224,
     ];
-    /// The measures computed on request, in the order outputs list them.
-    pub const EXTRA: [Measure; 5] =
-        [Self::Reprojection, Self::Superglue, Self::Mapanything, Self::Sfm, Self::SfmScale];
+    /// The measures computed on request, in the order outputs list them (a new one goes last:
+    /// resume logs list values in this order).
+    pub const EXTRA: [Measure; 6] = [
+        Self::Reprojection,
+        Self::Superglue,
+        Self::Mapanything,
+        Self::Sfm,
+        Self::SfmScale,
+        Self::Mapanything224,
+    ];
 
     /// The name of its pair-CSV columns (`<name>_ab`, `<name>_ba`) and of its dense matrix
     /// (`<name>.npy`): its name with `_` for `-` (`sfm-scale` → `sfm_scale_ab`, `sfm_scale.npy`).
     pub fn column(self) -> &'static str {
         match self {
             Self::SfmScale => "sfm_scale",
+            Self::Mapanything224 => "mapanything_224",
             _ => bounds::Choice::name(self),
         }
+    }
+
+    /// The long side both depth maps are resized to first, for the measures that resize.
+    pub fn resize(self) -> Option<u32> {
+        (self == Self::Mapanything224).then_some(224)
     }
 
     /// Its depth test, sampling and denominator, for the reprojection measures.
@@ -114,7 +138,7 @@ impl Measure {
             Self::Nso | Self::Frustum | Self::Sfm | Self::SfmScale => None,
             Self::Reprojection => Some(ReprojectionOptions::default()),
             Self::Superglue => Some(ReprojectionOptions::superglue()),
-            Self::Mapanything => Some(ReprojectionOptions::mapanything_gt()),
+            Self::Mapanything | Self::Mapanything224 => Some(ReprojectionOptions::mapanything_gt()),
         }
     }
 

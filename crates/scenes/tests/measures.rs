@@ -42,20 +42,18 @@ fn every_directed_value_is_the_geometry_functions_pruned_pairs_included() {
     assert!(stats.pruned_pairs >= 2 * 8 * 8, "the rooms apart are pruned: {}", stats.pruned_pairs);
     assert_eq!(stats.pruned_pairs + stats.searched_pairs, stats.directed_pairs);
     let depths: Vec<_> = frames.iter().map(|f| f.load_depth().unwrap()).collect();
-    let mut positive = [0usize; 3];
+    let mut positive = vec![0usize; reprojections().len()];
     for (&(x, y), d) in &truth.results {
         let (x, y) = (x as usize, y as usize);
         for (k, m) in reprojections().into_iter().enumerate() {
             let options = m.reprojection().unwrap();
-            let want = reprojection_covisibility(
-                &depths[x],
-                &frames[x].camera,
-                &depths[y],
-                &frames[y].camera,
-                &options,
-            )
-            .unwrap()
-            .share();
+            // mapanything-224: both depth maps resized first, as MapAnything does.
+            let at = |i: usize| match m.resize() {
+                Some(side) => geometry::resize_like_mapanything(&depths[i], &frames[i].camera, side).unwrap(),
+                None => (depths[i].clone(), frames[i].camera),
+            };
+            let ((dx, cx), (dy, cy)) = (at(x), at(y));
+            let want = reprojection_covisibility(&dx, &cx, &dy, &cy, &options).unwrap().share();
             assert_eq!(d.measures.get(m), Some(want), "{m} {x}→{y}");
             positive[k] += usize::from(want > 0.0);
         }

@@ -114,33 +114,52 @@ pub fn build_target(frame: &Frame, config: &OverlapConfig) -> Result<IndexedSurf
     target_from_depth(parts(frame), &frame.load_depth()?, config)
 }
 
-/// The distinct strides of `config`'s reprojection measures, ascending.
-pub(crate) fn reprojection_strides(config: &OverlapConfig) -> Vec<u32> {
-    let mut strides: Vec<u32> =
-        config.measures.iter().filter_map(|m| m.reprojection()).map(|o| o.stride).collect();
-    strides.sort_unstable();
-    strides.dedup();
-    strides
+/// How a reprojection measure samples its source: every `stride`-th pixel of the depth map,
+/// resized first to a long side of `resize` pixels when given.
+pub(crate) type Sampling = (u32, Option<u32>);
+
+/// The distinct samplings of `config`'s reprojection measures, in order.
+pub(crate) fn reprojection_samplings(config: &OverlapConfig) -> Vec<Sampling> {
+    let mut samplings: Vec<Sampling> =
+        config.measures.iter().filter_map(|m| Some((m.reprojection()?.stride, m.resize()))).collect();
+    samplings.sort_unstable();
+    samplings.dedup();
+    samplings
 }
 
-/// A frame's depth samples for each of [`reprojection_strides`].
+/// `depth` and `frame`'s camera, resized to a long side of `resize` when given.
+pub(crate) fn resized(
+    frame: &Frame,
+    depth: &DepthMap,
+    resize: Option<u32>,
+) -> Result<Option<(DepthMap, Camera)>> {
+    resize
+        .map(|long_side| geometry::resize_like_mapanything(depth, &frame.camera, long_side))
+        .transpose()
+        .map_err(|e| ScenesError::geometry(frame.depth.path(), e))
+}
+
+/// A frame's depth samples for each of [`reprojection_samplings`].
 pub(crate) fn reprojection_sources(
     frame: &Frame,
     depth: &DepthMap,
     config: &OverlapConfig,
 ) -> Result<Vec<ReprojectionSource>> {
-    reprojection_strides(config)
+    reprojection_samplings(config)
         .into_iter()
-        .map(|s| {
-            ReprojectionSource::new(depth, &frame.camera, s)
+        .map(|(stride, resize)| {
+            let small = resized(frame, depth, resize)?;
+            let (depth, camera) = small.as_ref().map_or((depth, &frame.camera), |(d, c)| (d, c));
+            ReprojectionSource::new(depth, camera, stride)
                 .map_err(|e| ScenesError::geometry(frame.depth.path(), e))
         })
         .collect()
 }
 
-/// Bytes the reprojection sources of an image of `image_pixels` pixels hold.
+/// Bytes the reprojection sources of an image of `image_pixels` pixels hold (at most).
 pub(crate) fn reprojection_bytes(image_pixels: u64, config: &OverlapConfig) -> u64 {
-    reprojection_strides(config).iter().map(|&s| image_pixels / u64::from(s * s) * 4).sum()
+    let pixels = |resize: Option<u32>| resize.map_or(image_pixels, |l| u64::from(l) * u64::from(l));
+    reprojection_samplings(config).iter().map(|&(s, resize)| pixels(resize) / u64::from(s * s) * 4).sum()
 }
 /// The searched surface of a frame given by [`parts`] and its depth map.
 pub(crate) fn target_from_depth(

@@ -874,13 +874,24 @@ impl<'a> OverlapJob<'a> {
         depth: &DepthMap,
     ) -> Result<()> {
         let target = self.frames[y as usize];
+        let samplings = frames::reprojection_samplings(&self.config);
+        // The target resized once per pair for the measures that resize (only MapAnything's).
+        let mut small = None;
         for &measure in &self.config.measures {
             let Some(options) = measure.reprojection() else { continue };
-            let Some(samples) = source.iter().find(|s| s.stride() == options.stride) else {
+            let at = samplings.iter().position(|&s| s == (options.stride, measure.resize()));
+            let Some(samples) = at.and_then(|i| source.get(i)) else {
                 return Err(ScenesError::invalid("<overlap job>", format!("no depth samples for {measure}")));
             };
+            if measure.resize().is_some() && small.is_none() {
+                small = frames::resized(target, depth, measure.resize())?;
+            }
+            let (depth, camera) = match (measure.resize(), &small) {
+                (Some(_), Some((d, c))) => (d, c),
+                _ => (depth, &target.camera),
+            };
             let covisibility = samples
-                .covisibility(depth, &target.camera, &options)
+                .covisibility(depth, camera, &options)
                 .map_err(|e| ScenesError::geometry(target.depth.path(), e))?;
             values.set(measure, covisibility.share());
         }

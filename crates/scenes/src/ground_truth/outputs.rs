@@ -32,6 +32,8 @@ pub const OUTPUT_ENTRIES: &[&str] = &[
     "sfm.names.txt",
     "sfm_scale.npy",
     "sfm_scale.names.txt",
+    "mapanything_224.npy",
+    "mapanything_224.names.txt",
     SUMMARY_FILE,
     "nso.png",
     "nso.svg",
