@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-ORDER = ["nso", "frustum", "reprojection", "superglue", "mapanything"]
+ORDER = ["nso", "frustum", "reprojection", "superglue", "loftr", "mapanything", "mapanything_224", "mapanything_mvs"]
 
 
 def read(folder: Path) -> tuple[list[tuple[str, str]], dict[str, np.ndarray]]:

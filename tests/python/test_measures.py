@@ -48,10 +48,12 @@ def mapanything_resize(depth: np.ndarray, K: np.ndarray, long_side: int) -> tupl
 
 
 def covisibility(src: bo.Frame, dst: bo.Frame, *, stride: int, test: str, min_depth: float,
-                 invalid_as_zero: bool, denominator: str, resize: Optional[int] = None) -> float:
+                 invalid_as_zero: bool, denominator: str, resize: Optional[int] = None,
+                 tolerance: float = 0.10, threshold: float = 0.1, temperature: float = 0.1) -> float:
     """Share of src's pixels on the stride grid that land in dst, in front of it, and agree
     with dst's depth at the landing pixel (pixel centres at +0.5, as the library's K); both
-    depth maps resized as MapAnything resizes them first when `resize` is given."""
+    depth maps resized as MapAnything resizes them first when `resize` is given. The relative
+    test's `tolerance`; the absolute test's `threshold` and `temperature` (MapAnything's)."""
     depth, K = src.depth().astype(np.float64), src.K
     target, Kd = dst.depth().astype(np.float64), dst.K
     if resize:
@@ -83,9 +85,9 @@ def covisibility(src: bo.Frame, dst: bo.Frame, *, stride: int, test: str, min_de
         usable = inside & target_valid
     with np.errstate(divide="ignore", invalid="ignore"):
         if test == "relative":
-            agree = np.abs(z - D) / D <= 0.10
+            agree = np.abs(z - D) / D <= tolerance
         else:
-            agree = np.abs(z - D) < 0.1 + math.log(2.0) * 0.1 + 0.005 * z
+            agree = np.abs(z - D) < threshold + math.log(2.0) * temperature + 0.005 * z
     covisible = int(np.count_nonzero(usable & agree))
     total = int(np.count_nonzero(valid)) if denominator == "valid" else rows * cols
     return 0.0 if total == 0 else min(covisible / total, 1.0)
@@ -97,6 +99,10 @@ MEASURES = {
     "mapanything": dict(stride=1, test="absolute", min_depth=0.04, invalid_as_zero=True, denominator="all"),
     "mapanything-224": dict(stride=1, test="absolute", min_depth=0.04, invalid_as_zero=True, denominator="all",
                             resize=224),
+    "loftr": dict(stride=10, test="relative", tolerance=0.15, min_depth=1e-9, invalid_as_zero=False,
+                  denominator="all"),
+    "mapanything-mvs": dict(stride=1, test="absolute", threshold=0.5, temperature=0.5, min_depth=0.04,
+                            invalid_as_zero=True, denominator="all", resize=224),
 }
 
 
@@ -137,8 +143,9 @@ def test_the_cli_writes_each_measure_as_the_package_computes_it(tmp_path: Path) 
         reader = csv.DictReader(f)
         rows = list(reader)
         header = reader.fieldnames or []
-    assert header[-8:] == ["reprojection_ab", "reprojection_ba", "superglue_ab", "superglue_ba",
-                           "mapanything_ab", "mapanything_ba", "mapanything_224_ab", "mapanything_224_ba"]
+    assert header[-12:] == ["reprojection_ab", "reprojection_ba", "superglue_ab", "superglue_ba",
+                            "mapanything_ab", "mapanything_ba", "mapanything_224_ab", "mapanything_224_ba",
+                            "loftr_ab", "loftr_ba", "mapanything_mvs_ab", "mapanything_mvs_ba"]
     for measure in MEASURES:
         names, values, _ = bo.overlap_matrix(scene, measure=measure, progress=False)
         column = measure.replace("-", "_")

@@ -154,6 +154,20 @@ impl ReprojectionOptions {
         Self { stride: 10, denominator: Denominator::AllSampled, ..Self::default() }
     }
 
+    /// LoFTR's ScanNet score: SuperGlue's with a relative tolerance of 0.15, as LoFTR's
+    /// authors stated it (zju3dv/LoFTR#29; their score code is not released, so the rest is
+    /// SuperGlue's as SG-reimpl computes it).
+    pub fn loftr() -> Self {
+        Self { test: DepthTest::Relative { tolerance: 0.15 }, ..Self::superglue() }
+    }
+
+    /// MapAnything's configuration for depth from multi-view stereo
+    /// (`covisibility_gt_depth_mvs.yaml:18-20`: 0.5, 0.005, 0.5), otherwise
+    /// [`ReprojectionOptions::mapanything_gt`]'s: |z − D| < 0.5 + 0.347 + 0.005·z.
+    pub fn mapanything_mvs() -> Self {
+        Self { test: DepthTest::mapanything(0.5, 0.005, 0.5), ..Self::mapanything_gt() }
+    }
+
     /// MapAnything's ground-truth-depth configuration (`covisibility_gt_depth*.yaml:17-19`):
     /// |z − D| < 0.1 + 0.0693 + 0.005·z, z > 0.04, all pixels, invalid targets as 0. Its
     /// resize to a long side of 224 is the caller's ([`resize_like_mapanything`]).

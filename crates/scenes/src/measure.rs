@@ -28,6 +28,11 @@ pub enum Measure {
     /// [`Measure::Mapanything`] after MapAnything's resize of both depth maps to a long side
     /// of 224 ([`geometry::resize_like_mapanything`]), as its shipped configurations run it.
     Mapanything224,
+    /// LoFTR's ScanNet score ([`ReprojectionOptions::loftr`]): SuperGlue's at 0.15.
+    Loftr,
+    /// MapAnything's covisibility for MVS depth ([`ReprojectionOptions::mapanything_mvs`]),
+    /// resized to 224 as its MVS configuration runs it.
+    MapanythingMvs,
 }
 
 impl bounds::Choice for Measure {
@@ -89,6 +94,19 @@ impl bounds::Choice for Measure {
              (covis_utils.py:78-94), the intrinsics scaled with them, then the mapanything test",
             Self::Mapanything224,
         ),
+        (
+            "loftr",
+            "LoFTR's ScanNet pair score: superglue's test with a relative tolerance of 0.15, as LoFTR's authors \
+             stated it (zju3dv/LoFTR#29; the code is not released); LoFTR trained on pairs with a score > 0.4 \
+             (src/datasets/scannet.py:45-47)",
+            Self::Loftr,
+        ),
+        (
+            "mapanything-mvs",
+            "MapAnything's covisibility for depth from multi-view stereo (covisibility_gt_depth_mvs.yaml:17-20): \
+             |z − D| < 0.847 + 0.005·z after the same resize to a long side of 224, otherwise as mapanything",
+            Self::MapanythingMvs,
+        ),
     ];
 }
 
@@ -96,7 +114,7 @@ bounds::choice_text!(Measure);
 
 impl Measure {
     /// Every measure, in the order outputs list them.
-    pub const ALL: [Measure; 8] = [
+    pub const ALL: [Measure; 10] = [
         Self::Nso,
         Self::Frustum,
         Self::Reprojection,
@@ -105,16 +123,20 @@ impl Measure {
         Self::Sfm,
         Self::SfmScale,
         Self::Mapanything224,
+        Self::Loftr,
+        Self::MapanythingMvs,
     ];
     /// The measures computed on request, in the order outputs list them (a new one goes last:
     /// resume logs list values in this order).
-    pub const EXTRA: [Measure; 6] = [
+    pub const EXTRA: [Measure; 8] = [
         Self::Reprojection,
         Self::Superglue,
         Self::Mapanything,
         Self::Sfm,
         Self::SfmScale,
         Self::Mapanything224,
+        Self::Loftr,
+        Self::MapanythingMvs,
     ];
 
     /// The name of its pair-CSV columns (`<name>_ab`, `<name>_ba`) and of its dense matrix
@@ -123,13 +145,14 @@ impl Measure {
         match self {
             Self::SfmScale => "sfm_scale",
             Self::Mapanything224 => "mapanything_224",
+            Self::MapanythingMvs => "mapanything_mvs",
             _ => bounds::Choice::name(self),
         }
     }
 
     /// The long side both depth maps are resized to first, for the measures that resize.
     pub fn resize(self) -> Option<u32> {
-        (self == Self::Mapanything224).then_some(224)
+        matches!(self, Self::Mapanything224 | Self::MapanythingMvs).then_some(224)
     }
 
     /// Its depth test, sampling and denominator, for the reprojection measures.
@@ -139,6 +162,8 @@ impl Measure {
             Self::Reprojection => Some(ReprojectionOptions::default()),
             Self::Superglue => Some(ReprojectionOptions::superglue()),
             Self::Mapanything | Self::Mapanything224 => Some(ReprojectionOptions::mapanything_gt()),
+            Self::Loftr => Some(ReprojectionOptions::loftr()),
+            Self::MapanythingMvs => Some(ReprojectionOptions::mapanything_mvs()),
         }
     }
 
