@@ -53,6 +53,7 @@ pub fn overlap(
     let nso_full = Some(("NSO from depth maps", nso_pair_ms));
     row("reprojection covisibility, every pixel", full_pts.clone(), t.reprojection, nso_full);
     row("SuperGlue's score, every 10th pixel", full_pts.clone(), t.superglue, nso_full);
+    row("MapAnything's, resized to 224 (resize included)", full_pts.clone(), t.mapanything_224, nso_full);
     let mut text = table.to_string();
     text += &format!(
         "\nSfM covisibility (--measure sfm) of a synthetic 1,000-image model, {} observations: {:.0} ms \

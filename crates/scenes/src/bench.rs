@@ -74,6 +74,8 @@ pub struct OverlapTimes {
     pub full_pixel_query: f64,
     pub reprojection: f64,
     pub superglue: f64,
+    /// MapAnything's covisibility at a long side of 224, the resize of both maps included.
+    pub mapanything_224: f64,
     /// D2-Net's SfM covisibility of a synthetic 1,000-image model, all ordered pairs.
     pub sfm: f64,
     pub sfm_observations: usize,
@@ -247,12 +249,23 @@ impl PreparedPairs {
             ))
         });
         // The measures on request (`overlap --measure`), both directions of each pair, from the
-        // depth maps alone.
+        // depth maps alone (resized first, for the measures that resize, inside the timing).
         let covisibility = |measure: Measure| -> Result<f64> {
             let options = measure
                 .reprojection()
                 .ok_or_else(|| ScenesError::invalid("<bench>", "not a reprojection measure"))?;
             let (ms, results) = time_per(&self.depths, |((da, ca), (db, cb))| {
+                let small = match measure.resize() {
+                    Some(side) => Some((
+                        geometry::resize_like_mapanything(da, ca, side)?,
+                        geometry::resize_like_mapanything(db, cb, side)?,
+                    )),
+                    None => None,
+                };
+                let ((da, ca), (db, cb)) = match &small {
+                    Some(((da, ca), (db, cb))) => ((da, ca), (db, cb)),
+                    None => ((da, ca), (db, cb)),
+                };
                 let a = geometry::reprojection_covisibility(da, ca, db, cb, &options);
                 a.and(geometry::reprojection_covisibility(db, cb, da, ca, &options))
             });
@@ -263,6 +276,7 @@ impl PreparedPairs {
         };
         let reprojection = covisibility(Measure::Reprojection)?;
         let superglue = covisibility(Measure::Superglue)?;
+        let mapanything_224 = covisibility(Measure::Mapanything224)?;
         // D2-Net's SfM covisibility needs no depth: a synthetic model of the size of a
         // MegaDepth scene's (1,000 images, 300,000 points).
         let model = geometry::synthetic_model(1000, 300_000);
@@ -294,6 +308,7 @@ impl PreparedPairs {
             full_pixel_query,
             reprojection,
             superglue,
+            mapanything_224,
             sfm,
             sfm_observations,
             agree_tree_brute: agree(&tree_res[..brute_res.len()], &brute_res),
