@@ -198,14 +198,17 @@ pub(crate) fn _surface_scales<'py>(
     Ok(scales.into_iter().map(|s| s.map_or(f64::NAN, |s| s.scale)).collect::<Vec<_>>().into_pyarray(py))
 }
 
-/// `measure` (`sfm` or `sfm-scale`) of a sparse model alone, from its tracks, and a frustum
+/// Frame names and two n×n matrices, as `overlap_matrix` returns them.
+type Matrices<'py> = (Vec<String>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>);
+
+/// `measure` (`sfm`, `sfm-scale` or `sfm-count`) of a sparse model alone, from its tracks, and a frustum
 /// matrix of NaN (no depth range to truncate frustums with).
 fn tracks_only_matrix<'py>(
     py: Python<'py>,
     scene: &scenes::Scene,
     frames: &[&scenes::Frame],
     measure: scenes::Measure,
-) -> PyResult<(Vec<String>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>)> {
+) -> PyResult<Matrices<'py>> {
     let tracks = scene.tracks.as_ref().filter(|_| measure.needs_tracks()).ok_or_else(|| {
         value_error(format!(
             "measure {measure} needs depth maps; {} is a sparse model alone: use measure=\"sfm\" or \"sfm-scale\"",
@@ -225,7 +228,7 @@ fn tracks_only_matrix<'py>(
 /// The overlap job of `boxoverlap overlap` on a scene: (names, `measure` n×n (NSO by
 /// default), frustum n×n).
 #[pyfunction]
-#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn _overlap_matrix<'py>(
     py: Python<'py>,
     scene: &Scene,
@@ -240,7 +243,7 @@ pub(crate) fn _overlap_matrix<'py>(
     seed: &Bound<'_, PyAny>,
     progress: bool,
     measure: &str,
-) -> PyResult<(Vec<String>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>)> {
+) -> PyResult<Matrices<'py>> {
     let scene = &scene.inner;
     let measure: scenes::Measure = measure.parse().map_err(|e| value_error(format!("measure: {e}")))?;
     let mut config = overlap_config(

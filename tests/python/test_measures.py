@@ -405,6 +405,13 @@ def test_a_sparse_model_alone_gives_d2nets_matrices_from_pycolmaps_own_tracks(tm
     np.fill_diagonal(want_scale_d2, -1)
     np.testing.assert_allclose(np.load(d2 / "sfm.npy"), want_d2, rtol=0, atol=1e-6)
     np.testing.assert_allclose(np.load(d2 / "sfm_scale.npy"), want_scale_d2, rtol=0, atol=1e-6)
+    # glue-factory's count (eth3d.py:135-147): the shared points, no diagonal (-1 here).
+    want_count = shared.astype(np.float64)
+    np.fill_diagonal(want_count, -1)
+    np.testing.assert_array_equal(np.load(d2 / "sfm_count.npy"), want_count)
+    _, count, _ = bo.overlap_matrix(scene, measure="sfm-count", progress=False)
+    np.fill_diagonal(want_count, np.nan)
+    np.testing.assert_array_equal(count, want_count)
 
     for extra, says in [([], "give --measure sfm"), (["--measure", "superglue"], "--measure superglue needs depth maps")]:
         run = subprocess.run([str(BINARY), "overlap", str(model), "--out", str(tmp_path / "no")] + extra,

@@ -714,6 +714,15 @@ fn cases() -> Vec<Case> {
             absent: &[""],
         },
         Case {
+            name: "training on the shared-point count",
+            setup: intact,
+            args: |c| c.train(&["--target", "sfm-count"]),
+            code: 2,
+            says: &["--target", "sfm-count", "count of shared points", "not an overlap in [0, 1]"],
+            never_says: &["no sfm-count", "possible values"],
+            absent: &[""],
+        },
+        Case {
             name: "a scale overlap of 2",
             setup: intact,
             args: |c| {

@@ -98,6 +98,8 @@ pub struct SfmOptions {
 pub struct SfmCovisibility {
     /// How many images (rows and columns).
     pub images: usize,
+    /// Which images took part ([`SfmImage::valid`]).
+    pub valid: Vec<bool>,
     /// |P_i ∩ P_j| (glue-factory's `n_covisible`, `eth3d.py:132-147`), symmetric; the diagonal
     /// is |P_i|; 0 in the rows and columns of invalid images.
     pub shared: Vec<u32>,
@@ -114,6 +116,12 @@ impl SfmCovisibility {
     /// |P_i ∩ P_j|.
     pub fn shared(&self, i: usize, j: usize) -> u32 {
         self.shared[i * self.images + j]
+    }
+
+    /// glue-factory's count of i and j, where both images took part and i ≠ j (its matrix
+    /// holds pairs only).
+    pub fn count(&self, i: usize, j: usize) -> Option<u32> {
+        (i != j && self.valid[i] && self.valid[j]).then(|| self.shared(i, j))
     }
 
     /// Overlap i→j.
@@ -277,7 +285,8 @@ pub fn sfm_covisibility(images: &[SfmImage], options: &SfmOptions) -> Result<Sfm
             }
         },
     );
-    Ok(SfmCovisibility { images: n, shared, overlap, scale })
+    let valid = images.iter().map(|image| image.valid).collect();
+    Ok(SfmCovisibility { images: n, valid, shared, overlap, scale })
 }
 
 /// The position of `id` in the sorted `ids`, at or after `from`, where it must be: a

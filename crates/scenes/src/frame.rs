@@ -56,7 +56,7 @@ impl Frame {
                     path: path.to_owned(),
                     message: format!(
                         "frame {} has no depth map: the scene is a sparse model alone, whose tracks give \
-                         only --measure sfm and sfm-scale",
+                         only the SfM measures (--measure sfm, sfm-scale, sfm-count)",
                         self.name
                     ),
                 })

@@ -33,6 +33,9 @@ pub enum Measure {
     /// MapAnything's covisibility for MVS depth ([`ReprojectionOptions::mapanything_mvs`]),
     /// resized to 224 as its MVS configuration runs it.
     MapanythingMvs,
+    /// glue-factory's shared-point count ([`geometry::SfmCovisibility::shared`]): the 3D
+    /// points both frames observe, symmetric; a count, not an overlap.
+    SfmCount,
 }
 
 impl bounds::Choice for Measure {
@@ -107,6 +110,14 @@ impl bounds::Choice for Measure {
              |z − D| < 0.847 + 0.005·z after the same resize to a long side of 224, otherwise as mapanything",
             Self::MapanythingMvs,
         ),
+        (
+            "sfm-count",
+            "glue-factory's covisibility count (cvg/glue-factory gluefactory/datasets/eth3d.py:135-147): \
+             |P_x ∩ P_y|, the number of 3D points of the sparse model both frames observe; symmetric, a count \
+             (not an overlap: no train/eval target or oracle); glue-factory's ETH3D pairs need ≥ 500 \
+             (min_covisibility, :68). Needs a COLMAP or MegaDepth scene",
+            Self::SfmCount,
+        ),
     ];
 }
 
@@ -114,7 +125,7 @@ bounds::choice_text!(Measure);
 
 impl Measure {
     /// Every measure, in the order outputs list them.
-    pub const ALL: [Measure; 10] = [
+    pub const ALL: [Measure; 11] = [
         Self::Nso,
         Self::Frustum,
         Self::Reprojection,
@@ -125,10 +136,11 @@ impl Measure {
         Self::Mapanything224,
         Self::Loftr,
         Self::MapanythingMvs,
+        Self::SfmCount,
     ];
     /// The measures computed on request, in the order outputs list them (a new one goes last:
     /// resume logs list values in this order).
-    pub const EXTRA: [Measure; 8] = [
+    pub const EXTRA: [Measure; 9] = [
         Self::Reprojection,
         Self::Superglue,
         Self::Mapanything,
@@ -137,6 +149,7 @@ impl Measure {
         Self::Mapanything224,
         Self::Loftr,
         Self::MapanythingMvs,
+        Self::SfmCount,
     ];
 
     /// The name of its pair-CSV columns (`<name>_ab`, `<name>_ba`) and of its dense matrix
@@ -146,7 +159,18 @@ impl Measure {
             Self::SfmScale => "sfm_scale",
             Self::Mapanything224 => "mapanything_224",
             Self::MapanythingMvs => "mapanything_mvs",
+            Self::SfmCount => "sfm_count",
             _ => bounds::Choice::name(self),
+        }
+    }
+
+    /// What its dense matrix holds on the diagonal: 1 (a frame with itself), NaN for
+    /// `sfm-count`, a count of pairs.
+    pub fn diagonal(self) -> f32 {
+        if self == Self::SfmCount {
+            f32::NAN
+        } else {
+            1.0
         }
     }
 
@@ -158,7 +182,7 @@ impl Measure {
     /// Its depth test, sampling and denominator, for the reprojection measures.
     pub fn reprojection(self) -> Option<ReprojectionOptions> {
         match self {
-            Self::Nso | Self::Frustum | Self::Sfm | Self::SfmScale => None,
+            Self::Nso | Self::Frustum | Self::Sfm | Self::SfmScale | Self::SfmCount => None,
             Self::Reprojection => Some(ReprojectionOptions::default()),
             Self::Superglue => Some(ReprojectionOptions::superglue()),
             Self::Mapanything | Self::Mapanything224 => Some(ReprojectionOptions::mapanything_gt()),
@@ -174,25 +198,31 @@ impl Measure {
 
     /// Whether it comes from a sparse model's tracks ([`SceneTracks`]) rather than depth maps.
     pub fn needs_tracks(self) -> bool {
-        matches!(self, Self::Sfm | Self::SfmScale)
+        matches!(self, Self::Sfm | Self::SfmScale | Self::SfmCount)
     }
 
     /// Whether it is an overlap in [0, 1] (a share of x that y sees), which models learn and
-    /// rank by; D2-Net's scale ratio (≥ 1) is not.
+    /// rank by; D2-Net's scale ratio (≥ 1) and glue-factory's count are not.
     pub fn is_overlap(self) -> bool {
-        !matches!(self, Self::SfmScale)
+        !matches!(self, Self::SfmScale | Self::SfmCount)
     }
 
     /// Why it cannot be what a model learns, is scored against or an oracle ranks by
     /// (`train --target`, `eval --target`, `localize --oracle-measure`), when it cannot.
     pub fn not_an_overlap(self) -> Option<String> {
-        (!self.is_overlap()).then(|| {
-            format!(
-                "{self} is D2-Net's scale ratio of the shared points (≥ 1, symmetric), not an overlap in [0, 1]: \
-                 it cannot be learnt, scored against or ranked by; use it to filter pairs (e.g. \
-                 D2-Net's max_scale_ratio), and sfm for D2-Net's overlap"
-            )
-        })
+        let (what, filter) = match self {
+            Self::SfmScale => {
+                ("D2-Net's scale ratio of the shared points (≥ 1, symmetric)", "D2-Net's max_scale_ratio")
+            }
+            Self::SfmCount => {
+                ("glue-factory's count of shared points (symmetric)", "glue-factory's min_covisibility")
+            }
+            _ => return None,
+        };
+        Some(format!(
+            "{self} is {what}, not an overlap in [0, 1]: it cannot be learnt, scored against or ranked by; use it \
+             to filter pairs (e.g. {filter}), and sfm for D2-Net's overlap"
+        ))
     }
 
     /// The measures a job computes besides the ones it always does, from names (`all` for

@@ -426,7 +426,7 @@ impl ListedPairs {
     /// The dense matrix of `measure`, as [`ListedPairs::matrix`] for NSO (a sparse listing
     /// leaves out pairs where NSO and every measure on request are 0 both ways) and
     /// [`ListedPairs::frustum_matrix`] for the frustum overlap; the scale ratio (`sfm-scale`)
-    /// is NaN, not 0, where a pair is unlisted. An error names the measures the folder has
+    /// is NaN, not 0, where a pair is unlisted (its shared-point count is 0). An error names the measures the folder has
     /// when it lacks `measure`.
     pub fn measure_matrix(&self, measure: Measure) -> Result<OverlapMatrix> {
         if !measure.always_computed() && !self.measures.contains(&measure) {
@@ -435,21 +435,23 @@ impl ListedPairs {
         // Each direction on its own: one may be undefined (SfM of a frame without points). An
         // unlisted pair has no frustum overlap recorded, and no shared point (a scale ratio
         // would have listed it): NaN for both.
-        let unlisted_zero = measure != Measure::Frustum && measure.is_overlap();
-        self.matrix_of(|r| r.measure(measure).map(|v| v.unwrap_or(f64::NAN)), unlisted_zero)
+        let unlisted_zero = !matches!(measure, Measure::Frustum | Measure::SfmScale);
+        let value = |r: &PairRecord| r.measure(measure).map(|v| v.unwrap_or(f64::NAN));
+        self.matrix_of(value, unlisted_zero, measure.diagonal())
     }
 
     fn matrix_of(
         &self,
         value: impl Fn(&PairRecord) -> [f64; 2],
         unlisted_zero: bool,
+        diagonal: f32,
     ) -> Result<OverlapMatrix> {
         let mut m = OverlapMatrix::new(self.names.clone());
         let n = self.names.len();
         for i in 0..n {
             for j in 0..n {
                 if i == j {
-                    m.set(i, i, 1.0);
+                    m.set(i, i, diagonal);
                 } else if unlisted_zero && self.unlisted_is_zero(i, j) {
                     m.set(i, j, 0.0);
                 }

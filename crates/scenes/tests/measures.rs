@@ -153,6 +153,7 @@ fn sfm_needs_tracks_and_a_frame_the_model_lacks_has_no_value() {
             .map(|(i, im)| (scene.frames[i].name.clone(), im))
             .collect(),
     );
+    let config = OverlapConfig { measures: vec![Measure::Sfm, Measure::SfmCount], ..config };
     let job = OverlapJob::prepare_with_tracks(frames, Some(&tracks), config, generous(), &|| {}).unwrap();
     let (results, _) =
         job.run(Shard::WHOLE, &mut scenes::ground_truth::InMemory, Default::default(), &|_| {}).unwrap();
@@ -160,6 +161,17 @@ fn sfm_needs_tracks_and_a_frame_the_model_lacks_has_no_value() {
     assert_eq!((sfm(0, 1), sfm(1, 0)), (Some(0.5), Some(0.5)));
     assert_eq!((sfm(0, 2), sfm(2, 0)), (Some(0.0), None), "0/0 for a frame without points");
     assert_eq!((sfm(0, 3), sfm(3, 0)), (None, None), "a frame the model lacks");
+    // glue-factory's count: {3, 4, 5} shared; 0 with a frame without points; none outside the model.
+    let count = |x: u32, y: u32| results[&(x, y)].measures.get(Measure::SfmCount);
+    assert_eq!(
+        (count(0, 1), count(1, 0), count(0, 2), count(2, 1)),
+        (Some(3.0), Some(3.0), Some(0.0), Some(0.0))
+    );
+    assert_eq!((count(0, 3), count(3, 2)), (None, None), "a frame the model lacks");
+    let truth = GroundTruth { names: job.names(), pairs: job.pairs().to_vec(), results };
+    let matrix = truth.matrix_of(Measure::SfmCount);
+    assert!(matrix.get(1, 1).is_nan() && matrix.get(0, 1) == 3.0, "a count has no diagonal");
+    assert_eq!(Measure::SfmCount.not_an_overlap().is_some(), !Measure::SfmCount.is_overlap());
 }
 
 /// D2-Net's scale ratio of x and y by brute force from the tracks a test writes: the shared

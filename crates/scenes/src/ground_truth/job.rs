@@ -160,7 +160,7 @@ impl GroundTruth {
     }
 
     /// The dense matrix of `measure`: its value i→j, NaN where not computed, 1 on the
-    /// diagonal.
+    /// diagonal ([`Measure::diagonal`]).
     pub fn matrix_of(&self, measure: Measure) -> OverlapMatrix {
         let mut matrix = OverlapMatrix::new(self.names.clone());
         for (&(i, j), d) in &self.results {
@@ -172,7 +172,7 @@ impl GroundTruth {
             matrix.set(i as usize, j as usize, value.map_or(f32::NAN, |v| v as f32));
         }
         for i in 0..self.names.len() {
-            matrix.set(i, i, 1.0);
+            matrix.set(i, i, measure.diagonal());
         }
         matrix
     }
@@ -852,6 +852,11 @@ impl<'a> OverlapJob<'a> {
                 match measure {
                     Measure::Sfm => values.set(measure, sfm.overlap(x, y)),
                     Measure::SfmScale => values.set(measure, sfm.scale(x, y)),
+                    Measure::SfmCount => {
+                        if let Some(count) = sfm.count(x, y) {
+                            values.set(measure, f64::from(count));
+                        }
+                    }
                     _ => {}
                 }
             }

@@ -38,6 +38,8 @@ pub const OUTPUT_ENTRIES: &[&str] = &[
     "loftr.names.txt",
     "mapanything_mvs.npy",
     "mapanything_mvs.names.txt",
+    "sfm_count.npy",
+    "sfm_count.names.txt",
     SUMMARY_FILE,
     "nso.png",
     "nso.svg",

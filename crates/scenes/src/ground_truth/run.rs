@@ -261,7 +261,7 @@ impl FolderRun<'_> {
         let Some(tracks) = self.scene.tracks.as_ref().filter(|_| !measures.is_empty()) else {
             return refuse(
                 "a sparse model alone has no depth maps for NSO and the frustum overlap: give --measure sfm \
-                 (and/or sfm-scale), which its tracks give"
+                 (sfm-scale, sfm-count), which its tracks give"
                     .into(),
             );
         };

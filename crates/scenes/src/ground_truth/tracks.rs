@@ -25,6 +25,8 @@ pub const TRACKS_PAIRS_FILE: &str = "sfm_pairs.csv";
 pub struct SfmMatrices {
     pub names: Vec<String>,
     pub covisibility: SfmCovisibility,
+    /// What an undefined count is written as (NaN, or D2-Net's −1).
+    undefined: f64,
 }
 
 impl SfmMatrices {
@@ -35,18 +37,21 @@ impl SfmMatrices {
         let options = SfmOptions { conventions, ..SfmOptions::default() };
         let covisibility = sfm_covisibility(&images, &options)
             .map_err(|e| ScenesError::invalid("<sfm covisibility>", e.to_string()))?;
-        Ok(Self { names: frames.iter().map(|f| f.name.clone()).collect(), covisibility })
+        let undefined = if conventions == SfmConventions::D2Net { -1.0 } else { f64::NAN };
+        Ok(Self { names: frames.iter().map(|f| f.name.clone()).collect(), covisibility, undefined })
     }
 
-    /// The value of `measure` (`sfm` or `sfm-scale`) i→j.
+    /// The value of `measure` (`sfm`, `sfm-scale` or `sfm-count`) i→j; an undefined count
+    /// (the diagonal, a frame the model lacks) is NaN, or −1 with D2-Net's conventions.
     pub fn value(&self, measure: Measure, i: usize, j: usize) -> f64 {
         match measure {
             Measure::SfmScale => self.covisibility.scale(i, j),
+            Measure::SfmCount => self.covisibility.count(i, j).map_or(self.undefined, f64::from),
             _ => self.covisibility.overlap(i, j),
         }
     }
 
-    /// The n×n matrix of `measure` (`sfm` or `sfm-scale`), as float32.
+    /// The n×n matrix of `measure` (`sfm`, `sfm-scale` or `sfm-count`), as float32.
     pub fn matrix(&self, measure: Measure) -> OverlapMatrix {
         let n = self.names.len();
         let mut matrix = OverlapMatrix::new(self.names.clone());

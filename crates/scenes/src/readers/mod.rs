@@ -109,7 +109,7 @@ impl bounds::Choice for SceneFormat {
         (
             "colmap-sparse",
             "A COLMAP sparse model alone (`cameras`, `images`, `points3D`, here or in `sparse/` or \
-             `sparse/0/`; any camera model): no depth maps, so only `overlap --measure sfm` and `sfm-scale`",
+             `sparse/0/`; any camera model): no depth maps, so only the SfM measures (`overlap --measure sfm`, `sfm-scale`, `sfm-count`)",
             Self::ColmapSparse,
         ),
     ];

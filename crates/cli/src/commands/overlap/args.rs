@@ -145,7 +145,7 @@ pub struct Args {
     /// Also compute this overlap measure in the same job (repeat the option for several, or
     /// `all`): each gets a pair of columns `<measure>_ab`, `<measure>_ba` in pairs.csv and its
     /// matrix `<measure>.npy` (with `<measure>.names.txt`; `sfm-scale` is written `sfm_scale`).
-    /// NSO and the frustum overlap are always computed; `all` leaves out sfm and sfm-scale on
+    /// NSO and the frustum overlap are always computed; `all` leaves out the SfM ones on
     /// scenes without a sparse model. An undefined value (an SfM frame without points, a scale
     /// ratio without a shared point) is an empty cell and NaN in the matrix. The definitions,
     /// with the lines of the code they follow: docs/src/overlap-measures.md.

@@ -530,7 +530,7 @@ pub fn read_colmap_workspace(workspace: &Path, kind: ColmapDepthKind) -> Result<
 /// Reads a COLMAP sparse model alone (`cameras`, `images`, `points3D` in `dir`, `dir/sparse`
 /// or `dir/sparse/0`, text or binary): one frame per registered image without depth, images
 /// looked for in `dir/images`, and the model's tracks — a scene for `--measure sfm` and
-/// `sfm-scale` only. Any camera model but the panorama.
+/// `sfm-scale` and `sfm-count` only. Any camera model but the panorama.
 pub fn read_colmap_sparse(dir: &Path) -> Result<Scene> {
     let model = read_colmap_model(&find_model_dir(dir)?)?;
     Ok(Scene {
