@@ -266,10 +266,19 @@ impl SceneTracks {
 
 /// One direction's values of the measures computed on request, by measure (`None`: not
 /// computed). Copy-sized, so a job's results stay plain values. Serialized as a list in
-/// [`Measure::EXTRA`]'s order; a shorter list (a log written before the later measures
-/// existed) reads with the missing ones not computed.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+/// [`Measure::EXTRA`]'s order up to the last computed value; a shorter list (a log written
+/// before the later measures existed) reads with the missing ones not computed.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct MeasureValues([Option<f64>; Measure::EXTRA.len()]);
+
+impl Serialize for MeasureValues {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        // Trailing measures not computed are left out: a log of the older measures is
+        // written as before them.
+        let len = self.0.iter().rposition(Option::is_some).map_or(0, |i| i + 1);
+        self.0[..len].serialize(serializer)
+    }
+}
 
 impl<'de> Deserialize<'de> for MeasureValues {
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
@@ -316,16 +325,8 @@ mod tests {
 
     #[test]
     fn names_parse_all_expands_and_extras_come_in_one_order() {
-        assert_eq!(
-            Measure::extras_named(&["all"]).unwrap(),
-            vec![
-                Measure::Reprojection,
-                Measure::Superglue,
-                Measure::Mapanything,
-                Measure::Sfm,
-                Measure::SfmScale
-            ]
-        );
+        assert_eq!(Measure::extras_named(&["all"]).unwrap(), Measure::EXTRA.to_vec());
+        assert_eq!(Measure::EXTRA.to_vec(), Measure::extras(&Measure::ALL), "EXTRA is ALL's order");
         assert_eq!(
             Measure::extras_named(&["mapanything", "nso", "reprojection", "mapanything"]).unwrap(),
             vec![Measure::Reprojection, Measure::Mapanything]
@@ -336,7 +337,8 @@ mod tests {
         for m in Measure::ALL {
             assert_eq!(m.to_string().parse::<Measure>().unwrap(), m);
             assert_eq!(m.reprojection().is_none(), m.always_computed() || m.needs_tracks());
-            assert_eq!(m.not_an_overlap().is_some(), m == Measure::SfmScale);
+            assert_eq!(m.not_an_overlap().is_some(), matches!(m, Measure::SfmScale | Measure::SfmCount));
+            assert_eq!(m.not_an_overlap().is_some(), !m.is_overlap());
         }
         assert_eq!("sfm-scale".parse::<Measure>().unwrap(), Measure::SfmScale);
         assert_eq!(Measure::SfmScale.column(), "sfm_scale");
@@ -354,6 +356,14 @@ mod tests {
         let text = serde_json::to_string(&now).unwrap();
         assert_eq!(text, "[0.5,null,0.25,1.0,1.5]");
         assert_eq!(serde_json::from_str::<MeasureValues>(&text).unwrap(), now);
-        assert!(serde_json::from_str::<MeasureValues>("[1,2,3,4,5,6]").is_err());
+        let too_long = format!("[{}]", vec!["1"; Measure::EXTRA.len() + 1].join(","));
+        assert!(serde_json::from_str::<MeasureValues>(&too_long).is_err());
+        // A later measure alone: the list runs up to it.
+        let mut later = MeasureValues::default();
+        later.set(Measure::SfmCount, 7.0);
+        let text = serde_json::to_string(&later).unwrap();
+        assert!(text.starts_with("[null,") && text.ends_with(",7.0]"), "{text}");
+        assert_eq!(serde_json::from_str::<MeasureValues>(&text).unwrap(), later);
+        assert_eq!(serde_json::to_string(&MeasureValues::default()).unwrap(), "[]");
     }
 }

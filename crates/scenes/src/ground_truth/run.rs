@@ -5,18 +5,16 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use geometry::CellGrid;
+use geometry::{CellGrid, SfmConventions};
 
 use super::{
-    peak_rss, pruned_share, write_outputs, GroundTruth, JobOptions, JobStats, OverlapConfig, OverlapJob,
-    PairScales, ResultLog, RunMeta, RunReport, Shard, ShardFiles, Summary, CROPS_FILE, RESUME_LOG,
-    SCALES_FILE, SHARD_FILE,
+    peak_rss, pruned_share, write_outputs, write_tracks_outputs, GroundTruth, JobOptions, JobStats,
+    OverlapConfig, OverlapJob, PairScales, ResultLog, RunMeta, RunReport, Shard, ShardFiles, Summary,
+    TracksSummary, CROPS_FILE, RESUME_LOG, SCALES_FILE, SHARD_FILE,
 };
-use super::{write_tracks_outputs, TracksSummary};
 use crate::error::{Result, ScenesError};
 use crate::frame::{Frame, Scene};
 use crate::pairs::{Listed, OverlapMatrix};
-use geometry::SfmConventions;
 
 /// Dense or sparse outputs (`overlap --outputs`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

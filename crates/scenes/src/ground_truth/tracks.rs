@@ -1,5 +1,6 @@
 //! The ground truth of a sparse model alone (a `colmap-sparse` scene, no depth maps): D2-Net's
-//! SfM overlap and scale ratio of every pair of its frames, from the tracks. The whole matrix
+//! SfM overlap and scale ratio and glue-factory's shared-point count of every pair of its
+//! frames, from the tracks. The whole matrix
 //! costs the sum over points of their track length squared — well under a second for a
 //! thousand images — so unlike the depth job there is nothing to prune, shard or resume.
 

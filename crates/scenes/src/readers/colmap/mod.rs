@@ -189,30 +189,23 @@ impl ColmapCamera {
         }
         Some(if shared_focal { [p[0], p[0], p[1], p[2]] } else { [p[0], p[1], p[2], p[3]] })
     }
-}
 
-impl ColmapCamera {
     /// `[fx, fy, cx, cy]`, the leading parameters of every model but the panorama: its
     /// pinhole part, distortion left out. What a sparse model alone gives a frame (its tracks
     /// need no projection) and D2-Net's focal normaliser of the scale ratio, which is a
     /// ratio of depths over focal lengths and so unaffected by lens distortion.
     pub fn focal_and_centre(&self) -> Option<[f64; 4]> {
+        let shared_focal = match self.model.spec().2 {
+            Projection::Spherical => return None,
+            Projection::Perspective { shared_focal, .. } => shared_focal,
+            // The one-focal fisheyes start f, cx, cy; the others and FOV fx, fy, cx, cy.
+            Projection::Fisheye | Projection::Fov => matches!(
+                self.model,
+                CameraModel::SimpleRadialFisheye | CameraModel::RadialFisheye | CameraModel::SimpleFisheye
+            ),
+        };
         let p = &self.params;
-        match self.model.spec().2 {
-            Projection::Spherical => None,
-            Projection::Perspective { shared_focal: true, .. } => Some([p[0], p[0], p[1], p[2]]),
-            Projection::Fisheye | Projection::Fov | Projection::Perspective { .. } => {
-                // One-focal fisheye models (SIMPLE_RADIAL_FISHEYE, RADIAL_FISHEYE, SIMPLE_FISHEYE)
-                // start f, cx, cy; the others fx, fy, cx, cy.
-                let shared = matches!(
-                    self.model,
-                    CameraModel::SimpleRadialFisheye
-                        | CameraModel::RadialFisheye
-                        | CameraModel::SimpleFisheye
-                );
-                Some(if shared { [p[0], p[0], p[1], p[2]] } else { [p[0], p[1], p[2], p[3]] })
-            }
-        }
+        Some(if shared_focal { [p[0], p[0], p[1], p[2]] } else { [p[0], p[1], p[2], p[3]] })
     }
 }
 
@@ -329,22 +322,7 @@ impl ColmapModel {
     where
         F: Fn(&ColmapImage) -> Result<(DepthSource, u32, u32)> + Sync + Send,
     {
-        let mut images: Vec<&ColmapImage> = self.images.values().collect();
-        images.sort_by(|a, b| a.name.cmp(&b.name));
-        super::par_try_map(&images, |image| {
-            let (k, sfm_width, sfm_height) = self.pinhole_camera(image.camera_id)?;
-            let (source, width, height) = depth(image)?;
-            let k = k.scaled(f64::from(width) / sfm_width as f64, f64::from(height) / sfm_height as f64);
-            let world_from_camera = image.world_from_camera().map_err(|e| {
-                ScenesError::invalid(self.file("images"), format!("image {} ({}): {e}", image.id, image.name))
-            })?;
-            Ok(Frame {
-                name: image.name.clone(),
-                image: image_dir.join(&image.name),
-                depth: source,
-                camera: Camera { intrinsics: k, width, height, world_from_camera },
-            })
-        })
+        self.frames_with(image_dir, Self::pinhole_camera, depth)
     }
 
     /// What each image observes, by image name (the frames' names): the ids of the 3D points
@@ -385,39 +363,40 @@ impl ColmapModel {
     /// (its pinhole part, [`ColmapCamera::focal_and_centre`]; undistorted or not, the tracks
     /// do not care): the frames of a sparse model alone, for the SfM measures.
     pub fn sparse_frames(&self, image_dir: &Path) -> Result<Vec<Frame>> {
+        self.frames_with(image_dir, Self::any_camera, |image| {
+            let camera = self.camera(image.camera_id)?;
+            let size = |v: u64| {
+                u32::try_from(v).map_err(|_| {
+                    ScenesError::invalid(self.file("cameras"), format!("camera {}: size {v}", camera.id))
+                })
+            };
+            Ok((DepthSource::Absent(self.file("images")), size(camera.width)?, size(camera.height)?))
+        })
+    }
+
+    /// One frame per image, sorted by image name, its intrinsics from `camera` (of the SfM
+    /// camera's size) rescaled to the size `depth` gives with the depth source.
+    fn frames_with<C, F>(&self, image_dir: &Path, camera: C, depth: F) -> Result<Vec<Frame>>
+    where
+        C: Fn(&Self, u32) -> Result<(Intrinsics, u64, u64)> + Sync + Send,
+        F: Fn(&ColmapImage) -> Result<(DepthSource, u32, u32)> + Sync + Send,
+    {
         let mut images: Vec<&ColmapImage> = self.images.values().collect();
         images.sort_by(|a, b| a.name.cmp(&b.name));
-        images
-            .into_iter()
-            .map(|image| {
-                let (intrinsics, width, height) = self.any_camera(image.camera_id)?;
-                let size = |v: u64| {
-                    u32::try_from(v).map_err(|_| {
-                        ScenesError::invalid(
-                            self.file("cameras"),
-                            format!("camera {}: size {v}", image.camera_id),
-                        )
-                    })
-                };
-                let world_from_camera = image.world_from_camera().map_err(|e| {
-                    ScenesError::invalid(
-                        self.file("images"),
-                        format!("image {} ({}): {e}", image.id, image.name),
-                    )
-                })?;
-                Ok(Frame {
-                    name: image.name.clone(),
-                    image: image_dir.join(&image.name),
-                    depth: DepthSource::Absent(self.file("images")),
-                    camera: Camera {
-                        intrinsics,
-                        width: size(width)?,
-                        height: size(height)?,
-                        world_from_camera,
-                    },
-                })
+        super::par_try_map(&images, |image| {
+            let (k, sfm_width, sfm_height) = camera(self, image.camera_id)?;
+            let (source, width, height) = depth(image)?;
+            let k = k.scaled(f64::from(width) / sfm_width as f64, f64::from(height) / sfm_height as f64);
+            let world_from_camera = image.world_from_camera().map_err(|e| {
+                ScenesError::invalid(self.file("images"), format!("image {} ({}): {e}", image.id, image.name))
+            })?;
+            Ok(Frame {
+                name: image.name.clone(),
+                image: image_dir.join(&image.name),
+                depth: source,
+                camera: Camera { intrinsics: k, width, height, world_from_camera },
             })
-            .collect()
+        })
     }
 
     /// Camera `id`, defined and sized: the camera itself.
