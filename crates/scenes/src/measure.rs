@@ -138,19 +138,18 @@ impl Measure {
         Self::MapanythingMvs,
         Self::SfmCount,
     ];
-    /// The measures computed on request, in the order outputs list them (a new one goes last:
-    /// resume logs list values in this order).
-    pub const EXTRA: [Measure; 9] = [
-        Self::Reprojection,
-        Self::Superglue,
-        Self::Mapanything,
-        Self::Sfm,
-        Self::SfmScale,
-        Self::Mapanything224,
-        Self::Loftr,
-        Self::MapanythingMvs,
-        Self::SfmCount,
-    ];
+    /// The measures computed on request: [`Measure::ALL`] after NSO and the frustum overlap,
+    /// in the order outputs list them (a new one goes last: resume logs list values in this
+    /// order).
+    pub const EXTRA: [Measure; 9] = {
+        let mut extra = [Self::Reprojection; 9];
+        let mut i = 0;
+        while i < extra.len() {
+            extra[i] = Self::ALL[i + 2];
+            i += 1;
+        }
+        extra
+    };
 
     /// The name of its pair-CSV columns (`<name>_ab`, `<name>_ba`) and of its dense matrix
     /// (`<name>.npy`): its name with `_` for `-` (`sfm-scale` → `sfm_scale_ab`, `sfm_scale.npy`).
