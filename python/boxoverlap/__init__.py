@@ -246,10 +246,12 @@ def overlap_matrix(
     ``frustum[i, j]`` the frustum overlap, both n×n float32 with ones on the diagonal.
     ``measure`` puts another measure of the same job in NSO's place, as
     ``boxoverlap overlap --measure`` computes it: ``"reprojection"``, ``"superglue"``
-    (SuperGlue's / LoFTR's ScanNet score), ``"mapanything"``, ``"frustum"``, and on scenes
-    with a sparse model (COLMAP, MegaDepth) ``"sfm"`` (D2-Net's overlap) or ``"sfm-scale"``
-    (D2-Net's scale ratio of the shared points: symmetric, ≥ 1, not an overlap; NaN where
-    two frames share no point) (docs/src/overlap-measures.md gives each definition and its
+    (SuperGlue's ScanNet score), ``"loftr"`` (LoFTR's, at 15 %), ``"mapanything"``,
+    ``"mapanything-224"`` (after MapAnything's resize to 224), ``"mapanything-mvs"``,
+    ``"frustum"``, and on scenes with a sparse model (COLMAP, MegaDepth) ``"sfm"`` (D2-Net's
+    overlap), ``"sfm-scale"`` (D2-Net's scale ratio of the shared points: symmetric, ≥ 1, not
+    an overlap; NaN where two frames share no point) or ``"sfm-count"`` (glue-factory's count
+    of shared points; NaN on the diagonal) (docs/src/overlap-measures.md gives each definition and its
     source). On a sparse model alone (``open_scene(path, format="colmap-sparse")``, no depth
     maps) only ``"sfm"`` and ``"sfm-scale"`` can be computed, every pair at once from the
     tracks, and the frustum matrix is NaN.
