@@ -102,11 +102,12 @@ impl Serialize for CsvRow<'_> {
 
 /// The header of a pair CSV with `measures`.
 pub fn pair_csv_header(measures: &[Measure]) -> Vec<String> {
-    PAIR_COLUMNS
-        .iter()
-        .map(|c| (*c).to_owned())
-        .chain(measures.iter().flat_map(|m| [format!("{}_ab", m.column()), format!("{}_ba", m.column())]))
-        .collect()
+    PAIR_COLUMNS.iter().map(|c| (*c).to_owned()).chain(measure_columns(measures)).collect()
+}
+
+/// Both directions' columns of each of `measures`: `<measure>_ab`, `<measure>_ba`.
+pub fn measure_columns(measures: &[Measure]) -> impl Iterator<Item = String> + '_ {
+    measures.iter().flat_map(|m| [format!("{}_ab", m.column()), format!("{}_ba", m.column())])
 }
 
 impl PairRecord {

@@ -127,16 +127,41 @@ pub(crate) fn reprojection_samplings(config: &OverlapConfig) -> Vec<Sampling> {
     samplings
 }
 
-/// `depth` and `frame`'s camera, resized to a long side of `resize` when given.
-pub(crate) fn resized(
-    frame: &Frame,
-    depth: &DepthMap,
-    resize: Option<u32>,
-) -> Result<Option<(DepthMap, Camera)>> {
-    resize
-        .map(|long_side| geometry::resize_like_mapanything(depth, &frame.camera, long_side))
-        .transpose()
+/// `depth` and `frame`'s camera, resized to a long side of `side` as MapAnything does.
+fn resized(frame: &Frame, depth: &DepthMap, side: u32) -> Result<(DepthMap, Camera)> {
+    geometry::resize_like_mapanything(depth, &frame.camera, side)
         .map_err(|e| ScenesError::geometry(frame.depth.path(), e))
+}
+
+/// A target's depth maps for the measures on request: its own, and one per long side that
+/// `samplings` ([`reprojection_samplings`]) resize to, each resized once per target build.
+pub(crate) struct TargetDepth {
+    full: DepthMap,
+    resized: Vec<(u32, (DepthMap, Camera))>,
+}
+
+impl TargetDepth {
+    pub(crate) fn new(frame: &Frame, full: DepthMap, samplings: &[Sampling]) -> Result<Self> {
+        let mut sides: Vec<u32> = samplings.iter().filter_map(|&(_, resize)| resize).collect();
+        sides.sort_unstable();
+        sides.dedup();
+        let resized =
+            sides.into_iter().map(|side| Ok((side, resized(frame, &full, side)?))).collect::<Result<_>>()?;
+        Ok(Self { full, resized })
+    }
+
+    /// The map of `frame` (this target) and its camera that a measure resizing to `resize`
+    /// (or not) reads.
+    pub(crate) fn at<'a>(
+        &'a self,
+        frame: &'a Frame,
+        resize: Option<u32>,
+    ) -> Option<(&'a DepthMap, &'a Camera)> {
+        match resize {
+            None => Some((&self.full, &frame.camera)),
+            Some(side) => self.resized.iter().find(|(s, _)| *s == side).map(|(_, (d, c))| (d, c)),
+        }
+    }
 }
 
 /// A frame's depth samples for each of [`reprojection_samplings`].
@@ -148,7 +173,7 @@ pub(crate) fn reprojection_sources(
     reprojection_samplings(config)
         .into_iter()
         .map(|(stride, resize)| {
-            let small = resized(frame, depth, resize)?;
+            let small = resize.map(|side| resized(frame, depth, side)).transpose()?;
             let (depth, camera) = small.as_ref().map_or((depth, &frame.camera), |(d, c)| (d, c));
             ReprojectionSource::new(depth, camera, stride)
                 .map_err(|e| ScenesError::geometry(frame.depth.path(), e))

@@ -4,8 +4,8 @@ use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use geometry::{
-    frustum_overlap, sfm_covisibility, DepthMap, IndexedSurface, PointSampling, ReprojectionSource,
-    SfmCovisibility, SfmImage, SfmOptions, SurfaceCloud,
+    frustum_overlap, sfm_covisibility, IndexedSurface, PointSampling, ReprojectionSource, SfmCovisibility,
+    SfmImage, SfmOptions, SurfaceCloud,
 };
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -213,6 +213,9 @@ pub struct OverlapJob<'a> {
     key: JobKey,
     /// The SfM covisibility of the frames, with `--measure sfm` or `sfm-scale`.
     sfm: Option<SfmCovisibility>,
+    /// How the reprojection measures sample their sources ([`frames::reprojection_samplings`]),
+    /// in the order of each source's samples.
+    samplings: Vec<frames::Sampling>,
 }
 
 /// The pairs a selection defines without looking at the frames (`None` for sampled pairs).
@@ -308,7 +311,7 @@ fn tracks_hash(hash: u64, image: &SfmImage) -> u64 {
 /// request.
 struct Target {
     surface: IndexedSurface,
-    depth: Option<DepthMap>,
+    depth: Option<frames::TargetDepth>,
 }
 
 /// Upper edges of the coarse-overlap strata used by [`PairSelection::Sampled`].
@@ -393,12 +396,14 @@ impl<'a> OverlapJob<'a> {
                 )
             }
         };
+        let samplings = frames::reprojection_samplings(&config);
         let mut job = Self {
             frames,
             config,
             options,
             surveys,
             sfm,
+            samplings,
             pairs: Vec::new(),
             columns: Vec::new(),
             column_costs: Vec::new(),
@@ -870,30 +875,22 @@ impl<'a> OverlapJob<'a> {
     }
 
     /// Records the reprojection measures of x→y in `values`, from x's depth samples and y's
-    /// depth map.
+    /// depth maps.
     fn reprojections(
         &self,
         values: &mut MeasureValues,
         source: &[ReprojectionSource],
         y: u32,
-        depth: &DepthMap,
+        depth: &frames::TargetDepth,
     ) -> Result<()> {
         let target = self.frames[y as usize];
-        let samplings = frames::reprojection_samplings(&self.config);
-        // The target resized once per pair for the measures that resize (only MapAnything's).
-        let mut small = None;
         for &measure in &self.config.measures {
             let Some(options) = measure.reprojection() else { continue };
-            let at = samplings.iter().position(|&s| s == (options.stride, measure.resize()));
-            let Some(samples) = at.and_then(|i| source.get(i)) else {
+            let at = self.samplings.iter().position(|&s| s == (options.stride, measure.resize()));
+            let (Some(samples), Some((depth, camera))) =
+                (at.and_then(|i| source.get(i)), depth.at(target, measure.resize()))
+            else {
                 return Err(ScenesError::invalid("<overlap job>", format!("no depth samples for {measure}")));
-            };
-            if measure.resize().is_some() && small.is_none() {
-                small = frames::resized(target, depth, measure.resize())?;
-            }
-            let (depth, camera) = match (measure.resize(), &small) {
-                (Some(_), Some((d, c))) => (d, c),
-                _ => (depth, &target.camera),
             };
             let covisibility = samples
                 .covisibility(depth, camera, &options)
@@ -925,7 +922,11 @@ impl<'a> OverlapJob<'a> {
                     let frame = self.frames[*y as usize];
                     let depth = frame.load_depth()?;
                     let surface = frames::target_from_depth(frames::parts(frame), &depth, &self.config)?;
-                    Ok(Target { surface, depth: keep_depth.then_some(depth) })
+                    let depth = match keep_depth {
+                        true => Some(frames::TargetDepth::new(frame, depth, &self.samplings)?),
+                        false => None,
+                    };
+                    Ok(Target { surface, depth })
                 })
                 .collect::<Result<_>>()?;
             let values: Vec<Vec<T>> = chunk

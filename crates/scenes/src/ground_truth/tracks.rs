@@ -113,9 +113,7 @@ pub fn write_tracks_outputs(
     write_atomic(&out.join(TRACKS_PAIRS_FILE), |w| {
         let mut csv = csv::WriterBuilder::new().from_writer(w);
         let mut header = vec!["name_a".to_owned(), "name_b".to_owned(), "shared_points".to_owned()];
-        header.extend(
-            measures.iter().flat_map(|m| [format!("{}_ab", m.column()), format!("{}_ba", m.column())]),
-        );
+        header.extend(crate::pairs::measure_columns(measures));
         csv.write_record(&header).map_err(std::io::Error::other)?;
         for &(i, j) in &shared {
             let mut row =
