@@ -283,6 +283,30 @@ fn two_scenes_train_together_with_their_cross_pairs_as_zero_overlap() {
         s(&tmp.path().join("x")),
     ]));
     assert!(err.contains("2 --train-scene for 2 --train-gt"), "{err}");
+    // Validation on both scenes: their pairs (all 15 and 6 here, fewer than --val-pairs) pool
+    // into the one score that picks best/, and their frames into one retrieval mean.
+    let val_pairs = |run: &Path| -> serde_json::Value {
+        let config: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(run.join("last/config.json")).unwrap()).unwrap();
+        config["metrics"]["pairs"].clone()
+    };
+    let one = tmp.path().join("val-one");
+    ok(&train(&["--val-gt", s(&gt_kitchen), "--steps", "1", "--out", s(&one)]));
+    assert_eq!(val_pairs(&one), 15);
+    let both = tmp.path().join("val-both");
+    ok(&train(&["--val-gt", s(&gt_kitchen), "--val-gt", s(&gt_rooms), "--steps", "1", "--out", s(&both)]));
+    assert_eq!(val_pairs(&both), 15 + 6);
+    let err = fails(&train(&[
+        "--val-gt",
+        s(&gt_kitchen),
+        "--val-scene",
+        s(&rooms),
+        "--steps",
+        "1",
+        "--out",
+        s(&tmp.path().join("y")),
+    ]));
+    assert!(err.contains("1 --val-scene for 1 --val-gt"), "{err}");
 }
 
 /// Two steps of a small model on `gt` of `scene` into `out`.

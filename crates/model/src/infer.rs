@@ -266,7 +266,7 @@ pub fn retrieval_quality(
     head: &HeadKind,
     targets: &OverlapTargets,
     queries: &[usize],
-) -> Option<f64> {
+) -> crate::metrics::Top1 {
     let n = targets.len();
     let known: Vec<(usize, usize)> = (0..n)
         .flat_map(|i| (i + 1..n).map(move |j| (i, j)))

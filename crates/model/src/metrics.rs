@@ -57,14 +57,14 @@ impl Metrics {
 /// ½(enclosure + concentration)). For every query frame i (of `queries`) with a known
 /// partner of positive overlap, the score is NSO_sym(i, j*) / max_j NSO_sym(i, j), where j*
 /// maximises the prediction; the result is the mean over those frames (1 for a perfect
-/// ranking), `None` when there are none.
+/// ranking; [`Top1::mean`] is `None` when there are none).
 #[must_use]
 pub fn top1_retrieval(
     n: usize,
     truth: &[f32],
     predicted: &[f32],
     queries: impl IntoIterator<Item = usize>,
-) -> Option<f64> {
+) -> Top1 {
     assert_eq!(truth.len(), n * n, "truth is not n × n");
     assert_eq!(predicted.len(), n * n, "predictions are not n × n");
     let symmetric = |m: &[f32], i: usize, j: usize| 0.5 * (m[i * n + j] + m[j * n + i]);
@@ -84,7 +84,30 @@ pub fn top1_retrieval(
             scored += 1;
         }
     }
-    (scored > 0).then(|| sum / scored as f64)
+    Top1 { sum, scored }
+}
+
+/// Top-1 retrieval quality kept as a sum over the query frames that have a score, so that
+/// the queries of several sets (one validation split per scene) pool into one mean.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Top1 {
+    pub sum: f64,
+    /// Query frames with a known partner of positive overlap.
+    pub scored: usize,
+}
+
+impl Top1 {
+    /// The mean over the scored frames; `None` when there are none.
+    #[must_use]
+    pub fn mean(self) -> Option<f64> {
+        (self.scored > 0).then(|| self.sum / self.scored as f64)
+    }
+}
+
+impl std::iter::Sum for Top1 {
+    fn sum<I: Iterator<Item = Top1>>(iter: I) -> Top1 {
+        iter.fold(Top1::default(), |a, b| Top1 { sum: a.sum + b.sum, scored: a.scored + b.scored })
+    }
 }
 
 #[cfg(test)]
@@ -111,17 +134,25 @@ mod tests {
             0.4, 0.9, 1.0, 0.9,
             0.1, 0.9, 0.9, 1.0,
         ];
-        let q = top1_retrieval(4, &truth, &predicted, 0..4).unwrap();
+        let all = top1_retrieval(4, &truth, &predicted, 0..4);
+        let q = all.mean().unwrap();
         assert!((q - (0.5 + 1.0 + 1.0 + 1.0) / 4.0).abs() < 1e-6, "{q}");
         // Only some frames as queries.
-        let q = top1_retrieval(4, &truth, &predicted, [0, 3]).unwrap();
+        let q = top1_retrieval(4, &truth, &predicted, [0, 3]).mean().unwrap();
         assert!((q - (0.5 + 1.0) / 2.0).abs() < 1e-6, "{q}");
+        // Two sets pool into the mean over all their scored queries, not the mean of means.
+        let pooled: Top1 =
+            [top1_retrieval(4, &truth, &predicted, [0]), top1_retrieval(4, &truth, &predicted, [1, 2, 3])]
+                .into_iter()
+                .sum();
+        assert_eq!(pooled.scored, 4);
+        assert!((pooled.mean().unwrap() - all.mean().unwrap()).abs() < 1e-12);
         // Ranking by the truth itself is perfect.
-        assert!((top1_retrieval(4, &truth, &truth, 0..4).unwrap() - 1.0).abs() < 1e-12);
+        assert!((top1_retrieval(4, &truth, &truth, 0..4).mean().unwrap() - 1.0).abs() < 1e-12);
         // No known pair, or no query: nothing to measure.
         let unknown = [1.0, nan, nan, 1.0];
-        assert!(top1_retrieval(2, &unknown, &unknown, 0..2).is_none());
-        assert!(top1_retrieval(4, &truth, &truth, []).is_none());
+        assert!(top1_retrieval(2, &unknown, &unknown, 0..2).mean().is_none());
+        assert_eq!(top1_retrieval(4, &truth, &truth, []), Top1::default());
     }
 
     #[test]

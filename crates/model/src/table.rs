@@ -68,7 +68,7 @@ pub fn table_rows<E: From<ModelError>>(
             name: name.clone(),
             kind: format!("{} {} D={}", net.config.backbone, net.config.head.name(), net.config.dim),
             metrics: Metrics::of(&predictions).ok_or_else(no_pairs)?,
-            top1: infer::retrieval_quality(&embedding, &net.config.head, targets, queries),
+            top1: infer::retrieval_quality(&embedding, &net.config.head, targets, queries).mean(),
             relations: directional.then(|| relation_confusion(&predictions)),
             predictions: Some(predictions),
         });
@@ -92,7 +92,7 @@ pub fn table_rows<E: From<ModelError>>(
         kind: "best symmetric predictor".into(),
         metrics: Metrics::of(&predict(&|t| [0.5 * (t[0] + t[1]); 2])).ok_or_else(no_pairs)?,
         // Ranking by the truth: the ceiling of the column.
-        top1: top1_retrieval(targets.len(), nso, nso, queries.iter().copied()),
+        top1: top1_retrieval(targets.len(), nso, nso, queries.iter().copied()).mean(),
         relations: None,
         predictions: None,
     });

@@ -14,7 +14,7 @@ use crate::crops::{CropAugment, CropSet};
 use crate::data::{Augment, ImageSet};
 use crate::error::{ModelError, Result};
 use crate::infer::{embed_images, pair_predictions, retrieval_quality};
-use crate::metrics::Metrics;
+use crate::metrics::{Metrics, Top1};
 use crate::net::{Embedding, HeadKind, NetConfig, OverlapNet};
 use crate::optim::{Adam, AdamConfig};
 use crate::targets::{OverlapTargets, Target};
@@ -666,23 +666,23 @@ pub fn train_step(
     }
 }
 
-/// Trains into `out` (`last/`, `best/`, `curves.csv`).
+/// Trains into `out` (`last/`, `best/`, `curves.csv`), validating on `val`: none, or one set
+/// per scene, whose pairs pool into one L1 / RMSE / Acc<0.1 and whose queries into one
+/// top-1 retrieval mean (so that `best/` is chosen on every scene trained on).
 pub fn train(
     config: &TrainConfig,
     train_set: &TrainSet,
-    val: Option<&EvalSet>,
+    val: &[EvalSet],
     out: &Path,
     start: &Start,
     device: Device,
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<TrainOutcome> {
     config.check(train_set)?;
-    if let Some(v) = val {
-        if v.pairs.is_empty() {
-            return Err(ModelError::Data("the validation split has no pairs".into()));
-        }
+    if val.iter().any(|v| v.pairs.is_empty()) {
+        return Err(ModelError::Data("the validation split has no pairs".into()));
     }
-    if config.select == Selection::Retrieval && val.is_none_or(|v| v.queries.is_empty()) {
+    if config.select == Selection::Retrieval && val.iter().all(|v| v.queries.is_empty()) {
         return Err(ModelError::Config(
             "selecting by retrieval needs validation frames that are not trained on (--val-gt of another \
              split, best `overlap --split val --against train`)"
@@ -794,13 +794,15 @@ pub fn train(
         progress(Progress::Step { step: state.step, total: config.steps, loss, acc });
         let finished = state.step >= config.steps || out_of_time(&state);
         if state.step % config.val_every == 0 || finished {
-            let embedded = val.map(|v| (v, embed_images(&net, &v.images, 32)));
-            let metrics = embedded
-                .as_ref()
-                .and_then(|(v, e)| Metrics::of(&pair_predictions(e, &config.net.head, &v.pairs)));
+            let embedded: Vec<_> = val.iter().map(|v| (v, embed_images(&net, &v.images, 32))).collect();
+            let predictions: Vec<_> =
+                embedded.iter().flat_map(|(v, e)| pair_predictions(e, &config.net.head, &v.pairs)).collect();
+            let metrics = Metrics::of(&predictions);
             let retrieval = embedded
-                .as_ref()
-                .and_then(|(v, e)| retrieval_quality(e, &config.net.head, &v.targets, &v.queries));
+                .iter()
+                .map(|(v, e)| retrieval_quality(e, &config.net.head, &v.targets, &v.queries))
+                .sum::<Top1>()
+                .mean();
             let point = CurvePoint {
                 step: state.step,
                 epoch,

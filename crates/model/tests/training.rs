@@ -298,7 +298,8 @@ fn run(
     out: &std::path::Path,
     start: &Start,
 ) -> train::TrainOutcome {
-    train::train(config, set, Some(val), out, start, Device::Cpu, &mut |_: Progress<'_>| {}).unwrap()
+    train::train(config, set, std::slice::from_ref(val), out, start, Device::Cpu, &mut |_: Progress<'_>| {})
+        .unwrap()
 }
 
 /// The error of a run that must be refused, as text.
@@ -309,6 +310,7 @@ fn refusal(
     out: &std::path::Path,
     start: &Start,
 ) -> String {
+    let val = val.map_or(&[][..], std::slice::from_ref);
     train::train(config, set, val, out, start, Device::Cpu, &mut |_: Progress<'_>| {})
         .unwrap_err()
         .to_string()
@@ -372,6 +374,54 @@ fn training_fits_a_small_problem() {
 }
 
 #[test]
+fn several_validation_sets_pool_their_pairs_and_queries() {
+    tch::set_num_threads(1);
+    // Validation does not touch training: three runs of the same seed learn the same network,
+    // validated on set a, on set b, and on both.
+    let (dir, set, a) = small_problem(8, 5, 28, &["f0".to_string()]);
+    let (_other, _, b) = small_problem(6, 9, 15, &[]);
+    let (na, nb) = (a.pairs.len() as f64, b.pairs.len() as f64);
+    // The queries that get a top-1 score: those with a partner of positive overlap.
+    let scored = |v: &EvalSet| {
+        let sym = |i, j| 0.5 * (v.targets.value(Target::Nso, i, j) + v.targets.value(Target::Nso, j, i));
+        let n = v.targets.len();
+        v.queries.iter().filter(|&&i| (0..n).any(|j| j != i && sym(i, j) > 0.0)).count() as f64
+    };
+    let (qa, qb) = (scored(&a), scored(&b));
+    assert!(qa > 0.0 && qb > 0.0);
+    let train = |val: &[EvalSet], name: &str| {
+        train::train(
+            &train_config(3),
+            &set,
+            val,
+            &dir.path().join(name),
+            &Start::Fresh { weights: None },
+            Device::Cpu,
+            &mut |_: Progress<'_>| {},
+        )
+        .unwrap()
+        .state
+        .curves
+    };
+    let (on_a, on_b) = (train(std::slice::from_ref(&a), "a"), train(std::slice::from_ref(&b), "b"));
+    let both = train(&[a, b], "both");
+    assert_eq!((on_a.len(), on_b.len(), both.len()), (1, 1, 1), "one validation point each");
+    assert_ne!(on_a[0].val_l1, on_b[0].val_l1, "two sets that score differently");
+    for ((pa, pb), p) in on_a.iter().zip(&on_b).zip(&both) {
+        let pooled = |x: Option<f64>, y: Option<f64>, wx: f64, wy: f64| {
+            (wx * x.unwrap() + wy * y.unwrap()) / (wx + wy)
+        };
+        assert!((p.val_l1.unwrap() - pooled(pa.val_l1, pb.val_l1, na, nb)).abs() < 1e-9, "{p:?}");
+        assert!((p.val_acc.unwrap() - pooled(pa.val_acc, pb.val_acc, na, nb)).abs() < 1e-9, "{p:?}");
+        let squares = pooled(pa.val_rmse.map(|r| r * r), pb.val_rmse.map(|r| r * r), na, nb);
+        assert!((p.val_rmse.unwrap() - squares.sqrt()).abs() < 1e-9, "{p:?}");
+        let top1 = pooled(pa.val_retrieval, pb.val_retrieval, qa, qb);
+        assert!((p.val_retrieval.unwrap() - top1).abs() < 1e-9, "{p:?}");
+        assert_eq!(p.train_loss, pa.train_loss, "validation changed training");
+    }
+}
+
+#[test]
 fn retrieval_selection_keeps_the_checkpoint_with_the_best_top1() {
     tch::set_num_threads(1);
     // Frames f0 and f1 count as trained on: only the other six are scored as queries.
@@ -395,7 +445,8 @@ fn retrieval_selection_keeps_the_checkpoint_with_the_best_top1() {
         &net.config.head,
         &val.targets,
         &val.queries,
-    );
+    )
+    .mean();
     assert!((again.unwrap() - best).abs() < 1e-6, "{again:?} vs {best}");
     let csv = std::fs::read_to_string(dir.path().join("r/curves.csv")).unwrap();
     assert!(csv.lines().next().unwrap().ends_with(",val_acc,val_retrieval"), "{csv}");

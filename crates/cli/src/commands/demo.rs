@@ -178,7 +178,7 @@ fn learn(args: &Args, scene: &scenes::Scene, overlap_dir: &Path) -> Result<Learn
         let outcome = model::train::train(
             &config,
             &train_set,
-            Some(&val),
+            std::slice::from_ref(&val),
             &out,
             &Start::Fresh { weights: None },
             tch::Device::cuda_if_available(),

@@ -40,13 +40,20 @@ pub struct Args {
     #[arg(long, required = true)]
     pub train_gt: Vec<PathBuf>,
     /// The scene of each --train-gt after the first, in order [default: the scene its
-    /// overlap.json names]. The first one's (and --val-gt's) is SCENE.
+    /// overlap.json names]. The first one's is SCENE.
     #[arg(long)]
     pub train_scene: Vec<PathBuf>,
-    /// Validation ground truth, same forms; validation and model selection use it.
+    /// Validation ground truth, same forms; validation and model selection use it. Repeat it
+    /// when training on several scenes, so that best/ is chosen on all of them: the pairs of
+    /// every set (--val-pairs each) pool into one L1 / RMSE / Acc<0.1, their frames into one
+    /// retrieval score.
     #[arg(long)]
-    pub val_gt: Option<PathBuf>,
-    /// Random validation pairs (counted once, both directions).
+    pub val_gt: Vec<PathBuf>,
+    /// The scene of each --val-gt after the first, in order [default: the scene its
+    /// overlap.json names]. The first one's is SCENE.
+    #[arg(long)]
+    pub val_scene: Vec<PathBuf>,
+    /// Random validation pairs of each --val-gt (counted once, both directions).
     #[arg(long, default_value_t = 1000, value_parser = ui::count::<usize>("a number of pairs"))]
     pub val_pairs: usize,
     /// The validation score that picks best/: acc (Acc<0.1 on the validation pairs, the paper's

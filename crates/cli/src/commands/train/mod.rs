@@ -24,14 +24,7 @@ fn training_set(
     input: [i64; 2],
     cache: &Path,
 ) -> Result<(TrainSet, Option<CropAugment>)> {
-    if args.train_scene.len() >= args.train_gt.len() {
-        return Err(ui::usage(format!(
-            "{} --train-scene for {} --train-gt: the first --train-gt's scene is SCENE, --train-scene \
-             names the scenes of the others",
-            args.train_scene.len(),
-            args.train_gt.len()
-        )));
-    }
+    let scenes_of_sets = scenes_after_the_first(&args.train_gt, &args.train_scene, "train", args)?;
     let missing: Vec<String> = args
         .train_gt
         .iter()
@@ -44,14 +37,6 @@ fn training_set(
              overlap … --crop-grid 16x20`",
             missing.join(", ")
         );
-    }
-    let mut scenes_of_sets = Vec::with_capacity(args.train_gt.len() - 1);
-    for (i, gt) in args.train_gt.iter().enumerate().skip(1) {
-        let path = match args.train_scene.get(i - 1) {
-            Some(p) => p.clone(),
-            None => recorded_scene(gt)?,
-        };
-        scenes_of_sets.push(crate::data::open_scene_with(&path, &args.scene_options)?);
     }
     let mut parts = Vec::with_capacity(args.train_gt.len());
     for (i, gt) in args.train_gt.iter().enumerate() {
@@ -91,17 +76,69 @@ fn training_set(
     Ok((set, Some(augment)))
 }
 
+/// The scenes of every `--{role}-gt` after the first (whose scene is SCENE): its
+/// `--{role}-scene`, else the scene its overlap.json names.
+fn scenes_after_the_first(
+    gts: &[PathBuf],
+    given: &[PathBuf],
+    role: &str,
+    args: &Args,
+) -> Result<Vec<scenes::Scene>> {
+    if !given.is_empty() && given.len() >= gts.len() {
+        return Err(ui::usage(format!(
+            "{} --{role}-scene for {} --{role}-gt: the first --{role}-gt's scene is SCENE, --{role}-scene \
+             names the scenes of the others",
+            given.len(),
+            gts.len()
+        )));
+    }
+    let mut opened = Vec::with_capacity(gts.len().saturating_sub(1));
+    for (i, gt) in gts.iter().enumerate().skip(1) {
+        let path = match given.get(i - 1) {
+            Some(p) => p.clone(),
+            None => recorded_scene(gt, role)?,
+        };
+        opened.push(crate::data::open_scene_with(&path, &args.scene_options)?);
+    }
+    Ok(opened)
+}
+
 /// The scene an `overlap` output folder was computed on (its overlap.json's `scene`).
-fn recorded_scene(gt: &Path) -> Result<PathBuf> {
+fn recorded_scene(gt: &Path, role: &str) -> Result<PathBuf> {
     let summary = gt.join(scenes::ground_truth::SUMMARY_FILE);
     let scene = scenes::ground_truth::Origin::read(gt)?.and_then(|o| o.scene).filter(|p| p.is_dir());
+    let what = if role == "train" { "training" } else { "validation" };
     scene.with_context(|| {
         format!(
-            "training ground truth {}: give its scene with --train-scene ({} names none that exists here)",
+            "{what} ground truth {}: give its scene with --{role}-scene ({} names none that exists here)",
             gt.display(),
             summary.display()
         )
     })
+}
+
+/// One validation set per --val-gt, scored against NSO (also the frustum-trained baseline, as
+/// the paper does), or against the measure on request the model learns.
+fn validation_sets(
+    args: &Args,
+    scene: &scenes::Scene,
+    input: [i64; 2],
+    cache: &Path,
+    trained: &[String],
+) -> Result<Vec<EvalSet>> {
+    let others = scenes_after_the_first(&args.val_gt, &args.val_scene, "val", args)?;
+    let scored_by = if args.target.always_computed() { model::Target::Nso } else { args.target };
+    let mut sets = Vec::with_capacity(args.val_gt.len());
+    for (i, gt) in args.val_gt.iter().enumerate() {
+        let set_scene = if i == 0 { scene } else { &others[i - 1] };
+        let targets = model::OverlapTargets::read(gt)
+            .and_then(|t| t.scored_by(scored_by))
+            .with_context(|| format!("validation ground truth {}", gt.display()))?;
+        crate::data::check_ground_truth_scene(gt, set_scene)?;
+        let images = crate::data::load_images(set_scene, &targets.names, input, cache)?;
+        sets.push(EvalSet::new(images, targets, args.val_pairs, args.seed, trained)?);
+    }
+    Ok(sets)
 }
 
 pub fn run(args: &Args) -> Result<()> {
@@ -148,6 +185,7 @@ pub fn run(args: &Args) -> Result<()> {
         .inputs("--train-gt", &args.train_gt)
         .inputs("--train-scene", &args.train_scene)
         .inputs("--val-gt", &args.val_gt)
+        .inputs("--val-scene", &args.val_scene)
         .inputs("--weights", &args.weights)
         .output("--out", &args.out)
         .check()?;
@@ -155,21 +193,7 @@ pub fn run(args: &Args) -> Result<()> {
     let cache = args.out.join("cache");
     let (train_set, crops) = training_set(args, &scene, config.net.input, &cache)?;
     config.crops = crops;
-    let train_targets = &train_set.targets;
-    let val = match &args.val_gt {
-        Some(v) => {
-            // Validation scores against NSO (also the frustum-trained baseline, as the paper
-            // does), or against the measure on request the model learns.
-            let scored_by = if args.target.always_computed() { model::Target::Nso } else { args.target };
-            let targets = model::OverlapTargets::read(v)
-                .and_then(|t| t.scored_by(scored_by))
-                .with_context(|| format!("validation ground truth {}", v.display()))?;
-            crate::data::check_ground_truth_scene(v, &scene)?;
-            let images = crate::data::load_images(&scene, &targets.names, config.net.input, &cache)?;
-            Some(EvalSet::new(images, targets, args.val_pairs, args.seed, &train_targets.names)?)
-        }
-        None => None,
-    };
+    let val = validation_sets(args, &scene, config.net.input, &cache, &train_set.targets.names)?;
     eprintln!("{}", report::training::plan(&config, &train_set, device));
     let start = match (&args.weights, args.resume) {
         (Some(_), true) => {
@@ -193,8 +217,7 @@ pub fn run(args: &Args) -> Result<()> {
         }
         Progress::Point(c) => bar.suspend(|| eprintln!("{}", report::training::point(c))),
     };
-    let outcome =
-        train::train(&config, &train_set, val.as_ref(), &args.out, &start, device, &mut on_progress)?;
+    let outcome = train::train(&config, &train_set, &val, &args.out, &start, device, &mut on_progress)?;
     bar.finish_and_clear();
     report::training::curves(&args.out, &outcome.state.curves)?;
     eprintln!("{}", report::training::finished(&outcome, config.select));
