@@ -9,7 +9,9 @@ machines or days are evaluated one call each instead (`eval --model box=runs/box
 --json runs/eval-box-s2.json`, the same --gt, --pairs and --seed); this script reads those
 files' per-run numbers (their `seeds` rows, one run per NAME and file) and prints, as a
 Markdown table, each NAME's runs and their mean ± sd with every run's steps — the numbers
-eval's own rows over seeds would give. Only the standard library.
+eval's own rows over seeds would give. Files scored on other pairs (--pairs, --seed) or on
+other ground truth (their `gt_hash`, the content hash eval records) are refused. Only the
+standard library.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ def runs_of(paths: list[Path]) -> dict[str, list[dict]]:
     """Each NAME's runs, in the order of the files: {"file", "model", "steps", field: value}."""
     runs: dict[str, list[dict]] = {}
     sample = None
+    hashed = None
     for path in paths:
         try:
             report = json.loads(path.read_text())
@@ -69,6 +72,16 @@ def runs_of(paths: list[Path]) -> dict[str, list[dict]]:
                 f"{path}: pairs {drawn[0]}, seed {drawn[1]}, but {sample[1]} has pairs "
                 f"{sample[0][0]}, seed {sample[0][1]}: the runs must be scored on the same pairs"
             )
+        # The ground truth's content hash (records of older binaries have none).
+        truth = report.get("gt_hash")
+        if truth is not None:
+            if hashed is None:
+                hashed = (truth, path)
+            elif truth != hashed[0]:
+                raise Refused(
+                    f"{path}: ground truth {truth} (gt_hash), but {hashed[1]} was scored on {hashed[0]}: "
+                    "the runs must be scored on the same ground truth"
+                )
         for row in report["seeds"]:
             if len(row["models"]) != 1:
                 raise Refused(

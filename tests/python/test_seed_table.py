@@ -106,6 +106,16 @@ def test_runs_that_cannot_be_pooled_are_refused(evals: tuple[Path, list[Path]], 
     moved.write_text(json.dumps(other))
     with pytest.raises(seed_table.Refused, match="the same pairs"):
         seed_table.runs_of([singles[1], moved])
+    # Same pairs, other ground truth: refused by content hash (records without one pass).
+    other = json.loads(singles[0].read_text())
+    assert len(other["gt_hash"]) == 16
+    other["gt_hash"] = "0" * 16
+    moved.write_text(json.dumps(other))
+    with pytest.raises(seed_table.Refused, match="the same ground truth"):
+        seed_table.runs_of([singles[1], moved])
+    del other["gt_hash"]
+    moved.write_text(json.dumps(other))
+    assert len(seed_table.runs_of([singles[1], moved])["box"]) == 2
     del other["seeds"]
     moved.write_text(json.dumps(other))
     with pytest.raises(seed_table.Refused, match="NAME=CHECKPOINT"):

@@ -142,6 +142,11 @@ fn train_eval_embed_query_scale() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&seeds_json).unwrap()).unwrap();
     let (rows, seeds) = (json["rows"].as_array().unwrap(), &json["seeds"][0]);
+    // The record names its ground truth by content, as a model names the one it learnt from.
+    let trained: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("best/config.json")).unwrap()).unwrap();
+    assert_eq!(json["gt_hash"], trained["training"]["data_hash"], "{json}");
+    assert_eq!(json["gt_hash"].as_str().map(str::len), Some(16));
     let l1: Vec<f64> = rows[..2].iter().map(|r| r["l1"].as_f64().unwrap()).collect();
     let (mean, sd) = ((l1[0] + l1[1]) / 2.0, (l1[0] - l1[1]).abs() / 2f64.sqrt());
     assert_eq!(seeds["name"], "two");

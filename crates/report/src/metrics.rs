@@ -116,16 +116,33 @@ pub fn scale_rows(what: &str, rows: &[ScaleRow]) -> String {
     format!("relative scale against {what}:\n{table}")
 }
 
-/// `eval --json`: the ground truth `gt`, the pairs asked for and the seed that drew them, the
+/// What an evaluation scored against: the ground truth's folder and content hash
+/// ([`model::OverlapTargets::hash`], as a trained model's `data_hash` records it), the pairs
+/// asked for and the seed that drew them.
+#[derive(Debug, Clone, Copy)]
+pub struct EvaluatedOn<'a> {
+    pub gt: &'a std::path::Path,
+    pub gt_hash: u64,
+    pub pairs: usize,
+    pub seed: u64,
+}
+
+/// `eval --json`: what it scored against ([`EvaluatedOn`]; the hash as 16 hex digits), the
 /// rows, the scale rows, and the rows over seeds where there are any.
 pub fn evaluation_json(
-    (gt, pairs, seed): (&std::path::Path, usize, u64),
+    on: EvaluatedOn<'_>,
     rows: &[Row],
     scales: Option<&[ScaleRow]>,
     seeds: &[SeedRow],
 ) -> serde_json::Result<serde_json::Value> {
-    let mut json =
-        serde_json::json!({ "gt": gt, "pairs": pairs, "seed": seed, "rows": rows, "scale": scales });
+    let mut json = serde_json::json!({
+        "gt": on.gt,
+        "gt_hash": format!("{:016x}", on.gt_hash),
+        "pairs": on.pairs,
+        "seed": on.seed,
+        "rows": rows,
+        "scale": scales,
+    });
     if !seeds.is_empty() {
         json["seeds"] = serde_json::to_value(seeds)?;
     }

@@ -62,7 +62,8 @@ pub struct Args {
     pub scene: Option<PathBuf>,
     #[command(flatten)]
     pub scene_options: SceneOptions,
-    /// Also write the table as JSON.
+    /// Also write the table as JSON, with the ground truth's folder and content hash (`gt`,
+    /// `gt_hash`: the `data_hash` a model trained on it records), --pairs and --seed.
     #[arg(long)]
     pub json: Option<PathBuf>,
     /// Also write every evaluated pair as CSV, one line per trained model and pair, for
@@ -93,10 +94,12 @@ struct Evaluation {
     scale_truth: Option<Vec<Option<f64>>>,
     /// The training step of each --model's checkpoint, where it records one.
     steps: Vec<Option<u64>>,
+    /// [`model::OverlapTargets::hash`] of --gt as read.
+    gt_hash: u64,
 }
 
 pub fn run(args: &Args) -> Result<()> {
-    let Evaluation { names: frame_names, pairs, rows, scale_truth, steps } = evaluate(args)?;
+    let Evaluation { names: frame_names, pairs, rows, scale_truth, steps, gt_hash } = evaluate(args)?;
     let scales = scale_truth.as_ref().map(|truth| scale_rows(&box_predictions(&rows), &pairs, truth));
     let names: Vec<Option<&str>> = args.models.iter().map(|(n, _)| n.as_deref()).collect();
     let seeds = seed_rows(&names, &rows, scales.as_deref(), &steps);
@@ -115,12 +118,8 @@ pub fn run(args: &Args) -> Result<()> {
         println!("{}", report::metrics::seed_rows(&seeds));
     }
     if let Some(path) = &args.json {
-        let json = report::metrics::evaluation_json(
-            (&args.gt, args.pairs, args.seed),
-            &rows,
-            scales.as_deref(),
-            &seeds,
-        )?;
+        let on = report::metrics::EvaluatedOn { gt: &args.gt, gt_hash, pairs: args.pairs, seed: args.seed };
+        let json = report::metrics::evaluation_json(on, &rows, scales.as_deref(), &seeds)?;
         scenes::atomic::write_bytes_atomic(path, &serde_json::to_vec_pretty(&json)?)?;
     }
     if let Some(path) = &args.predictions {
@@ -131,9 +130,10 @@ pub fn run(args: &Args) -> Result<()> {
 }
 
 fn evaluate(args: &Args) -> Result<Evaluation> {
-    let targets = model::OverlapTargets::read(&args.gt)
-        .and_then(|t| t.scored_by(args.target))
-        .with_context(|| format!("ground truth {}", args.gt.display()))?;
+    let what = || format!("ground truth {}", args.gt.display());
+    let read = model::OverlapTargets::read(&args.gt).with_context(what)?;
+    let gt_hash = read.hash();
+    let targets = read.scored_by(args.target).with_context(what)?;
     let pairs = targets.sample_pairs(args.pairs, args.seed);
     anyhow::ensure!(!pairs.is_empty(), "{}: no pair with both directions known", args.gt.display());
     // Every checkpoint is read before any image is decoded.
@@ -181,5 +181,5 @@ fn evaluate(args: &Args) -> Result<Evaluation> {
         .scale
         .then(|| geometric_scales(&scene, Some(&args.gt), &targets.names, &pairs, args.scale_min_overlap))
         .transpose()?;
-    Ok(Evaluation { names: targets.names, pairs, rows, scale_truth, steps })
+    Ok(Evaluation { names: targets.names, pairs, rows, scale_truth, steps, gt_hash })
 }
