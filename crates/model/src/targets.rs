@@ -333,6 +333,13 @@ impl OverlapTargets {
         }
         boxes::fnv1a64(&bytes)
     }
+
+    /// [`OverlapTargets::hash`] as 16 hex digits: the ground truth's identity as a trained
+    /// model records it (`data_hash`) and `eval --json` too (`gt_hash`), so the two compare.
+    #[must_use]
+    pub fn hash_hex(&self) -> String {
+        format!("{:016x}", self.hash())
+    }
 }
 
 #[cfg(test)]

@@ -689,7 +689,7 @@ pub fn train(
                 .into(),
         ));
     }
-    let data_hash = format!("{:016x}", train_set.targets.hash());
+    let data_hash = train_set.targets.hash_hex();
     let last = out.join("last");
     let best = out.join("best");
     // A save killed midway leaves `.last.tmp` / `.last.old`: make `last/` the newest complete

@@ -117,17 +117,17 @@ pub fn scale_rows(what: &str, rows: &[ScaleRow]) -> String {
 }
 
 /// What an evaluation scored against: the ground truth's folder and content hash
-/// ([`model::OverlapTargets::hash`], as a trained model's `data_hash` records it), the pairs
-/// asked for and the seed that drew them.
+/// ([`model::OverlapTargets::hash_hex`], as a trained model's `data_hash` records it), the
+/// pairs asked for and the seed that drew them.
 #[derive(Debug, Clone, Copy)]
 pub struct EvaluatedOn<'a> {
     pub gt: &'a std::path::Path,
-    pub gt_hash: u64,
+    pub gt_hash: &'a str,
     pub pairs: usize,
     pub seed: u64,
 }
 
-/// `eval --json`: what it scored against ([`EvaluatedOn`]; the hash as 16 hex digits), the
+/// `eval --json`: what it scored against ([`EvaluatedOn`]), the
 /// rows, the scale rows, and the rows over seeds where there are any.
 pub fn evaluation_json(
     on: EvaluatedOn<'_>,
@@ -137,7 +137,7 @@ pub fn evaluation_json(
 ) -> serde_json::Result<serde_json::Value> {
     let mut json = serde_json::json!({
         "gt": on.gt,
-        "gt_hash": format!("{:016x}", on.gt_hash),
+        "gt_hash": on.gt_hash,
         "pairs": on.pairs,
         "seed": on.seed,
         "rows": rows,

@@ -94,8 +94,8 @@ struct Evaluation {
     scale_truth: Option<Vec<Option<f64>>>,
     /// The training step of each --model's checkpoint, where it records one.
     steps: Vec<Option<u64>>,
-    /// [`model::OverlapTargets::hash`] of --gt as read.
-    gt_hash: u64,
+    /// [`model::OverlapTargets::hash_hex`] of --gt as read.
+    gt_hash: String,
 }
 
 pub fn run(args: &Args) -> Result<()> {
@@ -118,7 +118,12 @@ pub fn run(args: &Args) -> Result<()> {
         println!("{}", report::metrics::seed_rows(&seeds));
     }
     if let Some(path) = &args.json {
-        let on = report::metrics::EvaluatedOn { gt: &args.gt, gt_hash, pairs: args.pairs, seed: args.seed };
+        let on = report::metrics::EvaluatedOn {
+            gt: &args.gt,
+            gt_hash: &gt_hash,
+            pairs: args.pairs,
+            seed: args.seed,
+        };
         let json = report::metrics::evaluation_json(on, &rows, scales.as_deref(), &seeds)?;
         scenes::atomic::write_bytes_atomic(path, &serde_json::to_vec_pretty(&json)?)?;
     }
@@ -132,7 +137,7 @@ pub fn run(args: &Args) -> Result<()> {
 fn evaluate(args: &Args) -> Result<Evaluation> {
     let what = || format!("ground truth {}", args.gt.display());
     let read = model::OverlapTargets::read(&args.gt).with_context(what)?;
-    let gt_hash = read.hash();
+    let gt_hash = read.hash_hex();
     let targets = read.scored_by(args.target).with_context(what)?;
     let pairs = targets.sample_pairs(args.pairs, args.seed);
     anyhow::ensure!(!pairs.is_empty(), "{}: no pair with both directions known", args.gt.display());
