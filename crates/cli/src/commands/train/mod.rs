@@ -24,7 +24,8 @@ fn training_set(
     input: [i64; 2],
     cache: &Path,
 ) -> Result<(TrainSet, Option<CropAugment>)> {
-    let scenes_of_sets = scenes_after_the_first(&args.train_gt, &args.train_scene, "train", args)?;
+    let scenes_of_sets =
+        scenes_after_the_first(&args.train_gt, &args.train_scene, "train", &args.scene_options)?;
     let missing: Vec<String> = args
         .train_gt
         .iter()
@@ -82,7 +83,7 @@ fn scenes_after_the_first(
     gts: &[PathBuf],
     given: &[PathBuf],
     role: &str,
-    args: &Args,
+    options: &crate::data::SceneOptions,
 ) -> Result<Vec<scenes::Scene>> {
     if !given.is_empty() && given.len() >= gts.len() {
         return Err(ui::usage(format!(
@@ -98,7 +99,7 @@ fn scenes_after_the_first(
             Some(p) => p.clone(),
             None => recorded_scene(gt, role)?,
         };
-        opened.push(crate::data::open_scene_with(&path, &args.scene_options)?);
+        opened.push(crate::data::open_scene_with(&path, options)?);
     }
     Ok(opened)
 }
@@ -126,7 +127,7 @@ fn validation_sets(
     cache: &Path,
     trained: &[String],
 ) -> Result<Vec<EvalSet>> {
-    let others = scenes_after_the_first(&args.val_gt, &args.val_scene, "val", args)?;
+    let others = scenes_after_the_first(&args.val_gt, &args.val_scene, "val", &args.scene_options)?;
     let scored_by = if args.target.always_computed() { model::Target::Nso } else { args.target };
     let mut sets = Vec::with_capacity(args.val_gt.len());
     for (i, gt) in args.val_gt.iter().enumerate() {
