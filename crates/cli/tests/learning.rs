@@ -153,6 +153,39 @@ fn train_eval_embed_query_scale() {
     assert!((seeds["l1"]["mean"].as_f64().unwrap() - mean).abs() < 1e-12, "{seeds}");
     assert!((seeds["l1"]["sd"].as_f64().unwrap() - sd).abs() < 1e-12, "{seeds}");
     assert!(seeds["steps"][0].as_u64().is_some() && seeds["scale"]["runs"] == 2, "{seeds}");
+    // The same two runs evaluated one call each, then pooled: the same rows over seeds.
+    let mut alone = Vec::new();
+    for (i, model) in [&best_named, &averaged_named].into_iter().enumerate() {
+        let record = tmp.path().join(format!("alone-{i}.json"));
+        let cache = tmp.path().join("cache");
+        ok(&boxoverlap(&[
+            "eval",
+            s(&scene),
+            "--model",
+            model,
+            "--gt",
+            s(&gt),
+            "--cache",
+            s(&cache),
+            "--json",
+            s(&record),
+            "--scale",
+        ]));
+        alone.push(record);
+    }
+    let pooled_json = tmp.path().join("pooled.json");
+    let pooled = ok(&boxoverlap(&["eval", "--pool", s(&alone[0]), s(&alone[1]), "--json", s(&pooled_json)]));
+    let own = table.lines().skip_while(|l| !l.contains("over the runs of each NAME"));
+    assert_eq!(pooled.lines().collect::<Vec<_>>(), own.collect::<Vec<_>>(), "{pooled}\n{table}");
+    let pooled_json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&pooled_json).unwrap()).unwrap();
+    assert_eq!(pooled_json["seeds"], json["seeds"], "{pooled_json}");
+    assert_eq!(pooled_json["gt_hash"], json["gt_hash"]);
+    // A record pooled with one of its own runs again holds two runs of `two`: refused.
+    let refused = boxoverlap(&["eval", "--pool", s(&seeds_json)]);
+    assert!(!refused.status.success(), "pooled a record of two runs");
+    let message = String::from_utf8_lossy(&refused.stderr);
+    assert!(message.contains("seeds.json") && message.contains("two holds 2 runs"), "{message}");
 
     let gallery = tmp.path().join("gallery");
     let best = run.join("best");

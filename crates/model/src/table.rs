@@ -3,8 +3,10 @@
 //! predictions) and the floors every number should beat (the training mean, NSO_sym), and the
 //! relative-scale rows against a truth. Front ends print or serialize them.
 
+use std::path::{Path, PathBuf};
+
 use boxes::{RelationConfusion, RelationThresholds};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::data::ImageSet;
 use crate::error::ModelError;
@@ -179,7 +181,7 @@ pub fn mean_overlap(t: &OverlapTargets) -> f32 {
 }
 
 /// The mean and the sample standard deviation of one number over runs (seeds).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Spread {
     pub mean: f64,
     /// With n − 1 in the denominator; 0 for a single run.
@@ -207,7 +209,7 @@ impl Spread {
 
 /// One learned row of Table 1 over several runs of the same recipe (seeds): each number's
 /// mean ± standard deviation, with every run's step count.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SeedRow {
     pub name: String,
     /// The checkpoints, in the order given.
@@ -259,6 +261,116 @@ pub fn seed_row(name: &str, runs: &[(&Row, Option<&ScaleRow>, Option<u64>)]) -> 
     }
 }
 
+impl SeedRow {
+    /// The row over seeds of `runs`, rows of one run each (`eval --json` of one checkpoint
+    /// per NAME): each number's mean ± sd over the runs that define it, as [`seed_row`] gives
+    /// for the same runs evaluated together.
+    #[must_use]
+    pub fn pool(name: &str, runs: &[&SeedRow]) -> SeedRow {
+        let over =
+            |f: &dyn Fn(&SeedRow) -> Option<Spread>| Spread::of(runs.iter().map(|r| f(r).map(|s| s.mean)));
+        SeedRow {
+            name: name.to_owned(),
+            models: runs.iter().flat_map(|r| r.models.iter().cloned()).collect(),
+            steps: runs.iter().flat_map(|r| r.steps.iter().copied()).collect(),
+            l1: over(&|r| r.l1),
+            rmse: over(&|r| r.rmse),
+            acc_01: over(&|r| r.acc_01),
+            top1: over(&|r| r.top1),
+            relations: over(&|r| r.relations),
+            zoom_in_recall: over(&|r| r.zoom_in_recall),
+            zoom_out_recall: over(&|r| r.zoom_out_recall),
+            zoom_in_precision: over(&|r| r.zoom_in_precision),
+            zoom_out_precision: over(&|r| r.zoom_out_precision),
+            clear_zoom_in_recall: over(&|r| r.clear_zoom_in_recall),
+            clear_zoom_out_recall: over(&|r| r.clear_zoom_out_recall),
+            scale: over(&|r| r.scale),
+        }
+    }
+}
+
+/// What pooling needs of an `eval --json` record: the pairs it scored (--pairs, and --seed
+/// that drew them), the content hash of the ground truth it scored against (records of
+/// binaries before it was written have none) and its rows over seeds.
+#[derive(Debug, Clone, Deserialize)]
+pub struct EvaluationRecord {
+    pub pairs: usize,
+    pub seed: u64,
+    #[serde(default)]
+    pub gt_hash: Option<String>,
+    #[serde(default)]
+    pub seeds: Vec<SeedRow>,
+}
+
+impl EvaluationRecord {
+    pub fn read(path: &Path) -> crate::Result<Self> {
+        let bytes = std::fs::read(path).map_err(|e| ModelError::file(path, e))?;
+        serde_json::from_slice(&bytes)
+            .map_err(|e| ModelError::file(path, format!("not an `eval --json` record: {e}")))
+    }
+}
+
+/// The rows over seeds of separate evaluations (`eval --json`, one checkpoint per NAME and
+/// record): each NAME's runs in the order of the records, pooled by [`SeedRow::pool`]. Refused:
+/// records without rows over seeds, rows of several runs, and records scored on other pairs
+/// or other ground truth than the first (a record without `gt_hash` is compared on its pairs).
+pub fn pool_seed_rows(records: &[(PathBuf, EvaluationRecord)]) -> crate::Result<Vec<SeedRow>> {
+    let refuse = |path: &Path, why: String| Err(ModelError::file(path, why));
+    let Some((first_path, first)) = records.first() else {
+        return Err(ModelError::Data("no evaluation to pool".into()));
+    };
+    let hashed = records.iter().find_map(|(p, r)| r.gt_hash.as_ref().map(|h| (p, h)));
+    let mut groups: Vec<(&str, Vec<&SeedRow>)> = Vec::new();
+    for (path, record) in records {
+        if (record.pairs, record.seed) != (first.pairs, first.seed) {
+            return refuse(
+                path,
+                format!(
+                    "pairs {}, seed {}, but {} has pairs {}, seed {}: the runs must be scored on the same pairs",
+                    record.pairs,
+                    record.seed,
+                    first_path.display(),
+                    first.pairs,
+                    first.seed
+                ),
+            );
+        }
+        if let (Some(hash), Some((hashed_path, expected))) = (&record.gt_hash, hashed) {
+            if hash != expected {
+                return refuse(
+                    path,
+                    format!(
+                        "ground truth {hash} (gt_hash), but {} was scored on {expected}: the runs must be \
+                         scored on the same ground truth",
+                        hashed_path.display()
+                    ),
+                );
+            }
+        }
+        if record.seeds.is_empty() {
+            return refuse(path, "no rows over seeds: evaluate with --model NAME=CHECKPOINT".into());
+        }
+        for row in &record.seeds {
+            if row.models.len() != 1 {
+                return refuse(
+                    path,
+                    format!(
+                        "{} holds {} runs: give one checkpoint per NAME and record (or all of them to one \
+                         eval, which prints their rows over seeds itself)",
+                        row.name,
+                        row.models.len()
+                    ),
+                );
+            }
+            match groups.iter_mut().find(|(name, _)| *name == row.name) {
+                Some((_, runs)) => runs.push(row),
+                None => groups.push((&row.name, vec![row])),
+            }
+        }
+    }
+    Ok(groups.iter().map(|(name, runs)| SeedRow::pool(name, runs)).collect())
+}
+
 /// A [`SeedRow`] per name of `names` (one per row of `rows`, None for rows of no group), in
 /// the order the names first appear: the runs of one recipe over seeds, aggregated. `steps`
 /// is each row's training step.
@@ -298,7 +410,7 @@ pub fn seed_rows(
 /// (frames named by `names`), with the truth, the prediction, both relations, the truth's
 /// margin to the relation thresholds and both scales; written atomically.
 pub fn write_predictions(
-    path: &std::path::Path,
+    path: &Path,
     names: &[String],
     pairs: &[(usize, usize, [f32; 2])],
     rows: &[Row],
@@ -434,6 +546,68 @@ mod tests {
         assert_eq!(groups[0].models, ["a", "b"]);
         assert_eq!(groups[0].steps, [Some(10), None]);
         assert_eq!(groups[0].l1, seeds.l1);
+    }
+
+    #[test]
+    fn pooled_single_runs_give_the_row_of_the_runs_evaluated_together() {
+        let pairs = [(0, 1, [0.2f32, 0.8]), (1, 2, [0.3, 0.3]), (0, 2, [0.6, 0.1])];
+        let row = |name: &str, predicted: [[f32; 2]; 3], top1: f64| {
+            let predictions: Vec<PairPrediction> = pairs
+                .iter()
+                .zip(predicted)
+                .map(|(p, q)| PairPrediction { truth: p.2, predicted: q })
+                .collect();
+            Row {
+                name: name.into(),
+                kind: "box".into(),
+                metrics: Metrics::of(&predictions).unwrap(),
+                top1: Some(top1),
+                relations: Some(relation_confusion(&predictions)),
+                predictions: Some(predictions),
+            }
+        };
+        let runs = [
+            row("s0", [[0.2, 0.8], [0.3, 0.3], [0.6, 0.1]], 1.0),
+            row("s1", [[0.25, 0.7], [0.9, 0.9], [0.5, 0.2]], 0.8),
+            row("s2", [[0.5, 0.5], [0.3, 0.35], [0.0, 0.1]], 0.7),
+        ];
+        let scale = |m: f64| ScaleRow {
+            name: String::new(),
+            pairs: 3,
+            median_abs_log2: m,
+            within_quarter_octave: 0.5,
+        };
+        let scales = [scale(0.1), scale(0.25), scale(0.05)];
+        let steps = [Some(3000), Some(2999), None];
+        let together: Vec<_> = (0..3).map(|i| (&runs[i], Some(&scales[i]), steps[i])).collect();
+        let together = seed_row("box", &together);
+        // Each run alone, written and read back as `eval --json` writes its rows over seeds.
+        let records: Vec<(PathBuf, EvaluationRecord)> = (0..3)
+            .map(|i| {
+                let alone = seed_row("box", &[(&runs[i], Some(&scales[i]), steps[i])]);
+                let json = serde_json::json!({"pairs": 3, "seed": 0, "gt_hash": "ab", "seeds": [alone]});
+                (PathBuf::from(format!("s{i}.json")), serde_json::from_value(json).unwrap())
+            })
+            .collect();
+        assert_eq!(pool_seed_rows(&records).unwrap(), std::slice::from_ref(&together));
+        assert!(together.zoom_in_recall.is_some() && together.scale.unwrap().runs == 3);
+
+        // Refused: other pairs, other ground truth, a row of several runs, no rows over seeds.
+        let refused = |change: &dyn Fn(&mut EvaluationRecord)| {
+            let mut changed = records.clone();
+            change(&mut changed[2].1);
+            pool_seed_rows(&changed).unwrap_err().to_string()
+        };
+        assert!(refused(&|r| r.pairs = 4).contains("s2.json: pairs 4, seed 0, but s0.json has pairs 3"));
+        assert!(refused(&|r| r.seed = 1).contains("the same pairs"));
+        assert!(refused(&|r| r.gt_hash = Some("cd".into()))
+            .contains("s2.json: ground truth cd (gt_hash), but s0.json"));
+        assert!(refused(&|r| r.seeds = vec![together.clone()]).contains("box holds 3 runs"));
+        assert!(refused(&|r| r.seeds.clear()).contains("NAME=CHECKPOINT"));
+        // A record of an older binary (no gt_hash) pools with the others.
+        let mut older = records.clone();
+        older[1].1.gt_hash = None;
+        assert_eq!(pool_seed_rows(&older).unwrap(), [together]);
     }
 
     #[test]

@@ -1,11 +1,12 @@
 //! `boxoverlap eval`: the paper's Table 1 (L1, RMSE, Acc<0.1) for trained models and the
 //! trivial predictors every number should beat.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use model::table::{
-    box_predictions, mean_overlap, scale_rows, seed_rows, table_rows, write_predictions, Row,
+    box_predictions, mean_overlap, pool_seed_rows, scale_rows, seed_rows, table_rows, write_predictions,
+    EvaluationRecord, Row,
 };
 
 use crate::data::{geometric_scales, load_images, load_model, SceneOptions};
@@ -33,17 +34,25 @@ use crate::ui;
     boxoverlap eval --model runs/box/best --gt runs/gt-val --pairs 1000 --json runs/box/val.json\n  \
     boxoverlap eval --model runs/box/best --gt runs/gt-test --scale\n  \
     boxoverlap eval --model box=runs/box-s0/last --model box=runs/box-s1/last --model box=runs/box-s2/last \
-    --gt runs/gt-test --train-gt runs/gt-train --scale     # and the mean ± sd over the seeds"
+    --gt runs/gt-test --train-gt runs/gt-train --scale     # and the mean ± sd over the seeds\n  \
+    boxoverlap eval --pool runs/eval-box-s0.json runs/eval-box-s1.json runs/eval-box-s2.json   # seeds evaluated apart"
 )]
 pub struct Args {
     /// Checkpoint folders (`best/` or `last/` of a training run); one table row each. As
     /// NAME=CHECKPOINT, the checkpoints of one NAME (the seeds of one recipe) also get a row of
     /// the mean ± sample standard deviation of every number, with each run's step count.
-    #[arg(long = "model", required = true, value_name = "[NAME=]CHECKPOINT", value_parser = bounds::text::maybe_named_path)]
+    #[arg(long = "model", required_unless_present = "pool", value_name = "[NAME=]CHECKPOINT", value_parser = bounds::text::maybe_named_path)]
     pub models: Vec<(Option<String>, PathBuf)>,
     /// Ground truth of the evaluated frames: an `overlap` output folder or its pairs.csv.
-    #[arg(long)]
-    pub gt: PathBuf,
+    #[arg(long, required_unless_present = "pool")]
+    pub gt: Option<PathBuf>,
+    /// Instead of evaluating, pool separate `eval --json` records (one checkpoint per NAME
+    /// each, the same --gt, --pairs and --seed: seeds trained on other machines or days) into
+    /// the rows over seeds one call with every checkpoint would print; --json writes them (with
+    /// the records' names, `gt_hash`, --pairs and --seed).
+    /// Records scored on other pairs or other ground truth (their `gt_hash`) are refused.
+    #[arg(long, num_args = 1.., value_name = "RECORD", conflicts_with_all = ["models", "gt", "train_gt", "predictions", "scale", "pairs", "seed", "target", "scene"])]
+    pub pool: Vec<PathBuf>,
     /// The overlap the models are scored against: nso (the paper), frustum, or a measure the
     /// ground truth computed with `overlap --measure` (then the symmetric floor is that
     /// measure's mean of both directions).
@@ -99,7 +108,8 @@ struct Evaluation {
 }
 
 pub fn run(args: &Args) -> Result<()> {
-    let Evaluation { names: frame_names, pairs, rows, scale_truth, steps, gt_hash } = evaluate(args)?;
+    let Some(gt) = &args.gt else { return pool(args) };
+    let Evaluation { names: frame_names, pairs, rows, scale_truth, steps, gt_hash } = evaluate(args, gt)?;
     let scales = scale_truth.as_ref().map(|truth| scale_rows(&box_predictions(&rows), &pairs, truth));
     let names: Vec<Option<&str>> = args.models.iter().map(|(n, _)| n.as_deref()).collect();
     let seeds = seed_rows(&names, &rows, scales.as_deref(), &steps);
@@ -118,12 +128,7 @@ pub fn run(args: &Args) -> Result<()> {
         println!("{}", report::metrics::seed_rows(&seeds));
     }
     if let Some(path) = &args.json {
-        let on = report::metrics::EvaluatedOn {
-            gt: &args.gt,
-            gt_hash: &gt_hash,
-            pairs: args.pairs,
-            seed: args.seed,
-        };
+        let on = report::metrics::EvaluatedOn { gt, gt_hash: &gt_hash, pairs: args.pairs, seed: args.seed };
         let json = report::metrics::evaluation_json(on, &rows, scales.as_deref(), &seeds)?;
         scenes::atomic::write_bytes_atomic(path, &serde_json::to_vec_pretty(&json)?)?;
     }
@@ -134,13 +139,38 @@ pub fn run(args: &Args) -> Result<()> {
     Ok(())
 }
 
-fn evaluate(args: &Args) -> Result<Evaluation> {
-    let what = || format!("ground truth {}", args.gt.display());
-    let read = model::OverlapTargets::read(&args.gt).with_context(what)?;
+/// `--pool`: the rows over seeds of the records.
+fn pool(args: &Args) -> Result<()> {
+    atomic::Paths::new().inputs("--pool", &args.pool).maybe_output("--json", args.json.as_deref()).check()?;
+    let records = args
+        .pool
+        .iter()
+        .map(|path| Ok((path.clone(), EvaluationRecord::read(path)?)))
+        .collect::<Result<Vec<_>>>()?;
+    let seeds = pool_seed_rows(&records)?;
+    println!("{}", report::metrics::seed_rows(&seeds));
+    if let Some(path) = &args.json {
+        let (_, first) = &records[0];
+        let gt_hash = records.iter().find_map(|(_, r)| r.gt_hash.as_deref());
+        let json = serde_json::json!({
+            "pooled": &args.pool,
+            "gt_hash": gt_hash,
+            "pairs": first.pairs,
+            "seed": first.seed,
+            "seeds": seeds,
+        });
+        scenes::atomic::write_bytes_atomic(path, &serde_json::to_vec_pretty(&json)?)?;
+    }
+    Ok(())
+}
+
+fn evaluate(args: &Args, gt: &Path) -> Result<Evaluation> {
+    let what = || format!("ground truth {}", gt.display());
+    let read = model::OverlapTargets::read(gt).with_context(what)?;
     let gt_hash = read.hash_hex();
     let targets = read.scored_by(args.target).with_context(what)?;
     let pairs = targets.sample_pairs(args.pairs, args.seed);
-    anyhow::ensure!(!pairs.is_empty(), "{}: no pair with both directions known", args.gt.display());
+    anyhow::ensure!(!pairs.is_empty(), "{}: no pair with both directions known", gt.display());
     // Every checkpoint is read before any image is decoded.
     let mut steps = Vec::with_capacity(args.models.len());
     let nets = args
@@ -157,13 +187,13 @@ fn evaluate(args: &Args) -> Result<Evaluation> {
     atomic::Paths::new()
         .input("the scene", &scene.root)
         .inputs("--model", &model_paths)
-        .input("--gt", &args.gt)
+        .input("--gt", gt)
         .inputs("--train-gt", &args.train_gt)
         .maybe_output("--json", args.json.as_deref())
         .maybe_output("--predictions", args.predictions.as_deref())
         .output("--cache", &args.cache)
         .check()?;
-    crate::data::check_ground_truth_scene(&args.gt, &scene)?;
+    crate::data::check_ground_truth_scene(gt, &scene)?;
     if let Some(train_gt) = &args.train_gt {
         crate::data::check_ground_truth_scene(train_gt, &scene)?;
     }
@@ -184,7 +214,7 @@ fn evaluate(args: &Args) -> Result<Evaluation> {
     })?;
     let scale_truth = args
         .scale
-        .then(|| geometric_scales(&scene, Some(&args.gt), &targets.names, &pairs, args.scale_min_overlap))
+        .then(|| geometric_scales(&scene, Some(gt), &targets.names, &pairs, args.scale_min_overlap))
         .transpose()?;
     Ok(Evaluation { names: targets.names, pairs, rows, scale_truth, steps, gt_hash })
 }
