@@ -498,24 +498,29 @@ mod tests {
         assert_eq!(Spread::of([None]), None);
     }
 
+    /// A box model's row of `predicted` overlaps for `pairs`.
+    fn box_row(
+        name: &str,
+        pairs: &[(usize, usize, [f32; 2])],
+        predicted: &[[f32; 2]],
+        top1: Option<f64>,
+    ) -> Row {
+        let predictions: Vec<PairPrediction> =
+            pairs.iter().zip(predicted).map(|(p, &q)| PairPrediction { truth: p.2, predicted: q }).collect();
+        Row {
+            name: name.into(),
+            kind: "box".into(),
+            metrics: Metrics::of(&predictions).unwrap(),
+            top1,
+            relations: Some(relation_confusion(&predictions)),
+            predictions: Some(predictions),
+        }
+    }
+
     #[test]
     fn a_seed_row_averages_each_number_of_its_runs() {
         let pairs = [(0, 1, [0.2f32, 0.8]), (1, 2, [0.3, 0.3])];
-        let row = |name: &str, predicted: [[f32; 2]; 2]| {
-            let predictions: Vec<PairPrediction> = pairs
-                .iter()
-                .zip(predicted)
-                .map(|(p, q)| PairPrediction { truth: p.2, predicted: q })
-                .collect();
-            Row {
-                name: name.into(),
-                kind: "box".into(),
-                metrics: Metrics::of(&predictions).unwrap(),
-                top1: None,
-                relations: Some(relation_confusion(&predictions)),
-                predictions: Some(predictions),
-            }
-        };
+        let row = |name: &str, predicted: [[f32; 2]; 2]| box_row(name, &pairs, &predicted, None);
         let (a, b) = (row("a", [[0.2, 0.8], [0.3, 0.3]]), row("b", [[0.2, 0.8], [0.9, 0.9]]));
         let scale = |m: f64| ScaleRow {
             name: String::new(),
@@ -551,21 +556,8 @@ mod tests {
     #[test]
     fn pooled_single_runs_give_the_row_of_the_runs_evaluated_together() {
         let pairs = [(0, 1, [0.2f32, 0.8]), (1, 2, [0.3, 0.3]), (0, 2, [0.6, 0.1])];
-        let row = |name: &str, predicted: [[f32; 2]; 3], top1: f64| {
-            let predictions: Vec<PairPrediction> = pairs
-                .iter()
-                .zip(predicted)
-                .map(|(p, q)| PairPrediction { truth: p.2, predicted: q })
-                .collect();
-            Row {
-                name: name.into(),
-                kind: "box".into(),
-                metrics: Metrics::of(&predictions).unwrap(),
-                top1: Some(top1),
-                relations: Some(relation_confusion(&predictions)),
-                predictions: Some(predictions),
-            }
-        };
+        let row =
+            |name: &str, predicted: [[f32; 2]; 3], top1: f64| box_row(name, &pairs, &predicted, Some(top1));
         let runs = [
             row("s0", [[0.2, 0.8], [0.3, 0.3], [0.6, 0.1]], 1.0),
             row("s1", [[0.25, 0.7], [0.9, 0.9], [0.5, 0.2]], 0.8),
