@@ -14,6 +14,8 @@ use crate::ui;
 
 #[derive(Debug, Clone, clap::Args)]
 #[command(
+    override_usage = "boxoverlap eval [OPTIONS] --model <[NAME=]CHECKPOINT> --gt <GT> [SCENE]\n       \
+    boxoverlap eval --pool <RECORD>... [--json <JSON>]",
     after_long_help = "Metrics (../shared/PAPER.md): over unordered pairs counted once, both directions, \
     L1 = mean of |e(a→b)| + |e(b→a)|, RMSE = sqrt(mean of e(a→b)² + e(b→a)²), Acc<0.1 = share of the \
     directed errors below 0.1.\n\n\
