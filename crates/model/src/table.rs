@@ -310,11 +310,21 @@ impl EvaluationRecord {
     }
 }
 
+/// Separate evaluations pooled ([`pool_seed_rows`]): the pairs, seed and ground truth they
+/// share (`gt_hash`: the first record's that has one) and each NAME's row over their runs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PooledSeedRows {
+    pub pairs: usize,
+    pub seed: u64,
+    pub gt_hash: Option<String>,
+    pub seeds: Vec<SeedRow>,
+}
+
 /// The rows over seeds of separate evaluations (`eval --json`, one checkpoint per NAME and
 /// record): each NAME's runs in the order of the records, pooled by [`SeedRow::pool`]. Refused:
 /// records without rows over seeds, rows of several runs, and records scored on other pairs
 /// or other ground truth than the first (a record without `gt_hash` is compared on its pairs).
-pub fn pool_seed_rows(records: &[(PathBuf, EvaluationRecord)]) -> crate::Result<Vec<SeedRow>> {
+pub fn pool_seed_rows(records: &[(PathBuf, EvaluationRecord)]) -> crate::Result<PooledSeedRows> {
     let refuse = |path: &Path, why: String| Err(ModelError::file(path, why));
     let Some((first_path, first)) = records.first() else {
         return Err(ModelError::Data("no evaluation to pool".into()));
@@ -368,7 +378,12 @@ pub fn pool_seed_rows(records: &[(PathBuf, EvaluationRecord)]) -> crate::Result<
             }
         }
     }
-    Ok(groups.iter().map(|(name, runs)| SeedRow::pool(name, runs)).collect())
+    Ok(PooledSeedRows {
+        pairs: first.pairs,
+        seed: first.seed,
+        gt_hash: hashed.map(|(_, hash)| hash.clone()),
+        seeds: groups.iter().map(|(name, runs)| SeedRow::pool(name, runs)).collect(),
+    })
 }
 
 /// A [`SeedRow`] per name of `names` (one per row of `rows`, None for rows of no group), in
@@ -581,7 +596,9 @@ mod tests {
                 (PathBuf::from(format!("s{i}.json")), serde_json::from_value(json).unwrap())
             })
             .collect();
-        assert_eq!(pool_seed_rows(&records).unwrap(), std::slice::from_ref(&together));
+        let pooled = pool_seed_rows(&records).unwrap();
+        assert_eq!(pooled.seeds, std::slice::from_ref(&together));
+        assert_eq!((pooled.pairs, pooled.seed, pooled.gt_hash.as_deref()), (3, 0, Some("ab")));
         assert!(together.zoom_in_recall.is_some() && together.scale.unwrap().runs == 3);
 
         // Refused: other pairs, other ground truth, a row of several runs, no rows over seeds.
@@ -598,8 +615,10 @@ mod tests {
         assert!(refused(&|r| r.seeds.clear()).contains("NAME=CHECKPOINT"));
         // A record of an older binary (no gt_hash) pools with the others.
         let mut older = records.clone();
-        older[1].1.gt_hash = None;
-        assert_eq!(pool_seed_rows(&older).unwrap(), [together]);
+        older[0].1.gt_hash = None;
+        let pooled = pool_seed_rows(&older).unwrap();
+        assert_eq!(pooled.seeds, [together]);
+        assert_eq!(pooled.gt_hash.as_deref(), Some("ab"), "the first record that has a hash names the truth");
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! Table 1, the relation confusion, the rows over seeds and the relative-scale table.
 
 use boxes::{Relation, RelationConfusion, RelationThresholds, CLEAR_MARGIN};
-use model::table::{Row, ScaleRow, SeedRow, Spread};
+use model::table::{PooledSeedRows, Row, ScaleRow, SeedRow, Spread};
 
 /// Table 1: L1, RMSE, Acc<0.1 and top-1 of each predictor ([`model::table::table_rows`]).
 pub fn rows(rows: &[Row]) -> String {
@@ -146,5 +146,16 @@ pub fn evaluation_json(
     if !seeds.is_empty() {
         json["seeds"] = serde_json::to_value(seeds)?;
     }
+    Ok(json)
+}
+
+/// `eval --pool --json`: the records pooled (their paths, as given) and what they share
+/// ([`PooledSeedRows`]: pairs, seed, `gt_hash`, the rows over seeds).
+pub fn pooled_json(
+    records: &[std::path::PathBuf],
+    pooled: &PooledSeedRows,
+) -> serde_json::Result<serde_json::Value> {
+    let mut json = serde_json::to_value(pooled)?;
+    json["pooled"] = serde_json::to_value(records)?;
     Ok(json)
 }

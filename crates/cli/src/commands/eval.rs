@@ -149,18 +149,10 @@ fn pool(args: &Args) -> Result<()> {
         .iter()
         .map(|path| Ok((path.clone(), EvaluationRecord::read(path)?)))
         .collect::<Result<Vec<_>>>()?;
-    let seeds = pool_seed_rows(&records)?;
-    println!("{}", report::metrics::seed_rows(&seeds));
+    let pooled = pool_seed_rows(&records)?;
+    println!("{}", report::metrics::seed_rows(&pooled.seeds));
     if let Some(path) = &args.json {
-        let (_, first) = &records[0];
-        let gt_hash = records.iter().find_map(|(_, r)| r.gt_hash.as_deref());
-        let json = serde_json::json!({
-            "pooled": &args.pool,
-            "gt_hash": gt_hash,
-            "pairs": first.pairs,
-            "seed": first.seed,
-            "seeds": seeds,
-        });
+        let json = report::metrics::pooled_json(&args.pool, &pooled)?;
         scenes::atomic::write_bytes_atomic(path, &serde_json::to_vec_pretty(&json)?)?;
     }
     Ok(())
