@@ -74,6 +74,8 @@ pub fn seed_rows(rows: &[SeedRow]) -> String {
         "relations",
         "zoom-in recall",
         "zoom-out recall",
+        "clear zoom-in recall",
+        "clear zoom-out recall",
         "zoom-in precision",
         "zoom-out precision",
         "scale",
@@ -94,12 +96,17 @@ pub fn seed_rows(rows: &[SeedRow]) -> String {
             share(r.relations),
             share(r.zoom_in_recall),
             share(r.zoom_out_recall),
+            share(r.clear_zoom_in_recall),
+            share(r.clear_zoom_out_recall),
             share(r.zoom_in_precision),
             share(r.zoom_out_precision),
             number(r.scale),
         ]);
     }
-    format!("over the runs of each NAME (mean ± sample standard deviation):\n{table}")
+    format!(
+        "over the runs of each NAME (mean ± sample standard deviation):\n{table}\n\
+         clear: the recall over the true zooms whose relation survives an error of {CLEAR_MARGIN} in each direction"
+    )
 }
 
 /// The relative-scale table.

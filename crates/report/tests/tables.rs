@@ -49,7 +49,7 @@ fn rows_over_seeds_show_mean_and_standard_deviation() {
         zoom_in_precision: None,
         zoom_out_precision: None,
         clear_zoom_in_recall: None,
-        clear_zoom_out_recall: None,
+        clear_zoom_out_recall: spread(0.74, 0.02),
         scale: spread(0.056, 0.004),
     };
     let text = report::metrics::seed_rows(&[row]);
@@ -59,7 +59,9 @@ fn rows_over_seeds_show_mean_and_standard_deviation() {
         &line[..8],
         ["box", "3", "3000, ?, 2800", "0.100 ± 0.010", "–", "87.5 ± 1.2%", "–", "70.0 ± 5.0%"]
     );
-    assert_eq!(line[11], "0.056 ± 0.004");
+    assert_eq!(&line[9..11], ["–", "74.0 ± 2.0%"]);
+    assert_eq!(line[13], "0.056 ± 0.004");
+    assert!(text.contains("clear: the recall over the true zooms"), "{text}");
 }
 
 #[test]
